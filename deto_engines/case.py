@@ -1,0 +1,390 @@
+"""Case files (YAML): loading and validation into plain dataclasses.
+
+Every error names the file, the key (dotted path) and what was expected. docs/case-format.md
+documents each key; the names are a contract (extend, never rename).
+"""
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import re
+
+import yaml
+
+from .errors import CaseError
+from .potentials import POTENTIALS
+
+REQUIRED = object()
+LATTICES = ("hex2d", "hcp3d", "file")
+SIMULATION_TYPES = ("static", "dynamic")
+OBJECTIVES = ("compliance", "strain_energy")
+SENSITIVITIES = ("direct", "finite_difference")
+LOAD_KINDS = ("force", "displacement", "velocity")
+STOP_RULES = ("change", "window", "objective")
+AXES = ("x", "y", "z")
+
+
+@dataclass
+class Geometry:
+    lattice: str
+    diameter: float
+    nelx: int = 0
+    nely: int = 0
+    nelz: int = 0
+    file: Path | None = None
+    remove: list = field(default_factory=list)
+
+
+@dataclass
+class Interaction:
+    potential: str
+    k0: float
+    a: float | None = None
+    bond_cutoff: float = 1.01
+
+
+@dataclass
+class ChiMapSpec:
+    kind: str                       # continuous | levels | file
+    levels: int = 0
+    file: Path | None = None
+
+
+@dataclass
+class Design:
+    volume_fraction: float
+    penalty: float = 2.0
+    chi_min: float = 1e-3
+    chi_map: ChiMapSpec = field(default_factory=lambda: ChiMapSpec("continuous"))
+    fixed: list = field(default_factory=list)     # [(selection, chi)]
+    initial: float | None = None
+
+
+@dataclass
+class Load:
+    select: dict
+    kind: str
+    vector: list
+
+
+@dataclass
+class Simulation:
+    name: str
+    type: str = "static"
+    loads: list = field(default_factory=list)
+    objective: str = "compliance"
+    weight: float = 1.0
+    sensitivity: str = "direct"
+    timestep: float | None = None
+    steps: int | None = None
+
+
+@dataclass
+class Optimiser:
+    method: str = "oc"
+    move_limit: float = 0.2
+    max_iterations: int = 200
+    tolerance: float = 4e-3
+    stop: list = field(default_factory=lambda: ["change"])
+    window: int = 10
+    objective_tolerance: float = 1e-4
+
+
+@dataclass
+class Output:
+    directory: Path
+    dump_every: int = 10
+
+
+@dataclass
+class Case:
+    name: str
+    path: Path | None
+    engine: str
+    engine_options: dict
+    geometry: Geometry
+    interaction: Interaction
+    design: Design
+    filter_radius: float
+    supports: list            # [(selection, [axes])]
+    simulations: list
+    optimiser: Optimiser
+    output: Output
+    raw: dict = field(repr=False, default_factory=dict)
+
+    @property
+    def dim(self):
+        return 3 if self.geometry.lattice == "hcp3d" else 2 if self.geometry.lattice == "hex2d" else None
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads 1e8 / 1.0e-3 as floats (YAML 1.1 wants a sign and a dot)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)?$|^[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?$
+               |^[-+]?\.(?:inf|Inf|INF)$|^\.(?:nan|NaN|NAN)$""", re.X),
+    list("-+0123456789."))
+
+
+class _Reader:
+    """Typed access to a nested mapping that reports errors with their dotted key."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def fail(self, key, expected, got=None):
+        raise CaseError(self.path, key, expected, got)
+
+    def section(self, data, key, allowed, required=()):
+        if not isinstance(data, dict):
+            self.fail(key, "a mapping", data)
+        unknown = sorted(set(data) - set(allowed))
+        if unknown:
+            self.fail(f"{key}.{unknown[0]}" if key else unknown[0],
+                      f"one of the known keys {sorted(allowed)}", "unknown key")
+        for r in required:
+            if r not in data:
+                self.fail(f"{key}.{r}" if key else r, "a value (required)", None)
+        return data
+
+    def number(self, data, key, prefix, default=REQUIRED, lo=None, hi=None, integer=False,
+               positive=False, allow_none=False):
+        full = f"{prefix}.{key}" if prefix else key
+        if key not in data or (data[key] is None and allow_none):
+            if default is REQUIRED:
+                self.fail(full, "a number (required)")
+            return default
+        v = data[key]
+        kind = "an integer" if integer else "a number"
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and int(v) != v):
+            self.fail(full, kind, v)
+        if positive and not v > 0:
+            self.fail(full, f"{kind} > 0", v)
+        if lo is not None and v < lo or hi is not None and v > hi:
+            self.fail(full, f"{kind} in [{lo}, {hi}]", v)
+        return int(v) if integer else float(v)
+
+    def choice(self, data, key, prefix, choices, default=REQUIRED):
+        full = f"{prefix}.{key}" if prefix else key
+        if key not in data:
+            if default is REQUIRED:
+                self.fail(full, f"one of {list(choices)} (required)")
+            return default
+        if data[key] not in choices:
+            self.fail(full, f"one of {list(choices)}", data[key])
+        return data[key]
+
+    def vector(self, value, key, length=None, allow_none=False):
+        ok = isinstance(value, (list, tuple)) and all(
+            (x is None and allow_none) or (isinstance(x, (int, float)) and not isinstance(x, bool))
+            for x in value)
+        if not ok or (length is not None and len(value) != length):
+            what = f"a list of {length} numbers" if length else "a list of numbers"
+            self.fail(key, what + (" (null = free)" if allow_none else ""), value)
+        return [None if x is None else float(x) for x in value]
+
+    def selection(self, value, key, dim):
+        self.section(value, key, ("nearest", "box", "ids"))
+        if len(value) != 1:
+            self.fail(key, "exactly one of nearest / box / ids", value)
+        kind, v = next(iter(value.items()))
+        if kind == "nearest":
+            self.vector(v, f"{key}.nearest", dim)
+        elif kind == "box":
+            if not isinstance(v, list) or (dim and len(v) != dim) or not all(
+                    isinstance(b, list) and len(b) == 2 for b in v):
+                self.fail(f"{key}.box", f"[[lo, hi]] for each of the {dim or 2-3} axes", v)
+            for d, b in enumerate(v):
+                self.vector(b, f"{key}.box[{d}]", 2, allow_none=True)
+        else:
+            if not isinstance(v, list) or not v or not all(isinstance(i, int) and i >= 1 for i in v):
+                self.fail(f"{key}.ids", "a non-empty list of 1-based particle ids", v)
+        return dict(value)
+
+
+def load_case(path, overrides=None):
+    """Load and validate a case file; `overrides` is a nested dict merged over it (CLI flags)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise CaseError(path, "(file)", "a readable YAML file", str(e)) from None
+    try:
+        data = yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as e:
+        raise CaseError(path, "(file)", "valid YAML", str(e).replace("\n", " ")) from None
+    return parse_case(data, path, overrides)
+
+
+def _merge(base, over):
+    out = dict(base)
+    for k, v in (over or {}).items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def parse_case(data, path=None, overrides=None):
+    r = _Reader(path)
+    data = _merge(data if isinstance(data, dict) else r.fail("(top level)", "a mapping", data),
+                  overrides)
+    r.section(data, "", ("name", "engine", "geometry", "interaction", "design", "filter",
+                         "supports", "simulations", "optimiser", "output"),
+              required=("name", "geometry", "interaction", "design", "simulations"))
+    base = path.parent if path else Path(".")
+    name = data["name"]
+    if not isinstance(name, str) or not name:
+        r.fail("name", "a non-empty string", name)
+
+    engine = data.get("engine", "reference")
+    engine_options = {}
+    if isinstance(engine, dict):
+        r.section(engine, "engine", ("name", "options"), required=("name",))
+        engine_options = engine.get("options") or {}
+        if not isinstance(engine_options, dict):
+            r.fail("engine.options", "a mapping", engine_options)
+        engine = engine["name"]
+    if not isinstance(engine, str):
+        r.fail("engine", "an engine name or {name: ..., options: {...}}", engine)
+
+    g = r.section(data["geometry"], "geometry",
+                  ("lattice", "nelx", "nely", "nelz", "diameter", "file", "remove"),
+                  required=("lattice", "diameter"))
+    lattice = r.choice(g, "lattice", "geometry", LATTICES)
+    geometry = Geometry(lattice, r.number(g, "diameter", "geometry", positive=True))
+    dim = {"hex2d": 2, "hcp3d": 3}.get(lattice)
+    if lattice in ("hex2d", "hcp3d"):
+        geometry.nelx = r.number(g, "nelx", "geometry", integer=True, lo=2)
+        geometry.nely = r.number(g, "nely", "geometry", integer=True, lo=1)
+        if lattice == "hcp3d":
+            geometry.nelz = r.number(g, "nelz", "geometry", integer=True, lo=1)
+    else:
+        if not isinstance(g.get("file"), str):
+            r.fail("geometry.file", "a particle file path (CSV x,y[,z][,diameter])", g.get("file"))
+        geometry.file = (base / g["file"]).resolve()
+        if not geometry.file.is_file():
+            r.fail("geometry.file", "an existing file", str(geometry.file))
+    remove = g.get("remove") or []
+    if not isinstance(remove, list):
+        r.fail("geometry.remove", "a list of selections", remove)
+    geometry.remove = [r.selection(s, f"geometry.remove[{i}]", dim) for i, s in enumerate(remove)]
+
+    it = r.section(data["interaction"], "interaction", ("potential", "k0", "a", "bond_cutoff"),
+                   required=("potential", "k0"))
+    pot = r.choice(it, "potential", "interaction", tuple(POTENTIALS))
+    interaction = Interaction(pot, r.number(it, "k0", "interaction", positive=True),
+                              bond_cutoff=r.number(it, "bond_cutoff", "interaction", 1.01, lo=1.0,
+                                                   hi=3.0))
+    if POTENTIALS[pot].needs_a:
+        interaction.a = r.number(it, "a", "interaction", positive=True)
+
+    d = r.section(data["design"], "design",
+                  ("volume_fraction", "penalty", "chi_min", "chi_map", "fixed", "initial"),
+                  required=("volume_fraction",))
+    design = Design(r.number(d, "volume_fraction", "design", lo=0.0, hi=1.0),
+                    r.number(d, "penalty", "design", 2.0, lo=1.0, hi=10.0),
+                    r.number(d, "chi_min", "design", 1e-3, lo=1e-9, hi=1.0))
+    if not design.chi_min < design.volume_fraction:
+        r.fail("design.volume_fraction", f"a value above design.chi_min ({design.chi_min})",
+               design.volume_fraction)
+    design.initial = r.number(d, "initial", "design", design.volume_fraction,
+                              lo=design.chi_min, hi=1.0)
+    cm = d.get("chi_map", "continuous")
+    if cm == "continuous":
+        design.chi_map = ChiMapSpec("continuous")
+    elif isinstance(cm, dict) and set(cm) == {"levels"}:
+        design.chi_map = ChiMapSpec("levels", levels=r.number(cm, "levels", "design.chi_map",
+                                                              integer=True, lo=2, hi=1000))
+    elif isinstance(cm, dict) and set(cm) == {"file"} and isinstance(cm["file"], str):
+        design.chi_map = ChiMapSpec("file", file=(base / cm["file"]).resolve())
+        if not design.chi_map.file.is_file():
+            r.fail("design.chi_map.file", "an existing chimap file", str(design.chi_map.file))
+    else:
+        r.fail("design.chi_map", "continuous, {levels: N} or {file: chimap.dat}", cm)
+    fixed = d.get("fixed") or []
+    if not isinstance(fixed, list):
+        r.fail("design.fixed", "a list of {select: ..., chi: ...}", fixed)
+    for i, f in enumerate(fixed):
+        key = f"design.fixed[{i}]"
+        r.section(f, key, ("select", "chi"), required=("select",))
+        design.fixed.append((r.selection(f["select"], key + ".select", dim),
+                             r.number(f, "chi", key, 1.0, lo=design.chi_min, hi=1.0)))
+
+    flt = data.get("filter") or {}
+    r.section(flt, "filter", ("radius",))
+    filter_radius = r.number(flt, "radius", "filter", 0.0, lo=0.0, allow_none=True)
+
+    supports = []
+    sup = data.get("supports") or []
+    if not isinstance(sup, list):
+        r.fail("supports", "a list of {select: ..., fix: [x, y, ...]}", sup)
+    for i, s in enumerate(sup):
+        key = f"supports[{i}]"
+        r.section(s, key, ("select", "fix"), required=("select", "fix"))
+        fix = s["fix"]
+        axes = AXES[: dim or 3]
+        if not isinstance(fix, list) or not fix or not all(a in axes for a in fix):
+            r.fail(key + ".fix", f"a non-empty list of axes from {list(axes)}", fix)
+        supports.append((r.selection(s["select"], key + ".select", dim), list(fix)))
+
+    sims = data["simulations"]
+    if not isinstance(sims, list) or not sims:
+        r.fail("simulations", "a non-empty list of simulations", sims)
+    simulations = []
+    for i, s in enumerate(sims):
+        key = f"simulations[{i}]"
+        r.section(s, key, ("name", "type", "loads", "objective", "weight", "sensitivity",
+                           "timestep", "steps"), required=("name",))
+        sim = Simulation(str(s["name"]), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
+                         objective=r.choice(s, "objective", key, OBJECTIVES, "compliance"),
+                         weight=r.number(s, "weight", key, 1.0, lo=0.0),
+                         sensitivity=r.choice(s, "sensitivity", key, SENSITIVITIES, "direct"))
+        if sim.type == "dynamic":
+            sim.timestep = r.number(s, "timestep", key, positive=True)
+            sim.steps = r.number(s, "steps", key, integer=True, lo=1)
+        loads = s.get("loads") or []
+        if not isinstance(loads, list):
+            r.fail(key + ".loads", "a list of loads", loads)
+        for j, ld in enumerate(loads):
+            lkey = f"{key}.loads[{j}]"
+            r.section(ld, lkey, ("select",) + LOAD_KINDS, required=("select",))
+            kinds = [k for k in LOAD_KINDS if k in ld]
+            if len(kinds) != 1:
+                r.fail(lkey, "exactly one of force / displacement / velocity", sorted(ld))
+            kind = kinds[0]
+            vec = r.vector(ld[kind], f"{lkey}.{kind}", dim, allow_none=(kind == "displacement"))
+            sim.loads.append(Load(r.selection(ld["select"], lkey + ".select", dim), kind, vec))
+        if not sim.loads:
+            r.fail(key + ".loads", "at least one load (force, displacement or velocity)", loads)
+        if sim.type == "static" and any(ld.kind == "velocity" for ld in sim.loads):
+            r.fail(key + ".loads", "force or displacement loads in a static simulation", "velocity")
+        simulations.append(sim)
+    names = [s.name for s in simulations]
+    if len(set(names)) != len(names):
+        r.fail("simulations", "unique simulation names", names)
+
+    o = data.get("optimiser") or {}
+    r.section(o, "optimiser", ("method", "move_limit", "max_iterations", "tolerance", "stop",
+                               "window", "objective_tolerance"))
+    optimiser = Optimiser(r.choice(o, "method", "optimiser", ("oc",), "oc"),
+                          r.number(o, "move_limit", "optimiser", 0.2, lo=1e-6, hi=1.0),
+                          r.number(o, "max_iterations", "optimiser", 200, integer=True, lo=0),
+                          r.number(o, "tolerance", "optimiser", 4e-3, lo=0.0),
+                          window=r.number(o, "window", "optimiser", 10, integer=True, lo=2),
+                          objective_tolerance=r.number(o, "objective_tolerance", "optimiser",
+                                                       1e-4, lo=0.0))
+    stop = o.get("stop", ["change"])
+    stop = [stop] if isinstance(stop, str) else stop
+    if not isinstance(stop, list) or not stop or not all(x in STOP_RULES for x in stop):
+        r.fail("optimiser.stop", f"a rule or list of rules from {list(STOP_RULES)}", stop)
+    optimiser.stop = list(stop)
+
+    out = data.get("output") or {}
+    r.section(out, "output", ("directory", "dump_every"))
+    directory = out.get("directory", f"runs/{name}")
+    if not isinstance(directory, str):
+        r.fail("output.directory", "a path", directory)
+    output = Output(Path(directory), r.number(out, "dump_every", "output", 10, integer=True, lo=0))
+
+    return Case(name, path, engine, engine_options, geometry, interaction, design, filter_radius,
+                supports, simulations, optimiser, output, raw=data)

@@ -1,0 +1,140 @@
+"""The `deto` command line: run, evaluate, engines."""
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .case import load_case
+from .errors import DetoError
+from .model import Model
+from .objectives import combine
+from .optimiser import Optimiser
+from .output import RunWriter
+from .registry import create_engine, describe_engines
+
+
+def _engine_for(case, args):
+    name = args.engine or case.engine
+    options = dict(case.engine_options) if name == case.engine else {}
+    for kv in args.engine_option or []:
+        key, _, value = kv.partition("=")
+        options[key] = yaml.safe_load(value)
+    return name, create_engine(name, options)
+
+
+class _Progress:
+    def on_start(self, model, history, max_iterations):
+        from tqdm import tqdm
+        self.bar = tqdm(total=max_iterations, initial=len(history), unit="it",
+                        desc=model.name, file=sys.stderr, mininterval=0.5)
+
+    def on_iteration(self, it, chi, evaluation, row):
+        self.bar.set_postfix(J=f"{row['objective']:.5g}", change=f"{row['change']:.3g}")
+        self.bar.update(1)
+
+    def on_finish(self, result):
+        self.bar.close()
+
+
+def cmd_run(args):
+    case = load_case(args.case)
+    model = Model.from_case(case)
+    name, engine = _engine_for(case, args)
+    out = Path(args.out) if args.out else case.output.directory
+    writer = RunWriter(out, model, name, case.output.dump_every)
+    with engine:
+        engine.setup(model)
+        opt = Optimiser(model, engine, case.optimiser, checkpoint=out / "checkpoint.npz",
+                        observers=[writer] + ([] if args.quiet else [_Progress()]))
+        try:
+            result = opt.run(max_iterations=args.max_iter, resume=args.resume)
+        except KeyboardInterrupt:
+            print(f"\ninterrupted: continue with  deto run {args.case} --resume"
+                  + (f" --out {args.out}" if args.out else ""), file=sys.stderr)
+            return 130
+    print(f"{case.name} on {name}: {result.iterations} iterations, stopped by "
+          f"{result.stopped_by}, objective {result.final_objective:.6g}, "
+          f"{result.wall_seconds:.1f} s -> {out}")
+    return 0
+
+
+def cmd_evaluate(args):
+    case = load_case(args.case)
+    model = Model.from_case(case)
+    name, engine = _engine_for(case, args)
+    chi = np.load(args.chi) if args.chi else model.initial_design()
+    if chi.shape != (model.n,):
+        raise DetoError(f"{args.chi}: expected {model.n} chi values, got shape {chi.shape}")
+    with engine:
+        engine.setup(model)
+        ev = engine.evaluate(chi)
+        J, dJ, values = combine(model, ev)
+    out = {"engine": name, "objective": J, "simulations": values, "sensitivity": dJ.tolist(),
+           "positions": model.positions.tolist(), "n_particles": model.n,
+           "info": {k: {kk: vv for kk, vv in r.info.items()} for k, r in ev.results.items()}}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{case.name} on {name}: objective {J:.10g}")
+        for k, v in values.items():
+            print(f"  {k}: {v:.10g}  {ev.results[k].info}")
+    return 0
+
+
+def cmd_engines(args):
+    rows = describe_engines()
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for r in rows:
+        state = "available" if r["available"] else "NOT available"
+        print(f"{r['name']:<12} {state:<14} {r['version'] or ''}")
+        if r["reason"]:
+            print(f"{'':<12} {r['reason']}")
+    return 0
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="deto", description="Discrete Element Topology Optimisation")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def engine_args(sp):
+        sp.add_argument("case", help="case file (YAML)")
+        sp.add_argument("--engine", help="engine name (overrides the case's engine)")
+        sp.add_argument("--engine-option", action="append", metavar="KEY=VALUE",
+                        help="engine option (repeatable; VALUE parsed as YAML)")
+
+    r = sub.add_parser("run", help="optimise a case")
+    engine_args(r)
+    r.add_argument("--out", help="output directory (default: the case's output.directory)")
+    r.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
+    r.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_run)
+
+    e = sub.add_parser("evaluate", help="evaluate one design")
+    engine_args(e)
+    e.add_argument("--chi", help="design as a .npy array (default: the initial design)")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=cmd_evaluate)
+
+    g = sub.add_parser("engines", help="list registered engines")
+    g.add_argument("--json", action="store_true")
+    g.set_defaults(func=cmd_engines)
+    return p
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except DetoError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

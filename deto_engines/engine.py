@@ -1,0 +1,137 @@
+"""The Engine protocol: what every DEM backend answers.
+
+An engine is built once for a model (`setup`), then evaluates designs. `evaluate` returns one
+SimulationResult per simulation of the case and caches them against the design (the chi the
+engine actually uses, i.e. after the chi map), like an ASE calculator caches against atoms.
+Backends implement `_build` and `_run`; everything generic lives here.
+"""
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import UnsupportedCase
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What an engine can do; a case asking for anything else fails before any solve."""
+    simulation_types: frozenset = frozenset({"static"})
+    dimensions: frozenset = frozenset({2, 3})
+    potentials: frozenset = frozenset({"harmonic"})
+    load_kinds: frozenset = frozenset({"force", "displacement"})
+    chi_maps: frozenset = frozenset({"continuous", "levels"})
+    breakable_bonds: bool = False
+    contacts: bool = False
+
+    def problems(self, model):
+        """Human-readable list of what `model` needs and these capabilities lack."""
+        out = []
+        if model.dim not in self.dimensions:
+            out.append(f"{model.dim}D models (supports {sorted(self.dimensions)}D)")
+        if model.potential.name not in self.potentials:
+            out.append(f"potential '{model.potential.name}' (supports {sorted(self.potentials)})")
+        kind = "continuous" if model.chi_map.continuous else "levels"
+        if kind not in self.chi_maps:
+            out.append(f"{kind} chi maps (supports {sorted(self.chi_maps)})")
+        for s in model.simulations:
+            if s.type not in self.simulation_types:
+                out.append(f"{s.type} simulation '{s.name}' (supports {sorted(self.simulation_types)})")
+            used = {"force": s.force.any(), "displacement": s.imposed.any(),
+                    "velocity": s.velocity.any()}
+            for k, v in used.items():
+                if v and k not in self.load_kinds:
+                    out.append(f"{k} loads in simulation '{s.name}' (supports {sorted(self.load_kinds)})")
+        return out
+
+
+@dataclass
+class SimulationResult:
+    """What one simulation returns for objectives and sensitivities.
+
+    bond_energy: (m,) energy of each model bond at the end state, in model bond order.
+    displacement: (n, dim) final minus initial positions.
+    external_work: sum F . u of the imposed forces.
+    strain_energy: total bond energy U_tot.
+    info: engine diagnostics (iterations, residual, seconds, ...).
+    """
+    bond_energy: np.ndarray
+    displacement: np.ndarray
+    external_work: float
+    strain_energy: float
+    reaction: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class Evaluation:
+    chi: np.ndarray                      # chi the engine used (after the chi map)
+    results: dict                        # simulation name -> SimulationResult
+
+
+class Engine(ABC):
+    """Abstract DEM engine. Subclasses set `name`, `capabilities` and implement the hooks."""
+
+    name = "abstract"
+    capabilities = Capabilities()
+    default_options = {}
+
+    def __init__(self, **options):
+        unknown = set(options) - set(self.default_options)
+        if unknown:
+            raise UnsupportedCase(f"engine '{self.name}' has no option(s) {sorted(unknown)}; "
+                                  f"known options: {sorted(self.default_options)}")
+        self.options = {**self.default_options, **options}
+        self.model = None
+        self._cache = None
+
+    # --- discovery ------------------------------------------------------------------------
+    @classmethod
+    def availability(cls):
+        """(available, version, reason): whether this engine can run on this machine."""
+        return True, None, ""
+
+    # --- lifecycle ------------------------------------------------------------------------
+    def setup(self, model):
+        """Build the engine's model once; fails early if the case needs what it lacks."""
+        problems = self.capabilities.problems(model)
+        if problems:
+            raise UnsupportedCase(f"engine '{self.name}' cannot run case '{model.name}': it does "
+                                  "not support " + "; ".join(problems))
+        self.model = model
+        self._cache = None
+        self._build(model)
+        return self
+
+    def close(self):
+        """Release processes, files and libraries. Safe to call twice."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    # --- evaluation -----------------------------------------------------------------------
+    def evaluate(self, chi):
+        """Run every simulation of the case on design chi (cached on the chi the engine uses)."""
+        if self.model is None:
+            raise RuntimeError(f"engine '{self.name}': call setup(model) before evaluate()")
+        chi = np.asarray(chi, dtype=float)
+        if chi.shape != (self.model.n,):
+            raise ValueError(f"chi has shape {chi.shape}, expected ({self.model.n},)")
+        used = self.model.chi_map.quantise(chi)
+        if self._cache is not None and np.array_equal(self._cache.chi, used):
+            return self._cache
+        results = {s.name: self._run(s, used) for s in self.model.simulations}
+        self._cache = Evaluation(used, results)
+        return self._cache
+
+    @abstractmethod
+    def _build(self, model):
+        """Create the engine-side model (particles, bonds, supports) once."""
+
+    @abstractmethod
+    def _run(self, simulation, chi):
+        """Run one simulation on quantised chi and return a SimulationResult."""

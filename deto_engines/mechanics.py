@@ -1,0 +1,52 @@
+"""Bond kinematics and forces in the deformed configuration, shared by every consumer.
+
+Geometrically exact: the bond vector, length and stretch are taken from the deformed
+positions, so forces follow rotations (as in a DEM engine).
+"""
+import numpy as np
+
+
+def bond_geometry(model, u):
+    """(d, r, n, s): deformed bond vectors, lengths, unit vectors (i -> j) and stretches."""
+    x = model.positions + u
+    d = x[model.bonds[:, 1]] - x[model.bonds[:, 0]]
+    r = np.linalg.norm(d, axis=1)
+    return d, r, d / r[:, None], r - model.rest_length
+
+
+def bond_tension(model, k, u):
+    """Tension (positive) in each bond: k g'(s)."""
+    _, _, _, s = bond_geometry(model, u)
+    return k * model.potential.force(s)
+
+
+def internal_force(model, k, u):
+    """Gradient of U_tot with respect to the positions, (n, dim), and the bond energies."""
+    _, _, n, s = bond_geometry(model, u)
+    t = (k * model.potential.force(s))[:, None] * n
+    f = np.zeros_like(u)
+    np.add.at(f, model.bonds[:, 0], -t)
+    np.add.at(f, model.bonds[:, 1], t)
+    return f, k * model.potential.energy(s)
+
+
+def particle_stress(model, k, u):
+    """Per-particle virial stress (Eq. 3.14), tension positive, tributary volume V_tot / N.
+
+    Returns (stress (n, dim, dim), hydrostatic (Eq. 3.15), von Mises (Eq. 3.16)).
+    """
+    d, r, n, s = bond_geometry(model, u)
+    t = k * model.potential.force(s)
+    w = 0.5 * (t[:, None, None] * d[:, :, None] * n[:, None, :])   # half of r_ij (x) f_ij
+    sigma = np.zeros((model.n, model.dim, model.dim))
+    np.add.at(sigma, model.bonds[:, 0], w)
+    np.add.at(sigma, model.bonds[:, 1], w)
+    sigma /= model.volume / model.n
+    tr = np.trace(sigma, axis1=1, axis2=2)
+    hyd = tr / 3.0
+    dev = sigma - (tr / 3.0)[:, None, None] * np.eye(model.dim)
+    if model.dim == 2:   # plane stress: sigma_zz = 0 contributes to the deviator
+        vm2 = 1.5 * (np.einsum("nij,nij->n", dev, dev) + (tr / 3.0) ** 2)
+    else:
+        vm2 = 1.5 * np.einsum("nij,nij->n", dev, dev)
+    return sigma, hyd, np.sqrt(vm2)

@@ -1,0 +1,168 @@
+"""The particle model of a case: what every engine builds once and what the optimiser needs.
+
+All arrays are in particle order (0-based index i; dumps and `ids` selections use id = i + 1).
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .case import AXES, Case
+from .chimap import ChiMap
+from .errors import CaseError
+from .geometry import find_bonds, hcp3d, hex2d, lattice_volume, read_particles, select
+from .potentials import make_potential
+
+
+@dataclass
+class SimulationModel:
+    """One simulation's boundary conditions as arrays (n, dim)."""
+    name: str
+    type: str
+    objective: str
+    weight: float
+    sensitivity: str
+    force: np.ndarray                 # external force per DOF
+    imposed: np.ndarray               # bool: DOF with imposed displacement
+    displacement: np.ndarray          # imposed displacement value (where imposed)
+    velocity: np.ndarray              # initial velocity (dynamic)
+    timestep: float | None = None
+    steps: int | None = None
+
+    @property
+    def load_scale(self):
+        """Force scale of the loads, for unit-free convergence thresholds."""
+        return float(np.abs(self.force).max())
+
+
+@dataclass
+class Model:
+    name: str
+    dim: int
+    positions: np.ndarray            # (n, dim) initial
+    diameters: np.ndarray            # (n,)
+    bonds: np.ndarray                # (m, 2), i < j
+    rest_length: np.ndarray          # (m,)
+    potential: object
+    k0: float
+    penalty: float
+    chi_min: float
+    chi_map: ChiMap
+    design_mask: np.ndarray          # bool: particle carries a design variable
+    fixed_chi: np.ndarray            # chi of non-design particles (nan for design ones)
+    supported: np.ndarray            # bool (n, dim): DOF held at zero displacement
+    simulations: list
+    volume: float                    # domain volume (thickness 1 in 2D) for per-particle stress
+    volume_fraction: float
+    initial_chi: float
+    filter_radius: float
+    case: Case = field(repr=False, default=None)
+
+    @property
+    def n(self):
+        return len(self.positions)
+
+    @property
+    def length_scale(self):
+        return float(np.median(self.diameters))
+
+    def initial_design(self):
+        chi = np.full(self.n, self.initial_chi)
+        chi[~self.design_mask] = self.fixed_chi[~self.design_mask]
+        return chi
+
+    def bond_stiffness(self, chi):
+        """k_ij = k0 chi_i^p chi_j^p for every bond (Eq. 3.6), with the chi the engine uses."""
+        c = self.chi_map.quantise(chi) ** self.penalty
+        return self.k0 * c[self.bonds[:, 0]] * c[self.bonds[:, 1]]
+
+    @classmethod
+    def from_case(cls, case: Case):
+        path = case.path
+        g = case.geometry
+        diam = None
+        if g.lattice == "hex2d":
+            pos, dim = hex2d(g.nelx, g.nely, g.diameter), 2
+        elif g.lattice == "hcp3d":
+            pos, dim = hcp3d(g.nelx, g.nely, g.nelz, g.diameter), 3
+        else:
+            try:
+                pos, diam, dim = read_particles(g.file)
+            except (OSError, ValueError) as e:
+                raise CaseError(path, "geometry.file", "a CSV of x,y[,z][,diameter]", str(e))
+        if diam is None:
+            diam = np.full(len(pos), g.diameter)
+        if g.lattice == "file":
+            span = pos.max(0) - pos.min(0) + diam.max()
+            volume = float(np.prod(span))
+        else:
+            volume = lattice_volume(g.lattice, g.nelx, g.nely, g.nelz, g.diameter)
+
+        def pick(sel, key):
+            kind = next(iter(sel))
+            if kind != "ids" and len(next(iter(sel.values()))) != dim:
+                raise CaseError(path, key, f"{dim} coordinates per point or box", sel)
+            idx = select(pos, sel, g.diameter)
+            if len(idx) and (idx.min() < 0 or idx.max() >= len(pos)):
+                raise CaseError(path, key, f"ids between 1 and {len(pos)}", sel)
+            if len(idx) == 0:
+                raise CaseError(path, key, "a selection that picks at least one particle", sel)
+            return idx
+
+        if g.remove:
+            keep = np.ones(len(pos), dtype=bool)
+            for i, sel in enumerate(g.remove):
+                keep[pick(sel, f"geometry.remove[{i}]")] = False
+            pos, diam = pos[keep], diam[keep]
+        n = len(pos)
+        bonds, r0 = find_bonds(pos, diam, case.interaction.bond_cutoff)
+        if len(bonds) == 0:
+            raise CaseError(path, "interaction.bond_cutoff", "a cutoff that creates bonds", 0)
+
+        design = case.design
+        spec = design.chi_map
+        chi_map = {"continuous": lambda: ChiMap(),
+                   "levels": lambda: ChiMap.uniform(spec.levels, design.chi_min),
+                   "file": lambda: ChiMap.read(spec.file)}[spec.kind]()
+        design_mask = np.ones(n, dtype=bool)
+        fixed_chi = np.full(n, np.nan)
+        for i, (sel, chi) in enumerate(design.fixed):
+            idx = pick(sel, f"design.fixed[{i}].select")
+            design_mask[idx] = False
+            fixed_chi[idx] = chi
+        if not design_mask.any():
+            raise CaseError(path, "design.fixed", "at least one design particle left", "none")
+
+        supported = np.zeros((n, dim), dtype=bool)
+        for i, (sel, axes) in enumerate(case.supports):
+            idx = pick(sel, f"supports[{i}].select")
+            for a in axes:
+                supported[idx, AXES.index(a)] = True
+
+        sims = []
+        for i, s in enumerate(case.simulations):
+            force = np.zeros((n, dim))
+            imposed = np.zeros((n, dim), dtype=bool)
+            disp = np.zeros((n, dim))
+            vel = np.zeros((n, dim))
+            for j, ld in enumerate(s.loads):
+                idx = pick(ld.select, f"simulations[{i}].loads[{j}].select")
+                vec = ld.vector
+                for d in range(dim):
+                    if vec[d] is None:
+                        continue
+                    if ld.kind == "force":
+                        force[idx, d] += vec[d] / len(idx)   # total shared equally
+                    elif ld.kind == "displacement":
+                        imposed[idx, d] = True
+                        disp[idx, d] = vec[d]
+                    else:
+                        vel[idx, d] = vec[d]
+            if s.type == "static" and not (force.any() or (imposed & (disp != 0)).any()):
+                raise CaseError(path, f"simulations[{i}].loads", "a non-zero force or displacement")
+            sims.append(SimulationModel(s.name, s.type, s.objective, s.weight, s.sensitivity,
+                                        force, imposed, disp, vel, s.timestep, s.steps))
+        return cls(case.name, dim, pos, diam, bonds, r0,
+                   make_potential(case.interaction.potential, case.interaction.a),
+                   case.interaction.k0, design.penalty, design.chi_min, chi_map, design_mask,
+                   fixed_chi, supported, sims, volume, design.volume_fraction, design.initial,
+                   case.filter_radius, case)

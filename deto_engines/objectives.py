@@ -1,0 +1,58 @@
+"""Objectives and their direct sensitivities, from what an engine returns.
+
+Every objective is minimised as J = sum_s w_s * sense_s * C_s (Eq. 5.1), sense +1 for
+quantities to minimise and -1 for those to maximise.
+
+- compliance: complementary energy U* = F.u - U_tot (Eq. 3.3). At equilibrium under dead
+  loads and imposed displacements, dU*/dchi = -dU_tot/dchi at fixed positions, exactly, for any
+  potential and with geometric nonlinearity.
+- strain_energy: U_tot, maximised (imposed-displacement cases, Ch. 4.4). Its direct sensitivity
+  dU_tot/dchi at fixed positions is exact when only displacements are imposed.
+Partial derivative (Eq. 3.9 / 3.13): dU_tot/dchi_i = (p / chi_i) sum over i's bonds of U_ij.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import UnsupportedCase
+
+
+@dataclass(frozen=True)
+class Objective:
+    name: str
+    sense: int
+    description: str
+
+    def value(self, result):
+        if self.name == "compliance":
+            return result.external_work - result.strain_energy
+        return result.strain_energy
+
+
+OBJECTIVES = {
+    "compliance": Objective("compliance", +1, "complementary energy U* = F.u - U (minimised)"),
+    "strain_energy": Objective("strain_energy", -1, "strain energy U (maximised)"),
+}
+
+
+def energy_sensitivity(model, chi, bond_energy):
+    """dU_tot/dchi_i at fixed positions: (p / chi_i) * sum of the energies of i's bonds."""
+    per_particle = (np.bincount(model.bonds[:, 0], bond_energy, model.n)
+                    + np.bincount(model.bonds[:, 1], bond_energy, model.n))
+    return model.penalty / chi * per_particle
+
+
+def combine(model, evaluation):
+    """(J, dJ/dchi, {simulation: C_s}) for an engine evaluation, direct sensitivities."""
+    total, grad, values = 0.0, np.zeros(model.n), {}
+    for sim in model.simulations:
+        if sim.sensitivity != "direct":
+            raise UnsupportedCase(f"simulation '{sim.name}': sensitivity '{sim.sensitivity}' is "
+                                  "not available yet; use 'direct'")
+        obj = OBJECTIVES[sim.objective]
+        res = evaluation.results[sim.name]
+        values[sim.name] = obj.value(res)
+        total += sim.weight * obj.sense * values[sim.name]
+        # both objectives: sense * dC/dchi = -dU_tot/dchi
+        grad -= sim.weight * energy_sensitivity(model, evaluation.chi, res.bond_energy)
+    return total, grad, values

@@ -1,0 +1,131 @@
+"""The one generic optimiser: OC with a filtered direct sensitivity, checkpointed every step.
+
+It talks to an Engine only through `evaluate(chi)` and never knows which engine it is.
+Iteration k evaluates design chi_k; its history row holds J(chi_k), the design's volume and the
+change max |chi_k - chi_(k-1)| that produced it. Stop rules (any may be enabled):
+  change    — max change <= tolerance (the strict rule),
+  window    — the design averaged over the last `window` iterations moves by <= tolerance
+              against the previous window (oscillating boundary particles average out),
+  objective — (max - min) of J over the last `window` iterations <= objective_tolerance |J|.
+"""
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .filter import SensitivityFilter
+from .oc import oc_update
+from .objectives import combine
+
+
+@dataclass
+class OptimisationResult:
+    chi: np.ndarray
+    iterations: int
+    converged: bool
+    stopped_by: str
+    final_objective: float
+    history: list
+    wall_seconds: float
+    evaluation: object = field(repr=False, default=None)
+
+
+class Checkpoint:
+    """Atomic checkpoint file: written to a temporary name, then renamed over the old one."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+
+    def save(self, **state):
+        tmp = self.path.with_name(self.path.name + ".tmp.npz")
+        np.savez(tmp, **{k: (np.asarray(json.dumps(v)) if k in ("history", "meta") else v)
+                         for k, v in state.items()})
+        os.replace(tmp, self.path)
+
+    def load(self):
+        with np.load(self.path) as z:
+            state = {k: z[k] for k in z.files}
+        for k in ("history", "meta"):
+            state[k] = json.loads(str(state[k]))
+        return state
+
+    def exists(self):
+        return self.path.is_file()
+
+
+class Optimiser:
+    def __init__(self, model, engine, settings, checkpoint=None, observers=()):
+        self.model, self.engine, self.settings = model, engine, settings
+        self.filter = SensitivityFilter(model.positions, model.filter_radius)
+        self.checkpoint = Checkpoint(checkpoint) if checkpoint else None
+        self.observers = list(observers)
+
+    def _notify(self, event, *args):
+        for o in self.observers:
+            getattr(o, event, lambda *a: None)(*args)
+
+    def _meta(self):
+        return {"case": self.model.name, "n": self.model.n}
+
+    def run(self, max_iterations=None, resume=False):
+        model, st = self.model, self.settings
+        max_it = st.max_iterations if max_iterations is None else max_iterations
+        design = model.design_mask
+        chi, it, history, recent = model.initial_design(), 0, [], np.zeros((0, model.n))
+        if resume and self.checkpoint and self.checkpoint.exists():
+            state = self.checkpoint.load()
+            if state["meta"] != self._meta():
+                raise ValueError(f"checkpoint {self.checkpoint.path} belongs to "
+                                 f"{state['meta']}, not to {self._meta()}")
+            chi, it, history, recent = state["chi"], int(state["iteration"]), state["history"], \
+                state["recent"]
+        self._notify("on_start", model, history, max_it)
+        t_start = time.perf_counter()
+        wall0 = sum(r["seconds"] for r in history)
+        change = history[-1]["next_change"] if history else np.nan
+        while True:
+            t0 = time.perf_counter()
+            ev = self.engine.evaluate(chi)
+            J, dJ, values = combine(model, ev)
+            recent = np.vstack([recent, chi[None]])[-2 * st.window:]
+            row = {"iteration": it, "objective": J, "volume_fraction": float(chi[design].mean()),
+                   "change": float(change), "seconds": 0.0, "simulations": values}
+            history.append(row)
+            stopped_by = self._stop_rule(history, recent) or ("max_iterations" if it >= max_it
+                                                              else None)
+            if stopped_by is None:
+                new = oc_update(chi, self.filter(chi, dJ), design, model.volume_fraction,
+                                st.move_limit, model.chi_min)
+                change = float(np.abs(new - chi).max())
+                row["next_change"] = change
+            row["seconds"] = time.perf_counter() - t0
+            self._notify("on_iteration", it, chi, ev, row)
+            if stopped_by is not None:
+                break
+            chi, it = new, it + 1
+            if self.checkpoint:
+                self.checkpoint.save(chi=chi, iteration=it, history=history, recent=recent,
+                                     meta=self._meta())
+        result = OptimisationResult(chi, it, stopped_by != "max_iterations", stopped_by, J,
+                                    history, wall0 + time.perf_counter() - t_start, ev)
+        self._notify("on_finish", result)
+        return result
+
+    def _stop_rule(self, history, recent):
+        st, it = self.settings, len(history) - 1
+        if it == 0:
+            return None
+        if "change" in st.stop and history[-1]["change"] <= st.tolerance:
+            return "change"
+        w = st.window
+        if "window" in st.stop and len(recent) >= 2 * w:
+            if np.abs(recent[-w:].mean(0) - recent[:w].mean(0)).max() <= st.tolerance:
+                return "window"
+        if "objective" in st.stop and len(history) > w:
+            J = np.array([r["objective"] for r in history[-w:]])
+            if J.max() - J.min() <= st.objective_tolerance * np.abs(J).max():
+                return "objective"
+        return None

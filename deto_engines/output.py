@@ -1,0 +1,145 @@
+"""Result files people can open: CSV history, JSON summary, chi.npy, PNGs, OVITO-readable dumps."""
+import csv
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .mechanics import particle_stress
+
+
+def atomic_write_text(path, text):
+    tmp = Path(str(path) + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_dump(path, model, chi, evaluation, timestep=0):
+    """LAMMPS-style text dump: id type x y z chi, then per simulation ux uy uz, shyd, svm.
+
+    Positions are the initial ones (the design), stresses follow Eq. 3.14-3.16 (tension > 0).
+    `type` is the chi-map level (1-based) for level maps; 1 = design, 2 = non-design otherwise.
+    """
+    n, dim = model.n, model.dim
+    pos = np.zeros((n, 3))
+    pos[:, :dim] = model.positions
+    if model.chi_map.continuous:
+        types = np.where(model.design_mask, 1, 2)
+    else:
+        types = model.chi_map.level_index(chi) + 1
+    cols, names = [np.arange(1, n + 1), types, pos[:, 0], pos[:, 1], pos[:, 2], chi], \
+        ["id", "type", "x", "y", "z", "chi"]
+    k = model.bond_stiffness(chi)
+    for name, res in (evaluation.results.items() if evaluation else []):
+        _, hyd, vm = particle_stress(model, k, res.displacement)
+        u = np.zeros((n, 3))
+        u[:, :dim] = res.displacement
+        tag = name.replace(" ", "_")
+        cols += [u[:, 0], u[:, 1], u[:, 2], hyd, vm]
+        names += [f"ux_{tag}", f"uy_{tag}", f"uz_{tag}", f"shyd_{tag}", f"svm_{tag}"]
+    lo, hi = pos.min(0) - 0.5 * model.diameters.max(), pos.max(0) + 0.5 * model.diameters.max()
+    lines = ["ITEM: TIMESTEP", str(timestep), "ITEM: NUMBER OF ATOMS", str(n),
+             "ITEM: BOX BOUNDS ss ss ss"] + [f"{a:.10g} {b:.10g}" for a, b in zip(lo, hi)]
+    lines.append("ITEM: ATOMS " + " ".join(names))
+    table = np.column_stack(cols)
+    fmt = ["%d", "%d"] + ["%.10g"] * (table.shape[1] - 2)
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+        np.savetxt(fh, table, fmt=fmt)
+
+
+def plot_design(path, model, chi, title=""):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    p, d = model.positions, float(np.median(model.diameters))
+    if model.dim == 2:
+        span = p.max(0) - p.min(0) + d
+        fig, ax = plt.subplots(figsize=(8, max(2.0, 8 * span[1] / span[0])))
+        # disk size in points^2 from the axis scale
+        ax.set_xlim(p[:, 0].min() - d, p[:, 0].max() + d)
+        ax.set_ylim(p[:, 1].min() - d, p[:, 1].max() + d)
+        ax.set_aspect("equal")
+        fig.canvas.draw()
+        ppd = ax.transData.transform([(d, 0)])[0][0] - ax.transData.transform([(0, 0)])[0][0]
+        ax.scatter(p[:, 0], p[:, 1], c=chi, cmap="gray_r", vmin=0, vmax=1,
+                   s=(ppd * 72 / fig.dpi) ** 2, linewidths=0)
+        ax.axis("off")
+    else:
+        fig = plt.figure(figsize=(8, 6))
+        ax = fig.add_subplot(projection="3d")
+        solid = chi > 0.5
+        ax.scatter(*p[solid].T, c=chi[solid], cmap="gray_r", vmin=0, vmax=1, s=4)
+        ax.set_box_aspect(np.ptp(p, axis=0) + d)
+    ax.set_title(title)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+def plot_convergence(path, history):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    it = [r["iteration"] for r in history]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    a1.plot(it, [r["objective"] for r in history], "-k")
+    a1.set_ylabel("objective J")
+    a2.semilogy(it[1:], [max(r["change"], 1e-16) for r in history[1:]], "-b")
+    a2.set_ylabel("max |chi change|")
+    a2.set_xlabel("iteration")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+class RunWriter:
+    """Optimiser observer that writes everything under one output directory."""
+
+    def __init__(self, directory, model, engine_name, dump_every=10):
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        (self.dir / "dumps").mkdir(exist_ok=True)
+        self.model, self.engine_name, self.dump_every = model, engine_name, dump_every
+        self.sim_names = [s.name for s in model.simulations]
+
+    def _row(self, r):
+        return [r["iteration"], f"{r['objective']:.12g}", f"{r['volume_fraction']:.12g}",
+                "" if np.isnan(r["change"]) else f"{r['change']:.6g}", f"{r['seconds']:.4f}"] + \
+            [f"{r['simulations'][s]:.12g}" for s in self.sim_names]
+
+    def on_start(self, model, history, max_iterations):
+        self.csv = open(self.dir / "history.csv", "w", newline="")
+        self.writer = csv.writer(self.csv)
+        self.writer.writerow(["iteration", "objective", "volume_fraction", "change", "seconds"]
+                             + self.sim_names)
+        for r in history:
+            self.writer.writerow(self._row(r))
+        self.csv.flush()
+
+    def on_iteration(self, it, chi, evaluation, row):
+        self.writer.writerow(self._row(row))
+        self.csv.flush()
+        if self.dump_every and it % self.dump_every == 0:
+            write_dump(self.dir / "dumps" / f"design.{it:05d}.lammpstrj", self.model, chi,
+                       evaluation, it)
+
+    def on_finish(self, result):
+        self.csv.close()
+        model = self.model
+        np.save(self.dir / "chi.npy", result.chi)
+        write_dump(self.dir / "dumps" / f"design.{result.iterations:05d}.lammpstrj", model,
+                   result.chi, result.evaluation, result.iterations)
+        write_dump(self.dir / "final.lammpstrj", model, result.chi, result.evaluation,
+                   result.iterations)
+        summary = {"case": model.name, "engine": self.engine_name,
+                   "iterations": result.iterations, "converged": result.converged,
+                   "stopped_by": result.stopped_by, "final_objective": result.final_objective,
+                   "final_simulations": result.history[-1]["simulations"],
+                   "volume_fraction": float(result.chi[model.design_mask].mean()),
+                   "wall_seconds": result.wall_seconds, "n_particles": model.n,
+                   "n_bonds": len(model.bonds)}
+        atomic_write_text(self.dir / "result.json", json.dumps(summary, indent=2) + "\n")
+        plot_design(self.dir / "design.png", model, result.chi,
+                    f"{model.name} ({self.engine_name}): J = {result.final_objective:.4g}")
+        plot_convergence(self.dir / "convergence.png", result.history)

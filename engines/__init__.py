@@ -1,0 +1,1 @@
+"""Built-in DEM backends (the `engines/` folder), registered through entry points."""
