@@ -7,11 +7,17 @@ import numpy as np
 
 
 def bond_geometry(model, u):
-    """(d, r, n, s): deformed bond vectors, lengths, unit vectors (i -> j) and stretches."""
-    x = model.positions + u
-    d = x[model.bonds[:, 1]] - x[model.bonds[:, 0]]
+    """(d, r, n, s): deformed bond vectors, lengths, unit vectors (i -> j) and stretches.
+
+    The stretch is formed as (2 d0.du + du.du) / (r + r0) from the displacements, not as
+    r - r0 from positions, so stretches far below the particle size keep full precision.
+    """
+    d0 = model.bond_vectors
+    du = u[model.bonds[:, 1]] - u[model.bonds[:, 0]]
+    d = d0 + du
     r = np.linalg.norm(d, axis=1)
-    return d, r, d / r[:, None], r - model.rest_length
+    s = (2.0 * np.einsum("ij,ij->i", d0, du) + np.einsum("ij,ij->i", du, du)) / (r + model.rest_length)
+    return d, r, d / r[:, None], s
 
 
 def bond_tension(model, k, u):

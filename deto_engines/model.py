@@ -3,6 +3,7 @@
 All arrays are in particle order (0-based index i; dumps and `ids` selections use id = i + 1).
 """
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -60,6 +61,11 @@ class Model:
     @property
     def n(self):
         return len(self.positions)
+
+    @cached_property
+    def bond_vectors(self):
+        """Initial bond vectors x_j - x_i, (m, dim); their norms are the rest lengths."""
+        return self.positions[self.bonds[:, 1]] - self.positions[self.bonds[:, 0]]
 
     @property
     def length_scale(self):

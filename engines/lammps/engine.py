@@ -1,0 +1,307 @@
+"""LAMMPS adapter: builds the particle model once in an in-process LAMMPS, then evaluates designs.
+
+Internally everything is non-dimensional so LAMMPS's absolute thresholds (ftol, dmax, the line
+search's energy epsilon) mean the same in any unit system: length unit F0/k0, force unit F0
+(the largest load), energy unit F0^2/k0; a bond's intensity is then chi_i^p chi_j^p.
+
+chi maps: with levels, atom type = level + 1 and bond type = index of the level pair in the
+L(L+1)/2 pair table (Eq. 3.19), coefficients set once; each design only rewrites the bond types
+in place. Continuous chi uses one bond type per bond and rewrites the changed coefficients.
+"""
+import ctypes
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from deto_engines.engine import Capabilities, Engine, SimulationResult
+from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable
+from deto_engines.potentials import POTENTIALS
+
+from . import library
+
+LEPTON = {   # U(r) of METHOD.md Table 4.3 in lepton syntax, r = stretch
+    "weak": "k/a^2*log(cosh(a*r))",
+    "weak-t": "k/a^2*(exp(-a*r)-1+a*r)",
+    "weak-c": "k/a^2*(exp(a*r)-1-a*r)",
+}
+FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS log is kept in " \
+           "engine option keep_directory"
+
+
+def _ranges(ids):
+    """'1:4 7 9:12' style id list for LAMMPS group commands."""
+    ids = np.sort(np.asarray(ids))
+    breaks = np.flatnonzero(np.diff(ids) != 1)
+    starts, ends = np.r_[ids[0], ids[breaks + 1]], np.r_[ids[breaks], ids[-1]]
+    return " ".join(f"{a}" if a == b else f"{a}:{b}" for a, b in zip(starts, ends))
+
+
+class LammpsEngine(Engine):
+    name = "lammps"
+    capabilities = Capabilities(simulation_types=frozenset({"static"}),
+                                potentials=frozenset(POTENTIALS),
+                                load_kinds=frozenset({"force", "displacement"}),
+                                chi_maps=frozenset({"continuous", "levels"}))
+    default_options = {
+        "min_style": "cg",
+        "line_search": "forcezero",  # force-only: energy-based searches stall (measured)
+        "force_tolerance": 1e-8,     # |residual|_2 on free DOFs relative to the load
+        "max_iterations": 2_000_000,
+        "restarts": 5,               # fresh minimisations when one stops above the tolerance
+        "dmax": 10.0,                # max move per line search, in units of F0/k0
+        "warm_start": True,
+        "commands": [],              # raw LAMMPS commands run after the model is built
+        "keep_directory": None,      # where to keep the data file and log (default: temporary)
+    }
+
+    @classmethod
+    def availability(cls):
+        ok, version, reason, _ = library.probe()
+        return ok, version, reason
+
+    # --- building -------------------------------------------------------------------------
+    def _cmd(self, *commands):
+        for c in commands:
+            try:
+                self.lmp.command(c)
+            except Exception as e:
+                raise EngineError(self.name, f"case '{self.model.name}': LAMMPS command "
+                                  f"'{c[:200]}' failed: {e}", FIX_HINT) from None
+
+    def _build(self, model):
+        try:
+            lammps = library.load_lammps()
+        except ImportError as e:
+            raise EngineUnavailable(f"engine 'lammps': {e}") from None
+        if self.options["keep_directory"]:
+            self.workdir = Path(self.options["keep_directory"])
+            self.workdir.mkdir(parents=True, exist_ok=True)
+        else:
+            self._tmp = tempfile.TemporaryDirectory(prefix="deto-lammps-")
+            self.workdir = Path(self._tmp.name)
+        self.lmp = lammps(cmdargs=["-log", str(self.workdir / "log.lammps"), "-screen", "none",
+                                   "-nocite"])
+        F0 = max(s.load_scale for s in model.simulations)
+        if F0 == 0:   # displacement-driven only: the force a bond would carry at that stretch
+            F0 = model.k0 * max(float(np.abs(s.displacement[s.imposed]).max())
+                                for s in model.simulations)
+        self.F0, self.L0 = F0, F0 / model.k0
+        self.x0 = model.positions / self.L0
+        self._write_data(model)
+        dim = model.dim
+        pot = model.potential
+        self._cmd("units lj", f"dimension {dim}",
+                  "boundary f f p" if dim == 2 else "boundary f f f",
+                  "atom_style bond", "atom_modify map array sort 0 0.0",
+                  "special_bonds lj/coul 1.0 1.0 1.0", "comm_modify cutoff 0.0",
+                  "bond_style harmonic" if pot.name == "harmonic" else "bond_style lepton",
+                  f"read_data {self.workdir / 'model.data'}",
+                  "thermo 0", "thermo_style custom step pe ebond fnorm", "thermo_modify norm no",
+                  "compute bl all bond/local engpot", "compute bp all property/local batom1 batom2")
+        if dim == 2:
+            self._cmd("fix plane all enforce2d")
+        self._bond_slots(model)
+        self._set_coefficients(model)
+        self._cmd(*self.options["commands"])
+        self._warm, self._applied = {}, None
+
+    def _write_data(self, model):
+        n, m, dim = model.n, len(model.bonds), model.dim
+        r0 = model.rest_length / self.L0
+        levels = model.chi_map.levels
+        uniform = np.ptp(r0) <= 1e-9 * r0.mean()
+        self.pair_table = levels is not None and uniform
+        n_types = 1 if levels is None else len(levels)
+        n_btypes = model.chi_map.n_pairs if self.pair_table else m
+        x = np.zeros((n, 3))
+        x[:, :dim] = self.x0
+        span = np.ptp(x[:, :dim], axis=0).max() + 10 * model.length_scale / self.L0
+        lo, hi = x.min(0) - span, x.max(0) + span
+        if dim == 2:
+            lo[2], hi[2] = -0.5, 0.5
+        lines = ["deto-engines model", "", f"{n} atoms", f"{m} bonds", f"{n_types} atom types",
+                 f"{n_btypes} bond types", ""]
+        lines += [f"{a:.17g} {b:.17g} {c}lo {c}hi" for a, b, c in zip(lo, hi, "xyz")]
+        lines += ["", "Masses", ""] + [f"{t + 1} 1.0" for t in range(n_types)]
+        lines += ["", "Atoms # bond", ""]
+        with open(self.workdir / "model.data", "w") as fh:
+            fh.write("\n".join(lines) + "\n")
+            np.savetxt(fh, np.column_stack([np.arange(1, n + 1), np.ones(n), np.ones(n), x]),
+                       fmt=["%d", "%d", "%d", "%.17g", "%.17g", "%.17g"])
+            fh.write("\nBonds\n\n")
+            np.savetxt(fh, np.column_stack([np.arange(1, m + 1),
+                                            np.ones(m, int) if self.pair_table else np.arange(1, m + 1),
+                                            model.bonds + 1]), fmt="%d")
+        self.r0 = r0
+
+    def _bond_slots(self, model):
+        """Where LAMMPS stores each model bond (atom-local index, slot), to retype in place."""
+        lmp, n = self.lmp, model.n
+        ids = np.ctypeslib.as_array(lmp.extract_atom("id"), shape=(n,)).copy()
+        num = np.ctypeslib.as_array(lmp.extract_atom("num_bond"), shape=(n,)).copy()
+        bt_ptr, ba_ptr = lmp.extract_atom("bond_type"), lmp.extract_atom("bond_atom")
+        per_atom = (ctypes.addressof(bt_ptr[1].contents) - ctypes.addressof(bt_ptr[0].contents)) \
+            // ctypes.sizeof(ctypes.c_int) if n > 1 else max(num.max(), 1)
+        self._btype = np.ctypeslib.as_array(bt_ptr[0], shape=(n * per_atom,))
+        partner = np.ctypeslib.as_array(ba_ptr[0], shape=(n * per_atom,)).astype(np.int64)
+        local = np.repeat(np.arange(n), num)
+        slot = np.concatenate([np.arange(c) for c in num]) if num.sum() else np.zeros(0, int)
+        flat = local * per_atom + slot
+        a, b = ids[local] - 1, partner[flat] - 1
+        key = np.minimum(a, b) * n + np.maximum(a, b)
+        model_key = model.bonds[:, 0] * n + model.bonds[:, 1]
+        order = np.argsort(model_key)
+        pos = np.searchsorted(model_key[order], key)
+        if len(key) != len(model.bonds) or not np.array_equal(model_key[order][pos], key):
+            raise EngineError(self.name, f"LAMMPS holds {len(key)} bonds, the model "
+                              f"{len(model.bonds)}: the topology did not load as written")
+        self._slot_of_bond = np.empty(len(model.bonds), dtype=int)
+        self._slot_of_bond[order[pos]] = flat
+        self._type_array = np.ctypeslib.as_array(lmp.extract_atom("type"), shape=(n,))
+        self._ids = ids
+
+    def _coeff(self, btype, k, r0):
+        pot = self.model.potential
+        if pot.name == "harmonic":
+            return f"bond_coeff {btype} {0.5 * k:.17g} {r0:.17g}"
+        a = pot.a * self.L0
+        return f'bond_coeff {btype} {r0:.17g} "{LEPTON[pot.name]}; k={k:.17g}; a={a:.17g}"'
+
+    def _set_coefficients(self, model):
+        if self.pair_table:
+            c = model.chi_map.levels ** model.penalty
+            ti, tj = np.triu_indices(len(c))
+            idx = model.chi_map.pair_index(ti, tj)
+            self._cmd(*[self._coeff(t + 1, c[a] * c[b], self.r0[0])
+                        for t, a, b in sorted(zip(idx, ti, tj))])
+            self._k_applied = None
+        else:
+            self._k_applied = np.full(len(model.bonds), np.nan)
+
+    def _apply_design(self, chi):
+        if self._applied is not None and np.array_equal(self._applied, chi):
+            return
+        model = self.model
+        if model.chi_map.levels is not None:
+            level = model.chi_map.level_index(chi)
+            self._type_array[:] = (level + 1)[self._ids - 1]
+        if self.pair_table:
+            b = model.bonds
+            self._btype[self._slot_of_bond] = model.chi_map.pair_index(level[b[:, 0]],
+                                                                       level[b[:, 1]]) + 1
+        else:
+            k = model.bond_stiffness(chi) / model.k0
+            changed = np.flatnonzero(k != self._k_applied)
+            self._cmd(*[self._coeff(i + 1, k[i], self.r0[i]) for i in changed])
+            self._k_applied = k
+        self._applied = chi.copy()
+
+    # --- running --------------------------------------------------------------------------
+    def _simulation_fixes(self, sim):
+        """Support, imposed-displacement and load fixes for one simulation; returns fix ids."""
+        model, fixes, cmds = self.model, [], []
+        held = model.supported | sim.imposed
+        patterns, which = np.unique(held, axis=0, return_inverse=True)
+        for p, pattern in enumerate(patterns):
+            if not pattern.any():
+                continue
+            ids = np.flatnonzero(which.ravel() == p) + 1
+            comps = " ".join("0.0" if h else "NULL" for h in pattern) + (" NULL" if model.dim == 2 else "")
+            cmds += [f"group hold{p} id {_ranges(ids)}", f"fix hold{p} hold{p} setforce {comps}"]
+            fixes.append(f"hold{p}")
+        f = sim.force / self.F0
+        vectors, which = np.unique(f, axis=0, return_inverse=True)
+        for v, vec in enumerate(vectors):
+            if not vec.any():
+                continue
+            ids = np.flatnonzero(which.ravel() == v) + 1
+            comps = " ".join(f"{c:.17g}" for c in vec) + (" 0.0" if model.dim == 2 else "")
+            cmds += [f"group load{v} id {_ranges(ids)}", f"fix load{v} load{v} addforce {comps}",
+                     f"fix_modify load{v} energy yes"]
+            fixes.append(f"load{v}")
+        self._cmd(*cmds)
+        return fixes
+
+    def _run(self, sim, chi):
+        model, opt = self.model, self.options
+        t0 = time.perf_counter()
+        self._apply_design(chi)
+        dim, n = model.dim, model.n
+        x = self.lmp.numpy.extract_atom("x")
+        order = self._ids - 1
+        start = self._warm.get(sim.name) if opt["warm_start"] else None
+        u = np.zeros((n, dim)) if start is None else start.copy()
+        imposed = sim.imposed
+        u[imposed] = sim.displacement[imposed] / self.L0
+        u[model.supported & ~imposed] = 0.0
+        x[:, :dim] = self.x0[order] + u[order]
+        fixes = self._simulation_fixes(sim)
+        scale = max(sim.load_scale / self.F0, 1e-300)
+        if not sim.force.any():
+            scale = 1.0   # displacement-driven: the force unit is the bond force at that stretch
+        tol = opt["force_tolerance"] * scale
+        iters, residual = 0, np.inf
+        try:
+            self._cmd(f"min_style {opt['min_style']}",
+                      f"min_modify dmax {opt['dmax']} line {opt['line_search']}")
+            for attempt in range(1 + opt["restarts"]):
+                self._cmd(f"minimize 0.0 {tol:.6g} {opt['max_iterations']} "
+                          f"{10 * opt['max_iterations']}")
+                iters += int(self.lmp.extract_global("ntimestep") or 0)
+                self._cmd("reset_timestep 0")
+                f = self.lmp.numpy.extract_atom("f")[:, :dim][np.argsort(order)]
+                free = ~(model.supported | imposed)
+                residual = float(np.linalg.norm(f[free])) / scale
+                if residual <= opt["force_tolerance"]:
+                    break
+            else:
+                raise ConvergenceError(
+                    self.name, f"simulation '{sim.name}' of case '{model.name}': {opt['min_style']} "
+                    f"minimisation stopped at relative force residual {residual:.2e} > "
+                    f"{opt['force_tolerance']:.1e} after {iters} iterations "
+                    f"({1 + opt['restarts']} tries; LAMMPS: {self._stop_reason()})",
+                    "raise engine option restarts or max_iterations, or relax force_tolerance")
+        finally:
+            self._cmd(*[f"unfix {f}" for f in fixes], *[f"group {f} delete" for f in fixes])
+        xs = self.lmp.numpy.extract_atom("x")[:, :dim][np.argsort(order)]
+        u_scaled = xs - self.x0
+        self._warm[sim.name] = u_scaled.copy()
+        energy = self._bond_energies() * self.F0 * self.L0
+        disp = u_scaled * self.L0
+        return SimulationResult(
+            bond_energy=energy, displacement=disp,
+            external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
+            info={"iterations": iters, "residual": residual, "warm_start": start is not None,
+                  "seconds": time.perf_counter() - t0})
+
+    def _bond_energies(self):
+        from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY, LMP_TYPE_VECTOR
+        eng = np.array(self.lmp.numpy.extract_compute("bl", LMP_STYLE_LOCAL, LMP_TYPE_VECTOR))
+        pairs = np.array(self.lmp.numpy.extract_compute("bp", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY),
+                         dtype=np.int64) - 1
+        n = self.model.n
+        key = np.minimum(pairs[:, 0], pairs[:, 1]) * n + np.maximum(pairs[:, 0], pairs[:, 1])
+        model_key = self.model.bonds[:, 0] * n + self.model.bonds[:, 1]   # sorted (lexsort)
+        pos = np.searchsorted(model_key, key)
+        out = np.zeros(len(model_key))
+        out[pos] = eng
+        return out
+
+    def _stop_reason(self):
+        try:
+            lines = (self.workdir / "log.lammps").read_text(errors="replace").splitlines()
+            return next(ln.strip() for ln in reversed(lines) if "Stopping criterion" in ln)
+        except (OSError, StopIteration):
+            return "no stopping criterion in the log"
+
+    def close(self):
+        lmp = getattr(self, "lmp", None)
+        if lmp is not None:
+            lmp.close()
+            self.lmp = None
+        tmp = getattr(self, "_tmp", None)
+        if tmp is not None:
+            tmp.cleanup()
+            self._tmp = None
