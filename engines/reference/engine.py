@@ -47,19 +47,28 @@ class ReferenceEngine(Engine):
         self._check_supported(model)
 
     def _check_supported(self, model):
+        """Each bonded cluster needs supports against every rigid-body motion."""
         adj = sp.coo_matrix((np.ones(len(model.bonds)), (model.bonds[:, 0], model.bonds[:, 1])),
                             shape=(model.n, model.n))
         ncomp, labels = connected_components(adj, directed=False)
+        need = model.dim * (model.dim + 1) // 2
         for s in model.simulations:
-            held = (model.supported | s.imposed).any(axis=1)
+            held = model.supported | s.imposed
+            bad = []
             for c in range(ncomp):
                 members = np.flatnonzero(labels == c)
-                if not held[members].any():
-                    raise MechanismError(
-                        self.name, f"simulation '{s.name}': a floating cluster of "
-                        f"{len(members)} particle(s) (ids {(members[:10] + 1).tolist()}...) has no "
-                        "support or imposed displacement",
-                        "connect it (bond_cutoff, geometry) or support it")
+                h = held[members]
+                if h.sum() < need or not h.any(axis=0).all():
+                    free_axes = [a for a, ok in zip("xyz", h.any(axis=0)) if not ok]
+                    bad.append(f"{'floating' if not h.any() else 'under-supported'} cluster of "
+                               f"{len(members)} particle(s) (ids {(members[:10] + 1).tolist()}"
+                               f"{'...' if len(members) > 10 else ''}): {h.sum()} held DOFs, "
+                               f"need {need}" + (f", nothing holds it along {free_axes}"
+                                                 if free_axes else ""))
+            if bad:
+                raise MechanismError(self.name, f"simulation '{s.name}': parts can move as rigid "
+                                     "bodies: " + "; ".join(sorted(bad)),
+                                     "connect them (bond_cutoff, geometry) or add supports")
 
     # ---------------------------------------------------------------------------------------
     def _tangent(self, k, u, free_map, n_free):

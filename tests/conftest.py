@@ -1,0 +1,56 @@
+import copy
+
+import numpy as np
+import pytest
+
+from deto_engines import Model
+from deto_engines.case import parse_case
+
+
+def beam_dict(nelx=20, nely=6, force=-1.0, D=1.0e-3, k0=1.0e8, **over):
+    """A small simply supported hex beam as a case mapping (SI units)."""
+    w, h = nelx * D, float((nely - 1) * np.sqrt(3) / 2 * D)
+    data = {
+        "name": "test-beam",
+        "geometry": {"lattice": "hex2d", "nelx": nelx, "nely": nely, "diameter": D},
+        "interaction": {"potential": "harmonic", "k0": k0},
+        "design": {"volume_fraction": 0.5, "penalty": 2, "chi_min": 1e-3},
+        "filter": {"radius": 1.5 * D},
+        "supports": [{"select": {"nearest": [0.0, 0.0]}, "fix": ["x", "y"]},
+                     {"select": {"nearest": [w, 0.0]}, "fix": ["y"]}],
+        "simulations": [{"name": "load", "loads": [
+            {"select": {"nearest": [w / 2, h]}, "force": [0.0, force]}]}],
+        "optimiser": {"max_iterations": 10},
+    }
+    for k, v in over.items():
+        data[k] = v
+    return data
+
+
+def block_dict(nelx=5, nely=4, nelz=3, force=-1.0, D=1.0e-3, k0=1.0e8):
+    """A small 3D HCP cantilever block: one face fully fixed, a load at the far top edge."""
+    return {
+        "name": "test-block",
+        "geometry": {"lattice": "hcp3d", "nelx": nelx, "nely": nely, "nelz": nelz, "diameter": D},
+        "interaction": {"potential": "harmonic", "k0": k0},
+        "design": {"volume_fraction": 0.5},
+        "filter": {"radius": 1.5 * D},
+        "supports": [{"select": {"box": [[None, 0.6 * D], [None, None], [None, None]]},
+                      "fix": ["x", "y", "z"]}],
+        "simulations": [{"name": "load", "loads": [
+            {"select": {"box": [[(nelx - 1) * D, None], [None, None], [None, None]]},
+             "force": [0.0, force, 0.0]}]}],
+    }
+
+
+def model_of(data):
+    return Model.from_case(parse_case(copy.deepcopy(data)))
+
+
+def random_design(model, seed=0, lo=0.05, hi=1.0):
+    return np.random.default_rng(seed).uniform(lo, hi, model.n)
+
+
+@pytest.fixture
+def beam_model():
+    return model_of(beam_dict())

@@ -1,0 +1,120 @@
+"""The optimiser end to end on the reference engine: convergence, resume, CLI outputs."""
+import csv
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from deto_engines.case import parse_case
+from deto_engines.cli import main
+from deto_engines.model import Model
+from deto_engines.optimiser import Optimiser
+from deto_backends.reference import ReferenceEngine
+
+from conftest import beam_dict
+
+
+class Interrupt:
+    def __init__(self, at):
+        self.at = at
+
+    def on_iteration(self, it, chi, ev, row):
+        if it == self.at:
+            raise KeyboardInterrupt
+
+
+def run(case, checkpoint=None, resume=False, observers=()):
+    model = Model.from_case(case)
+    with ReferenceEngine() as eng:
+        eng.setup(model)
+        return Optimiser(model, eng, case.optimiser, checkpoint, observers).run(resume=resume)
+
+
+def test_resume_gives_the_same_history(tmp_path):
+    data = beam_dict(nelx=20, nely=6)
+    data["optimiser"] = {"max_iterations": 12, "stop": ["change"], "tolerance": 0.0}
+    full = run(parse_case(data))
+    ck = tmp_path / "checkpoint.npz"
+    with pytest.raises(KeyboardInterrupt):
+        run(parse_case(data), ck, observers=[Interrupt(5)])
+    assert ck.exists() and not list(tmp_path.glob("*.tmp*"))
+    resumed = run(parse_case(data), ck, resume=True)
+    assert len(resumed.history) == len(full.history) == 13
+    for a, b in zip(full.history, resumed.history):
+        assert a["iteration"] == b["iteration"]
+        assert np.isclose(a["objective"], b["objective"], rtol=1e-10)
+        assert np.isclose(a["change"], b["change"], rtol=1e-8, atol=1e-12) or \
+            (np.isnan(a["change"]) and np.isnan(b["change"]))
+    assert np.allclose(full.chi, resumed.chi, atol=1e-10)
+
+
+def test_objective_decreases_and_volume_holds():
+    data = beam_dict(nelx=30, nely=10)
+    data["optimiser"] = {"max_iterations": 40}
+    res = run(parse_case(data))
+    J = [r["objective"] for r in res.history]
+    assert J[-1] < 0.5 * J[0]
+    assert all(abs(r["volume_fraction"] - 0.5) < 1e-9 for r in res.history)
+    assert set(np.unique(np.round(res.chi, 6))) - {0.001, 1.0}   # still some grey is fine
+    assert ((res.chi > 0.9) | (res.chi < 0.1)).mean() > 0.6      # but mostly 0-1 already
+
+
+def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
+    data = beam_dict(nelx=20, nely=6)
+    data["optimiser"] = {"max_iterations": 4}
+    data["output"] = {"directory": str(tmp_path / "out"), "dump_every": 2}
+    case = tmp_path / "beam.yaml"
+    case.write_text(yaml.safe_dump(data))
+    assert main(["run", str(case), "--quiet"]) == 0
+    out = tmp_path / "out"
+    for f in ("history.csv", "result.json", "chi.npy", "design.png", "convergence.png",
+              "final.lammpstrj", "dumps/design.00000.lammpstrj", "dumps/design.00002.lammpstrj"):
+        assert (out / f).is_file(), f
+    rows = list(csv.DictReader(open(out / "history.csv")))
+    assert [r["iteration"] for r in rows] == ["0", "1", "2", "3", "4"]
+    assert set(rows[0]) == {"iteration", "objective", "volume_fraction", "change", "seconds", "load"}
+    result = json.loads((out / "result.json").read_text())
+    assert result["engine"] == "reference" and result["iterations"] == 4
+    assert result["n_particles"] == 117 and result["converged"] is False
+    assert np.isclose(result["final_objective"], float(rows[-1]["objective"]), rtol=1e-10)
+    dump = (out / "final.lammpstrj").read_text().splitlines()
+    assert dump[0] == "ITEM: TIMESTEP" and dump[3] == "117"
+    assert dump[8].startswith("ITEM: ATOMS id type x y z chi ux_load uy_load uz_load shyd_load")
+    # resume continues to a larger iteration budget from the checkpoint
+    assert main(["run", str(case), "--quiet", "--resume", "--max-iter", "6"]) == 0
+    rows2 = list(csv.DictReader(open(out / "history.csv")))
+    assert len(rows2) == 7 and rows2[:5] == rows[:5] or \
+        [r["objective"] for r in rows2[:5]] == [r["objective"] for r in rows]
+
+
+def test_cli_evaluate_json(tmp_path, capsys):
+    data = beam_dict(nelx=10, nely=4)
+    case = tmp_path / "beam.yaml"
+    case.write_text(yaml.safe_dump(data))
+    chi = np.linspace(0.2, 1.0, 38)
+    np.save(tmp_path / "chi.npy", chi)
+    capsys.readouterr()
+    assert main(["evaluate", str(case), "--chi", str(tmp_path / "chi.npy"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n_particles"] == 38 and len(out["sensitivity"]) == 38
+    assert set(out["simulations"]) == {"load"} and out["objective"] > 0
+    assert len(out["positions"]) == 38 and all(s <= 0 for s in out["sensitivity"])
+
+
+def test_cli_reports_errors(tmp_path, capsys):
+    case = tmp_path / "bad.yaml"
+    case.write_text("name: x\n")
+    assert main(["run", str(case)]) == 2
+    assert "geometry" in capsys.readouterr().err
+    data = beam_dict()
+    case.write_text(yaml.safe_dump(data))
+    assert main(["run", str(case), "--engine", "nosuch"]) == 2
+    assert "no engine named 'nosuch'" in capsys.readouterr().err
+
+
+def test_cli_engines_json(capsys):
+    assert main(["engines", "--json"]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)}
+    assert rows["reference"]["available"] is True
+    assert "lammps" in rows

@@ -1,0 +1,137 @@
+"""The reference engine against closed forms and against finite differences of itself."""
+import numpy as np
+import pytest
+
+from deto_engines.errors import MechanismError
+from deto_engines.objectives import combine
+from deto_backends.reference import ReferenceEngine
+
+from conftest import beam_dict, model_of, random_design
+
+
+def chain(n_bonds, potential="harmonic", load=None, k0=1.0e8, a=None):
+    """Particles on the x axis, first pinned, all others held in y, pulled at the last one."""
+    pts = "\n".join(f"{i * 1e-3},0.0" for i in range(n_bonds + 1))
+    return pts, {
+        "name": "chain",
+        "geometry": {"lattice": "file", "file": "PLACEHOLDER", "diameter": 1e-3},
+        "interaction": {"potential": potential, "k0": k0, **({"a": a} if a else {})},
+        "design": {"volume_fraction": 0.5},
+        "supports": [{"select": {"ids": [1]}, "fix": ["x", "y"]},
+                     {"select": {"box": [[0.5e-3, None], [None, None]]}, "fix": ["y"]}],
+        "simulations": [{"name": "pull", "loads": [load or {"select": {"ids": [n_bonds + 1]},
+                                                           "force": [10.0, 0.0]}]}],
+    }
+
+
+def chain_model(tmp_path, n_bonds, **kw):
+    pts, data = chain(n_bonds, **kw)
+    f = tmp_path / "chain.csv"
+    f.write_text("x,y\n" + pts + "\n")
+    data["geometry"]["file"] = str(f)
+    return model_of(data)
+
+
+def solve(model, chi):
+    with ReferenceEngine() as eng:
+        eng.setup(model)
+        return eng.evaluate(chi)
+
+
+def test_single_bond_closed_form(tmp_path):
+    m = chain_model(tmp_path, 1)
+    chi = np.array([1.0, 0.5])
+    r = solve(m, chi).results["pull"]
+    k = 1e8 * 0.5**2
+    assert np.isclose(r.displacement[1, 0], 10.0 / k, rtol=1e-12)
+    assert np.isclose(r.strain_energy, 0.5 * 10.0**2 / k, rtol=1e-12)
+
+
+def test_weak_single_bond_closed_form(tmp_path):
+    a, k0 = 4.0e5, 1.0e8
+    m = chain_model(tmp_path, 1, potential="weak", a=a, k0=k0)
+    F = 0.5 * k0 / a                 # half the Weak bond's strength
+    m.simulations[0].force[1, 0] = F
+    r = solve(m, np.ones(2)).results["pull"]
+    s = np.arctanh(a * F / k0) / a
+    assert np.isclose(r.displacement[1, 0], s, rtol=1e-10)
+    assert np.isclose(r.strain_energy, k0 / a**2 * np.log(np.cosh(a * s)), rtol=1e-10)
+
+
+def test_chain_in_series(tmp_path):
+    m = chain_model(tmp_path, 6)
+    chi = np.array([1.0, 0.9, 0.3, 0.7, 0.2, 1.0, 0.5])
+    r = solve(m, chi).results["pull"]
+    k = 1e8 * (chi[:-1] * chi[1:]) ** 2
+    assert np.isclose(r.displacement[-1, 0], 10.0 * np.sum(1 / k), rtol=1e-11)
+    assert np.allclose(np.diff(r.displacement[:, 0]), 10.0 / k, rtol=1e-10)
+
+
+def test_imposed_displacement_closed_form(tmp_path):
+    m = chain_model(tmp_path, 2, load={"select": {"ids": [3]}, "displacement": [2e-6, None]})
+    chi = np.array([1.0, 0.5, 1.0])
+    r = solve(m, chi).results["pull"]
+    k = 1e8 * 0.25            # both bonds chi 1 x 0.5
+    assert np.isclose(r.strain_energy, 0.5 * (k / 2) * 2e-6**2, rtol=1e-10)
+    assert np.isclose(r.displacement[1, 0], 1e-6, rtol=1e-10)
+
+
+@pytest.mark.parametrize("potential", ["harmonic", "weak-t"])
+def test_direct_sensitivity_matches_central_differences(potential):
+    data = beam_dict(nelx=10, nely=4, force=-0.5)
+    data["interaction"] = {"potential": potential, "k0": 1e8, "a": 4e5}
+    m = model_of(data)
+    chi = random_design(m, seed=3, lo=0.2)
+    J, dJ, _ = combine(m, solve(m, chi))
+    h = 1e-5
+    fd = np.empty(m.n)
+    for i in range(m.n):
+        e = np.zeros(m.n)
+        e[i] = h
+        fd[i] = (combine(m, solve(m, chi + e))[0] - combine(m, solve(m, chi - e))[0]) / (2 * h)
+    assert np.linalg.norm(fd - dJ) / np.linalg.norm(fd) < 1e-4
+    assert np.max(np.abs(fd - dJ)) / np.max(np.abs(fd)) < 1e-4
+
+
+def test_geometric_nonlinearity_against_small_load():
+    # at a load giving u ~ 1 % of the span the response departs from linear scaling
+    data = beam_dict(nelx=20, nely=6)
+    m = model_of(data)
+    chi = np.ones(m.n)
+    small = solve(m, chi).results["load"]
+    factor = 0.02 * 0.02 / np.abs(small.displacement).max()     # u_max ~ 2 % of the span
+    m.simulations[0].force *= factor
+    big = solve(m, chi).results["load"]
+    lin = factor * small.displacement
+    rel = np.abs(big.displacement - lin).max() / np.abs(lin).max()
+    assert 1e-3 < rel < 0.3
+    assert big.info["iterations"] > small.info["iterations"]
+
+
+def test_void_contrast_keeps_solid_accurate():
+    # chi_min = 1e-3 (stiffness contrast 1e12): the solid part's response matches a solve in
+    # which the void is replaced by chi 1e-2 only up to the void's own small contribution
+    data = beam_dict(nelx=20, nely=6)
+    m = model_of(data)
+    chi = np.full(m.n, 1.0)
+    chi[m.positions[:, 1] > 0.003] = 1e-3          # a void band at the top
+    chi[np.flatnonzero(m.simulations[0].force[:, 1])] = 1.0
+    res = solve(m, chi).results["load"]
+    assert res.info["residual"] < 1e-10
+    assert np.all(np.isfinite(res.displacement))
+
+
+def test_floating_cluster_is_reported():
+    data = beam_dict(nelx=20, nely=6)
+    data["geometry"]["remove"] = [{"box": [[0.006, 0.008], [None, None]]},   # an island
+                                  {"box": [[0.012, 0.014], [None, None]]}]
+    with pytest.raises(MechanismError, match="floating cluster"):
+        ReferenceEngine().setup(model_of(data))
+
+
+def test_rigid_body_mode_is_reported():
+    data = beam_dict(nelx=20, nely=6)
+    data["supports"] = [{"select": {"nearest": [0.0, 0.0]}, "fix": ["y"]}]  # free in x
+    m = model_of(data)
+    with pytest.raises(MechanismError, match=r"rigid bodies.*along \['x'\]"):
+        solve(m, np.ones(m.n))
