@@ -16,16 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from deto_engines.engine import Capabilities, Engine, SimulationResult
-from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable
+from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.potentials import POTENTIALS
 
 from . import library
 
-LEPTON = {   # U(r) of METHOD.md Table 4.3 in lepton syntax, r = stretch
-    "weak": "k/a^2*log(cosh(a*r))",
-    "weak-t": "k/a^2*(exp(-a*r)-1+a*r)",
-    "weak-c": "k/a^2*(exp(a*r)-1-a*r)",
-}
+TABLE_POINTS = 4000       # per tabulated bond law; cubic splines keep the force law to ~1e-10
+TABLE_HALF_WIDTH = 30.0   # stretch range +-30/a: Weak saturates there to 1e-26
 FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS log is kept in " \
            "engine option keep_directory"
 
@@ -45,13 +42,16 @@ class LammpsEngine(Engine):
                                 load_kinds=frozenset({"force", "displacement"}),
                                 chi_maps=frozenset({"continuous", "levels"}))
     default_options = {
-        "min_style": "cg",
-        "line_search": "forcezero",  # force-only: energy-based searches stall (measured)
+        "min_style": "fire",         # damped dynamics with Jacobi masses (see _apply_design)
+        "fire_timestep": 0.07,       # internal units; measured best of 0.03..0.14 (docs)
+        "line_search": "forcezero",  # for min_style cg: energy-based searches stall (measured)
         "force_tolerance": 1e-8,     # |residual|_2 on free DOFs relative to the load
-        "max_iterations": 2_000_000,
-        "restarts": 5,               # fresh minimisations when one stops above the tolerance
-        "dmax": 10.0,                # max move per line search, in units of F0/k0
-        "warm_start": True,
+        "max_iterations": 50_000,    # per minimisation; FIRE needs ~3,000 at 60 x 20 (measured)
+        "restarts": 4,               # further tries from rest, with other timesteps
+        "dmax": 10.0,                # max move per step, in particle diameters
+        "min_modify": "",            # extra min_modify keywords (e.g. FIRE's tmax, abcfire)
+        "warm_start": False,         # FIRE from the previous equilibrium often crawls (>50k
+                                     # steps) where from rest it needs ~3k (measured, docs)
         "commands": [],              # raw LAMMPS commands run after the model is built
         "keep_directory": None,      # where to keep the data file and log (default: temporary)
     }
@@ -88,7 +88,11 @@ class LammpsEngine(Engine):
             F0 = model.k0 * max(float(np.abs(s.displacement[s.imposed]).max())
                                 for s in model.simulations)
         self.F0, self.L0 = F0, F0 / model.k0
-        self.x0 = model.positions / self.L0
+        # centred: forces come from differences of absolute positions, whose round-off grows
+        # with |x| (relative force floor ~ eps k0 |x| / F0)
+        centre = 0.5 * (model.positions.min(0) + model.positions.max(0))
+        self.x0 = (model.positions - centre) / self.L0
+        self.force_floor = np.finfo(float).eps * np.abs(self.x0).max()
         self._write_data(model)
         dim = model.dim
         pot = model.potential
@@ -96,12 +100,14 @@ class LammpsEngine(Engine):
                   "boundary f f p" if dim == 2 else "boundary f f f",
                   "atom_style bond", "atom_modify map array sort 0 0.0",
                   "special_bonds lj/coul 1.0 1.0 1.0", "comm_modify cutoff 0.0",
-                  "bond_style harmonic" if pot.name == "harmonic" else "bond_style lepton",
+                  "bond_style harmonic" if pot.name == "harmonic" else
+                  f"bond_style table spline {TABLE_POINTS}",
                   f"read_data {self.workdir / 'model.data'}",
                   "thermo 0", "thermo_style custom step pe ebond fnorm", "thermo_modify norm no",
                   "compute bl all bond/local engpot", "compute bp all property/local batom1 batom2")
         if dim == 2:
             self._cmd("fix plane all enforce2d")
+        self._cmd("fix masses all property/atom rmass")
         self._bond_slots(model)
         self._set_coefficients(model)
         self._cmd(*self.options["commands"])
@@ -113,6 +119,12 @@ class LammpsEngine(Engine):
         levels = model.chi_map.levels
         uniform = np.ptp(r0) <= 1e-9 * r0.mean()
         self.pair_table = levels is not None and uniform
+        if model.potential.name != "harmonic" and not self.pair_table:
+            raise UnsupportedCase(
+                f"engine 'lammps': the {model.potential.name} potential is tabulated per bond "
+                "type (bond_style table), so it needs a chi map with levels and equal rest "
+                "lengths; set design.chi_map: {levels: 20} (lepton, the alternative, re-parses "
+                "every expression every step: ~0.5 ms per bond type per step, measured)")
         n_types = 1 if levels is None else len(levels)
         n_btypes = model.chi_map.n_pairs if self.pair_table else m
         x = np.zeros((n, 3))
@@ -163,19 +175,35 @@ class LammpsEngine(Engine):
         self._ids = ids
 
     def _coeff(self, btype, k, r0):
-        pot = self.model.potential
-        if pot.name == "harmonic":
-            return f"bond_coeff {btype} {0.5 * k:.17g} {r0:.17g}"
+        return f"bond_coeff {btype} {0.5 * k:.17g} {r0:.17g}"   # harmonic: K = k / 2
+
+    def _write_tables(self, model, intensities):
+        """One bond_style table section per bond type: E = k g(s), F = -k g'(s)."""
+        pot, r0 = model.potential, self.r0[0]
         a = pot.a * self.L0
-        return f'bond_coeff {btype} {r0:.17g} "{LEPTON[pot.name]}; k={k:.17g}; a={a:.17g}"'
+        half = min(TABLE_HALF_WIDTH / a, 0.9 * r0)
+        s = np.linspace(-half, half, TABLE_POINTS)
+        g, dg = pot.energy(s * self.L0) / self.L0 ** 2, pot.force(s * self.L0) / self.L0
+        idx = np.arange(1, TABLE_POINTS + 1)
+        path = self.workdir / "bonds.table"
+        with open(path, "w") as fh:
+            fh.write("# deto-engines bond laws, internal units\n")
+            for t, k in enumerate(intensities):
+                fh.write(f"\nB{t + 1}\nN {TABLE_POINTS}\n\n")
+                np.savetxt(fh, np.column_stack([idx, r0 + s, k * g, -k * dg]),
+                           fmt=["%d", "%.17g", "%.17g", "%.17g"])
+        return [f"bond_coeff {t + 1} {path} B{t + 1}" for t in range(len(intensities))]
 
     def _set_coefficients(self, model):
         if self.pair_table:
             c = model.chi_map.levels ** model.penalty
             ti, tj = np.triu_indices(len(c))
-            idx = model.chi_map.pair_index(ti, tj)
-            self._cmd(*[self._coeff(t + 1, c[a] * c[b], self.r0[0])
-                        for t, a, b in sorted(zip(idx, ti, tj))])
+            order = np.argsort(model.chi_map.pair_index(ti, tj))
+            k = c[ti[order]] * c[tj[order]]          # k / k0 of pair type 1, 2, ...
+            if model.potential.name == "harmonic":
+                self._cmd(*[self._coeff(t + 1, kt, self.r0[0]) for t, kt in enumerate(k)])
+            else:
+                self._cmd(*self._write_tables(model, k))
             self._k_applied = None
         else:
             self._k_applied = np.full(len(model.bonds), np.nan)
@@ -196,6 +224,12 @@ class LammpsEngine(Engine):
             changed = np.flatnonzero(k != self._k_applied)
             self._cmd(*[self._coeff(i + 1, k[i], self.r0[i]) for i in changed])
             self._k_applied = k
+        # Jacobi preconditioning of the damped dynamics (FIRE): each particle's mass is its
+        # diagonal stiffness sum_j k_ij, so a 1e12 stiffness contrast does not set the pace
+        k = model.bond_stiffness(chi) / model.k0
+        diag = np.bincount(model.bonds.ravel(), np.repeat(k, 2), model.n)
+        np.ctypeslib.as_array(self.lmp.extract_atom("rmass"), shape=(model.n,))[:] = \
+            diag[self._ids - 1]
         self._applied = chi.copy()
 
     # --- running --------------------------------------------------------------------------
@@ -228,15 +262,8 @@ class LammpsEngine(Engine):
         model, opt = self.model, self.options
         t0 = time.perf_counter()
         self._apply_design(chi)
-        dim, n = model.dim, model.n
-        x = self.lmp.numpy.extract_atom("x")
-        order = self._ids - 1
+        dim, order = model.dim, self._ids - 1
         start = self._warm.get(sim.name) if opt["warm_start"] else None
-        u = np.zeros((n, dim)) if start is None else start.copy()
-        imposed = sim.imposed
-        u[imposed] = sim.displacement[imposed] / self.L0
-        u[model.supported & ~imposed] = 0.0
-        x[:, :dim] = self.x0[order] + u[order]
         fixes = self._simulation_fixes(sim)
         scale = max(sim.load_scale / self.F0, 1e-300)
         if not sim.force.any():
@@ -244,25 +271,38 @@ class LammpsEngine(Engine):
         tol = opt["force_tolerance"] * scale
         iters, residual = 0, np.inf
         try:
-            self._cmd(f"min_style {opt['min_style']}",
-                      f"min_modify dmax {opt['dmax']} line {opt['line_search']}")
-            for attempt in range(1 + opt["restarts"]):
-                self._cmd(f"minimize 0.0 {tol:.6g} {opt['max_iterations']} "
+            dmax = opt["dmax"] * model.length_scale / self.L0
+            # FIRE occasionally crawls from one start and converges in a few thousand steps from
+            # another (measured): after the warm start, retry from rest with other timesteps.
+            tries = ([(start, 1.0)] if start is not None else []) + \
+                [(None, f) for f in (1.0, 0.8, 1.25, 0.6, 1.5, 0.5, 0.4, 2.0)]
+            for u0, factor in tries[: 1 + opt["restarts"]]:
+                self._place(sim, u0)
+                style = opt["min_style"]
+                dt = opt["fire_timestep"] * factor
+                self._cmd(f"min_style {style}",
+                          f"min_modify dmax {dmax:.6g}" +
+                          (f" line {opt['line_search']}" if style == "cg" else "") +
+                          (f" {opt['min_modify']}" if opt["min_modify"] else ""),
+                          f"timestep {dt:.6g}",
+                          f"minimize 0.0 {tol:.6g} {opt['max_iterations']} "
                           f"{10 * opt['max_iterations']}")
                 iters += int(self.lmp.extract_global("ntimestep") or 0)
                 self._cmd("reset_timestep 0")
                 f = self.lmp.numpy.extract_atom("f")[:, :dim][np.argsort(order)]
-                free = ~(model.supported | imposed)
+                free = ~(model.supported | sim.imposed)
                 residual = float(np.linalg.norm(f[free])) / scale
                 if residual <= opt["force_tolerance"]:
                     break
             else:
                 raise ConvergenceError(
-                    self.name, f"simulation '{sim.name}' of case '{model.name}': {opt['min_style']} "
+                    self.name, f"simulation '{sim.name}' of case '{model.name}': {style} "
                     f"minimisation stopped at relative force residual {residual:.2e} > "
                     f"{opt['force_tolerance']:.1e} after {iters} iterations "
                     f"({1 + opt['restarts']} tries; LAMMPS: {self._stop_reason()})",
-                    "raise engine option restarts or max_iterations, or relax force_tolerance")
+                    "raise engine option restarts or max_iterations, or relax force_tolerance "
+                    f"(LAMMPS's absolute positions floor the relative force residual near "
+                    f"{self.force_floor / scale:.1e} for this load)")
         finally:
             self._cmd(*[f"unfix {f}" for f in fixes], *[f"group {f} delete" for f in fixes])
         xs = self.lmp.numpy.extract_atom("x")[:, :dim][np.argsort(order)]
@@ -273,8 +313,20 @@ class LammpsEngine(Engine):
         return SimulationResult(
             bond_energy=energy, displacement=disp,
             external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
-            info={"iterations": iters, "residual": residual, "warm_start": start is not None,
+            info={"iterations": iters, "residual": residual, "warm_start": u0 is not None,
                   "seconds": time.perf_counter() - t0})
+
+    def _place(self, sim, u0):
+        """Positions at the start of a minimisation: u0 (internal units) or rest, plus the
+        imposed displacements."""
+        model, dim = self.model, self.model.dim
+        u = np.zeros((model.n, dim)) if u0 is None else u0.copy()
+        u[sim.imposed] = sim.displacement[sim.imposed] / self.L0
+        u[model.supported & ~sim.imposed] = 0.0
+        order = self._ids - 1
+        x = self.lmp.numpy.extract_atom("x")
+        x[:, :dim] = self.x0[order] + u[order]
+        self.lmp.numpy.extract_atom("v")[:] = 0.0
 
     def _bond_energies(self):
         from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY, LMP_TYPE_VECTOR

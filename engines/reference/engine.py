@@ -30,6 +30,7 @@ class ReferenceEngine(Engine):
         "max_iterations": 60,         # Newton iterations per load step
         "max_load_steps": 256,
         "warm_start": True,
+        "linear_solver": "auto",      # auto (PARDISO above 30k DOFs when installed) | superlu | pardiso
     }
 
     @classmethod
@@ -88,7 +89,7 @@ class ReferenceEngine(Engine):
 
     def _factor(self, K, sim):
         try:
-            lu = splu(K)
+            return self._pardiso(K) if self._use_pardiso(K) else splu(K)
         except RuntimeError as e:
             weak = np.flatnonzero(np.bincount(self.model.bonds.ravel(), minlength=self.model.n)
                                   < self.model.dim) + 1
@@ -97,7 +98,33 @@ class ReferenceEngine(Engine):
                 "structure is a mechanism" + (f" (particles with fewer than {self.model.dim} "
                                               f"bonds: ids {weak[:10].tolist()})" if len(weak) else ""),
                 "add supports against rigid-body motion or remove loosely bonded particles") from None
-        return lu
+
+    def _use_pardiso(self, K):
+        choice = self.options["linear_solver"]
+        if choice == "superlu":
+            return False
+        try:
+            import pypardiso  # noqa: F401  (optional: MKL PARDISO, nested-dissection ordering)
+        except ImportError:
+            if choice == "pardiso":
+                raise ConvergenceError(self.name, "linear_solver 'pardiso' asked for but pypardiso "
+                                       "is not installed", "pip install 'deto-engines[fast]'")
+            return False
+        return choice == "pardiso" or K.shape[0] >= 30_000
+
+    @staticmethod
+    def _pardiso(K):
+        """A factorisation with .solve(b): SuperLU's fill explodes on 3D lattices, PARDISO's not."""
+        import pypardiso
+        K = K.tocsr()
+        solver = pypardiso.PyPardisoSolver()
+        solver.set_matrix_type(11)
+        solver.factorize(K)
+
+        class Factor:
+            def solve(self, b):
+                return solver.solve(K, b)
+        return Factor()
 
     def _run(self, sim, chi):
         model, opt = self.model, self.options

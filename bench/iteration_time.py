@@ -1,0 +1,85 @@
+"""Seconds per optimisation iteration, per engine and lattice, measured in one run.
+
+    python bench/iteration_time.py [--engines reference,lammps] [--iterations 5] [--sizes ...]
+
+Each row runs a few OC iterations of a simply supported beam (or a 3D HCP cantilever block)
+from the uniform start and reports the first (cold) and the mean of the later (warm) iterations.
+For LAMMPS it also compares continuous chi with a 20-level chi map.
+"""
+import argparse
+import copy
+import time
+
+import numpy as np
+
+from deto_engines.case import parse_case
+from deto_engines.model import Model
+from deto_engines.optimiser import Optimiser
+from deto_engines.registry import create_engine
+
+SIZES = {"75x25": (75, 25, None), "135x45": (135, 45, None), "hcp-20k": (34, 24, 26)}
+
+
+def case_dict(nelx, nely, nelz, chi_map):
+    D = 1e-3
+    if nelz is None:
+        w, h = nelx * D, (nely - 1) * np.sqrt(3) / 2 * D
+        geom = {"lattice": "hex2d", "nelx": nelx, "nely": nely, "diameter": D}
+        supports = [{"select": {"nearest": [0.0, 0.0]}, "fix": ["x", "y"]},
+                    {"select": {"nearest": [w, 0.0]}, "fix": ["y"]}]
+        loads = [{"select": {"nearest": [w / 2, h]}, "force": [0.0, -1000.0]}]
+    else:
+        geom = {"lattice": "hcp3d", "nelx": nelx, "nely": nely, "nelz": nelz, "diameter": D}
+        supports = [{"select": {"box": [[None, 0.6 * D], [None, None], [None, None]]},
+                     "fix": ["x", "y", "z"]}]
+        loads = [{"select": {"box": [[(nelx - 1) * D, None], [None, None], [None, None]]},
+                  "force": [0.0, -1000.0, 0.0]}]
+    return {"name": f"bench-{nelx}x{nely}" + (f"x{nelz}" if nelz else ""), "geometry": geom,
+            "interaction": {"potential": "harmonic", "k0": 1e8},
+            "design": {"volume_fraction": 0.5, "chi_map": chi_map}, "filter": {"radius": 1.5 * D},
+            "supports": supports, "simulations": [{"name": "load", "loads": loads}]}
+
+
+class Timer:
+    def __init__(self):
+        self.t = []
+
+    def on_iteration(self, it, chi, ev, row):
+        self.t.append(row["seconds"])
+
+
+def measure(engine_name, data, iterations):
+    case = parse_case(copy.deepcopy(data))
+    case.optimiser.max_iterations = iterations
+    model = Model.from_case(case)
+    timer = Timer()
+    with create_engine(engine_name) as eng:
+        t0 = time.perf_counter()
+        eng.setup(model)
+        setup = time.perf_counter() - t0
+        Optimiser(model, eng, case.optimiser, observers=[timer]).run()
+    return model.n, setup, timer.t[0], float(np.mean(timer.t[1:]))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--engines", default="reference,lammps")
+    ap.add_argument("--sizes", default="75x25,135x45,hcp-20k")
+    ap.add_argument("--iterations", type=int, default=5)
+    args = ap.parse_args()
+    print(f"{'engine':<10} {'chi map':<11} {'lattice':<9} {'particles':>9} {'setup s':>8} "
+          f"{'cold s/it':>10} {'warm s/it':>10}")
+    for size in args.sizes.split(","):
+        nelx, nely, nelz = SIZES[size]
+        for engine in args.engines.split(","):
+            maps = ["continuous", {"levels": 20}] if engine == "lammps" else ["continuous"]
+            for chi_map in maps:
+                n, setup, cold, warm = measure(engine, case_dict(nelx, nely, nelz, chi_map),
+                                               args.iterations)
+                label = chi_map if isinstance(chi_map, str) else f"{chi_map['levels']} levels"
+                print(f"{engine:<10} {label:<11} {size:<9} {n:>9} {setup:>8.2f} {cold:>10.3f} "
+                      f"{warm:>10.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

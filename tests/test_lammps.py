@@ -1,0 +1,169 @@
+"""The LAMMPS engine against the reference engine (real LAMMPS runs)."""
+import copy
+
+import numpy as np
+import pytest
+
+from deto_engines.case import parse_case
+from deto_engines.errors import ConvergenceError, EngineError, UnsupportedCase
+from deto_engines.model import Model
+from deto_engines.objectives import combine
+from deto_engines.optimiser import Optimiser
+from deto_backends.lammps import LammpsEngine
+from deto_backends.reference import ReferenceEngine
+
+from conftest import beam_dict, block_dict, model_of, random_design
+
+ok, version, reason = LammpsEngine.availability()
+pytestmark = pytest.mark.skipif(not ok, reason=f"LAMMPS is not installed here: {reason}")
+
+
+def evaluate(engine, model, chi):
+    with engine:
+        engine.setup(model)
+        ev = engine.evaluate(chi)
+        return ev, combine(model, ev)
+
+
+def rel(a, b):
+    return np.linalg.norm(np.subtract(a, b)) / np.linalg.norm(b)
+
+
+def agree(data, chi_seed=0, **options):
+    m = model_of(data)
+    chi = random_design(m, chi_seed)
+    ev_r, (Jr, dr, _) = evaluate(ReferenceEngine(), m, chi)
+    ev_l, (Jl, dl, _) = evaluate(LammpsEngine(**options), m, chi)
+    u_r = ev_r.results["load"].displacement
+    return abs(Jl - Jr) / abs(Jr), rel(dl, dr), np.abs(u_r).max()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_random_design_2d_beam_linear_load(seed):
+    e_obj, e_sens, umax = agree(beam_dict(nelx=30, nely=10, force=-1.0), seed)
+    assert umax < 1e-2 * 1e-3          # linear response: u << D
+    assert e_obj < 1e-4 and e_sens < 1e-3
+
+
+def test_random_design_3d_block_linear_load():
+    e_obj, e_sens, _ = agree(block_dict(force=-1.0))
+    assert e_obj < 1e-4 and e_sens < 1e-3
+
+
+def test_random_design_2d_beam_geometric_nonlinearity():
+    data = beam_dict(nelx=30, nely=10, force=-1.0)
+    m = model_of(data)
+    chi = random_design(m, 0)
+    # scale the load so that u_max is ~2 % of the span
+    _, _ = evaluate(ReferenceEngine(), m, chi)
+    probe, _ = evaluate(ReferenceEngine(), m, chi)
+    factor = 0.02 * 0.03 / np.abs(probe.results["load"].displacement).max()
+    data["simulations"][0]["loads"][0]["force"] = [0.0, -factor]
+    m = model_of(data)
+    ev_r, (Jr, dr, _) = evaluate(ReferenceEngine(), m, chi)
+    ev_l, (Jl, dl, _) = evaluate(LammpsEngine(), m, chi)
+    u = ev_r.results["load"].displacement
+    assert np.abs(u).max() > 0.01 * 0.03
+    assert abs(Jl - Jr) / abs(Jr) < 1e-3 and rel(dl, dr) < 1e-3
+
+
+def test_imposed_displacement_and_weak_potential():
+    data = beam_dict(nelx=20, nely=6)
+    data["interaction"] = {"potential": "weak", "k0": 1e8, "a": 4e5}
+    data["design"]["chi_map"] = {"levels": 11}     # tabulated laws: one table per level pair
+    data["simulations"][0]["loads"] = [{"select": {"nearest": [0.01, 0.00433]},
+                                        "displacement": [None, -2e-6]}]
+    data["simulations"][0]["objective"] = "strain_energy"
+    e_obj, e_sens, _ = agree(data)
+    assert e_obj < 1e-4 and e_sens < 1e-3
+
+
+def test_weak_force_law_single_bond(tmp_path):
+    a, k0 = 4.0e5, 1.0e8
+    f = tmp_path / "pair.csv"
+    f.write_text("x,y\n0,0\n0.001,0\n")
+    for F in (0.1 * k0 / a, 0.5 * k0 / a, 0.9 * k0 / a):
+        data = {"name": "bond", "geometry": {"lattice": "file", "file": str(f), "diameter": 1e-3},
+                "interaction": {"potential": "weak", "k0": k0, "a": a},
+                "design": {"volume_fraction": 0.5, "chi_map": {"levels": 2}},
+                "supports": [{"select": {"ids": [1]}, "fix": ["x", "y"]},
+                             {"select": {"ids": [2]}, "fix": ["y"]}],
+                "simulations": [{"name": "load", "loads": [{"select": {"ids": [2]},
+                                                            "force": [F, 0.0]}]}]}
+        m = model_of(data)
+        ev, _ = evaluate(LammpsEngine(force_tolerance=1e-12), m, np.ones(2))
+        s = ev.results["load"].displacement[1, 0]
+        assert abs(s - np.arctanh(a * F / k0) / a) <= 1e-6 * abs(s)
+        assert np.isclose(ev.results["load"].strain_energy,
+                          k0 / a**2 * np.log(np.cosh(a * s)), rtol=1e-6)
+
+
+def test_weak_potential_needs_levels():
+    data = beam_dict(nelx=10, nely=4)
+    data["interaction"] = {"potential": "weak-t", "k0": 1e8, "a": 4e5}
+    with pytest.raises(UnsupportedCase, match="chi map with levels"):
+        evaluate(LammpsEngine(), model_of(data), np.ones(38))
+
+
+def test_pair_table_equals_per_bond_types():
+    data = beam_dict(nelx=20, nely=6, force=-1.0)
+    data["design"]["chi_map"] = {"levels": 11}
+    m = model_of(data)
+    assert m.chi_map.n_pairs == 66
+    chi = random_design(m, 4)
+    eng = LammpsEngine()
+    with eng:
+        eng.setup(m)
+        assert eng.pair_table
+        J_table = combine(m, eng.evaluate(chi))[0]
+        n_types = eng.lmp.extract_setting("nbondtypes")
+        assert n_types == 66
+    continuous = copy.deepcopy(data)
+    continuous["design"]["chi_map"] = "continuous"
+    mc = model_of(continuous)
+    J_cont = combine(mc, evaluate(LammpsEngine(), mc, m.chi_map.quantise(chi))[0])[0]
+    J_ref = combine(m, evaluate(ReferenceEngine(), m, chi)[0])[0]
+    assert abs(J_table - J_cont) / J_cont < 1e-7 and abs(J_table - J_ref) / J_ref < 1e-6
+
+
+def test_warm_start_and_cache():
+    m = model_of(beam_dict(nelx=20, nely=6, force=-1.0))
+    chi = random_design(m, 5)
+    with LammpsEngine(warm_start=True) as eng:
+        eng.setup(m)
+        first = eng.evaluate(chi)
+        assert eng.evaluate(chi.copy()) is first           # cached on the design
+        second = eng.evaluate(np.clip(chi + 0.02, 0, 1))
+        assert second.results["load"].info["warm_start"]
+        assert second.results["load"].info["residual"] <= 1e-8
+
+
+def test_non_convergence_is_an_error():
+    m = model_of(beam_dict(nelx=20, nely=6, force=-1.0))
+    with pytest.raises(ConvergenceError, match=r"\[lammps\].*residual.*LAMMPS: Stopping criterion"):
+        evaluate(LammpsEngine(max_iterations=5, restarts=1), m, np.ones(m.n))
+
+
+def test_lammps_errors_become_exceptions():
+    m = model_of(beam_dict(nelx=10, nely=4))
+    with pytest.raises(EngineError, match="LAMMPS command 'fix bad all nosuchfix' failed"):
+        evaluate(LammpsEngine(commands=["fix bad all nosuchfix"]), m, np.ones(m.n))
+
+
+def test_full_optimisation_matches_reference():
+    data = beam_dict(nelx=60, nely=20, force=-1000.0)
+    data["design"]["volume_fraction"] = 0.5
+    data["optimiser"] = {"max_iterations": 60, "stop": ["change", "objective"]}
+    results = {}
+    for cls in (ReferenceEngine, LammpsEngine):
+        case = parse_case(copy.deepcopy(data))
+        model = Model.from_case(case)
+        with cls() as eng:
+            eng.setup(model)
+            results[cls.name] = Optimiser(model, eng, case.optimiser).run()
+    a, b = results["reference"], results["lammps"]
+    f = 0.5
+    solid_a = a.chi >= np.quantile(a.chi, 1 - f)
+    solid_b = b.chi >= np.quantile(b.chi, 1 - f)
+    assert (solid_a == solid_b).mean() >= 0.95
+    assert abs(a.final_objective - b.final_objective) / a.final_objective < 0.02
