@@ -3,8 +3,9 @@
     python bench/iteration_time.py [--engines reference,lammps] [--iterations 5] [--sizes ...]
 
 Each row runs a few OC iterations of a simply supported beam (or a 3D HCP cantilever block)
-from the uniform start and reports the first (cold) and the mean of the later (warm) iterations.
-For LAMMPS it also compares continuous chi with a 20-level chi map.
+from the uniform start and reports the first and the mean of the later iterations. For LAMMPS
+it also compares continuous chi with a 20-level chi map, and solves from rest (cold, the
+default) with solves from the previous equilibrium (warm).
 """
 import argparse
 import copy
@@ -48,12 +49,12 @@ class Timer:
         self.t.append(row["seconds"])
 
 
-def measure(engine_name, data, iterations):
+def measure(engine_name, data, iterations, options):
     case = parse_case(copy.deepcopy(data))
     case.optimiser.max_iterations = iterations
     model = Model.from_case(case)
     timer = Timer()
-    with create_engine(engine_name) as eng:
+    with create_engine(engine_name, options) as eng:
         t0 = time.perf_counter()
         eng.setup(model)
         setup = time.perf_counter() - t0
@@ -67,18 +68,21 @@ def main():
     ap.add_argument("--sizes", default="75x25,135x45,hcp-20k")
     ap.add_argument("--iterations", type=int, default=5)
     args = ap.parse_args()
-    print(f"{'engine':<10} {'chi map':<11} {'lattice':<9} {'particles':>9} {'setup s':>8} "
-          f"{'cold s/it':>10} {'warm s/it':>10}")
+    print(f"{'engine':<10} {'chi map':<11} {'start':<8} {'lattice':<9} {'particles':>9} "
+          f"{'setup s':>8} {'first s/it':>10} {'later s/it':>10}")
     for size in args.sizes.split(","):
         nelx, nely, nelz = SIZES[size]
         for engine in args.engines.split(","):
-            maps = ["continuous", {"levels": 20}] if engine == "lammps" else ["continuous"]
-            for chi_map in maps:
-                n, setup, cold, warm = measure(engine, case_dict(nelx, nely, nelz, chi_map),
-                                               args.iterations)
+            variants = [("continuous", True)]
+            if engine == "lammps":
+                variants = [("continuous", False), ({"levels": 20}, False), ("continuous", True)]
+            for chi_map, warm_start in variants:
+                n, setup, first, later = measure(engine, case_dict(nelx, nely, nelz, chi_map),
+                                                 args.iterations, {"warm_start": warm_start})
                 label = chi_map if isinstance(chi_map, str) else f"{chi_map['levels']} levels"
-                print(f"{engine:<10} {label:<11} {size:<9} {n:>9} {setup:>8.2f} {cold:>10.3f} "
-                      f"{warm:>10.3f}", flush=True)
+                start = "warm" if warm_start else "cold"
+                print(f"{engine:<10} {label:<11} {start:<8} {size:<9} {n:>9} {setup:>8.2f} "
+                      f"{first:>10.3f} {later:>10.3f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -84,6 +84,17 @@ def cmd_evaluate(args):
     return 0
 
 
+def cmd_compare(args):
+    from .compare import compare
+    case = load_case(args.case)
+    model = Model.from_case(case)
+    engines = [e.strip() for e in args.engines.split(",") if e.strip()]
+    out = Path(args.out) if args.out else case.output.directory / "compare"
+    report = compare(case, model, engines, out, args.evaluate_only, args.max_iter)
+    print((out / "compare.md").read_text())
+    return 0 if report["all_agree"] else 1
+
+
 def cmd_engines(args):
     rows = describe_engines()
     if args.json:
@@ -120,6 +131,16 @@ def build_parser():
     e.add_argument("--chi", help="design as a .npy array (default: the initial design)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=cmd_evaluate)
+
+    c = sub.add_parser("compare", help="run a case on several engines and compare them")
+    c.add_argument("case", help="case file (YAML)")
+    c.add_argument("--engines", default="reference,lammps,yade,liggghts",
+                   help="comma-separated engine names")
+    c.add_argument("--out", help="output directory (default: <output.directory>/compare)")
+    c.add_argument("--evaluate-only", action="store_true",
+                   help="compare one evaluation of the initial design, no optimisation")
+    c.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
+    c.set_defaults(func=cmd_compare)
 
     g = sub.add_parser("engines", help="list registered engines")
     g.add_argument("--json", action="store_true")

@@ -49,15 +49,10 @@ def write_dump(path, model, chi, evaluation, timestep=0):
         np.savetxt(fh, table, fmt=fmt)
 
 
-def plot_design(path, model, chi, title=""):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def draw_design(fig, ax, model, chi):
+    """Particles shaded by chi (2D: disks to scale; 3D: the solid particles, chi > 0.5)."""
     p, d = model.positions, float(np.median(model.diameters))
     if model.dim == 2:
-        span = p.max(0) - p.min(0) + d
-        fig, ax = plt.subplots(figsize=(8, max(2.0, 8 * span[1] / span[0])))
-        # disk size in points^2 from the axis scale
         ax.set_xlim(p[:, 0].min() - d, p[:, 0].max() + d)
         ax.set_ylim(p[:, 1].min() - d, p[:, 1].max() + d)
         ax.set_aspect("equal")
@@ -67,11 +62,23 @@ def plot_design(path, model, chi, title=""):
                    s=(ppd * 72 / fig.dpi) ** 2, linewidths=0)
         ax.axis("off")
     else:
-        fig = plt.figure(figsize=(8, 6))
-        ax = fig.add_subplot(projection="3d")
         solid = chi > 0.5
         ax.scatter(*p[solid].T, c=chi[solid], cmap="gray_r", vmin=0, vmax=1, s=4)
         ax.set_box_aspect(np.ptp(p, axis=0) + d)
+
+
+def plot_design(path, model, chi, title=""):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    p, d = model.positions, float(np.median(model.diameters))
+    if model.dim == 2:
+        span = p.max(0) - p.min(0) + d
+        fig, ax = plt.subplots(figsize=(8, max(2.0, 8 * span[1] / span[0])))
+    else:
+        fig = plt.figure(figsize=(8, 6))
+        ax = fig.add_subplot(projection="3d")
+    draw_design(fig, ax, model, chi)
     ax.set_title(title)
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)

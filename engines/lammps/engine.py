@@ -17,12 +17,14 @@ import numpy as np
 
 from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
+from deto_engines.mechanics import bond_geometry
 from deto_engines.potentials import POTENTIALS
 
 from . import library
 
-TABLE_POINTS = 4000       # per tabulated bond law; cubic splines keep the force law to ~1e-10
-TABLE_HALF_WIDTH = 30.0   # stretch range +-30/a: Weak saturates there to 1e-26
+TABLE_POINTS = 10000      # per tabulated bond law: force law to ~1e-8 (measured, a D = 400)
+EXP_SIDE = 30.0           # on an exponentially stiffening side the table ends at 30 / a
+SATURATING = {"weak": (True, True), "weak-t": (False, True), "weak-c": (True, False)}
 FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS log is kept in " \
            "engine option keep_directory"
 
@@ -181,8 +183,12 @@ class LammpsEngine(Engine):
         """One bond_style table section per bond type: E = k g(s), F = -k g'(s)."""
         pot, r0 = model.potential, self.r0[0]
         a = pot.a * self.L0
-        half = min(TABLE_HALF_WIDTH / a, 0.9 * r0)
-        s = np.linspace(-half, half, TABLE_POINTS)
+        # a saturating side (constant force) may stretch far at equilibrium: cover +-0.5 r0 in
+        # tension and compression (50 % strain); an exponential side never goes past ~30 / a
+        soft_c, soft_t = SATURATING[pot.name]
+        lo = -0.5 * r0 if soft_c else -min(EXP_SIDE / a, 0.5 * r0)
+        hi = 0.5 * r0 if soft_t else min(EXP_SIDE / a, 0.5 * r0)
+        s = np.linspace(lo, hi, TABLE_POINTS)
         g, dg = pot.energy(s * self.L0) / self.L0 ** 2, pot.force(s * self.L0) / self.L0
         idx = np.arange(1, TABLE_POINTS + 1)
         path = self.workdir / "bonds.table"
@@ -308,8 +314,15 @@ class LammpsEngine(Engine):
         xs = self.lmp.numpy.extract_atom("x")[:, :dim][np.argsort(order)]
         u_scaled = xs - self.x0
         self._warm[sim.name] = u_scaled.copy()
-        energy = self._bond_energies() * self.F0 * self.L0
         disp = u_scaled * self.L0
+        if model.potential.name == "harmonic":
+            energy = self._bond_energies() * self.F0 * self.L0
+        else:
+            # tabulated energies carry a spline offset ~ k (h a)^4 / (384 a^2) per bond (7e-12 J
+            # measured at 2 um imposed displacement); the analytic law at LAMMPS's equilibrium
+            # positions does not
+            _, _, _, stretch = bond_geometry(model, disp)
+            energy = model.bond_stiffness(chi) * model.potential.energy(stretch)
         return SimulationResult(
             bond_energy=energy, displacement=disp,
             external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),

@@ -1,0 +1,149 @@
+"""Cross-engine studies: the same case on several engines, with a verdict on agreement."""
+import json
+import time
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DetoError
+from .objectives import combine
+from .optimiser import Optimiser
+from .registry import create_engine, engine_names
+
+# agreement thresholds of the verdict (the cross-engine tests use the same)
+SAME_CLASS = 0.95
+OBJECTIVE_REL = 0.02
+INITIAL_OBJECTIVE_REL = 1e-3
+INITIAL_SENSITIVITY_REL = 1e-2
+
+
+def solid(model, chi):
+    """Particles classified solid after thresholding at the volume fraction (design ones)."""
+    d = model.design_mask
+    cut = np.quantile(chi[d], 1.0 - model.volume_fraction)
+    return chi[d] >= cut
+
+
+def run_engine(name, case, model, evaluate_only, max_iterations=None):
+    """One engine's results, or {'available': False, 'reason': ...}."""
+    try:
+        engine = create_engine(name, case.engine_options if name == case.engine else {})
+    except DetoError as e:
+        return {"available": False, "reason": str(e)}
+    out = {"available": True}
+    t0 = time.perf_counter()
+    try:
+        with engine:
+            engine.setup(model)
+            chi0 = model.initial_design()
+            J0, dJ0, _ = combine(model, engine.evaluate(chi0))
+            out.update(initial_objective=J0, initial_sensitivity=dJ0)
+            if not evaluate_only:
+                res = Optimiser(model, engine, case.optimiser).run(max_iterations)
+                out.update(final_objective=res.final_objective, iterations=res.iterations,
+                           stopped_by=res.stopped_by, chi=res.chi,
+                           history=[r["objective"] for r in res.history])
+    except DetoError as e:
+        return {"available": True, "failed": True, "reason": str(e)}
+    out["wall_seconds"] = time.perf_counter() - t0
+    return out
+
+
+def pair_metrics(model, a, b):
+    m = {"initial_objective_rel": abs(a["initial_objective"] - b["initial_objective"])
+         / abs(a["initial_objective"]),
+         "initial_sensitivity_rel": float(np.linalg.norm(a["initial_sensitivity"] -
+                                                         b["initial_sensitivity"])
+                                          / np.linalg.norm(a["initial_sensitivity"]))}
+    if "chi" in a and "chi" in b:
+        ha, hb = np.array(a["history"]), np.array(b["history"])
+        n = min(len(ha), len(hb))
+        m.update(same_classification=float((solid(model, a["chi"]) == solid(model, b["chi"])).mean()),
+                 chi_correlation=float(np.corrcoef(a["chi"], b["chi"])[0, 1]),
+                 final_objective_rel=abs(a["final_objective"] - b["final_objective"])
+                 / abs(a["final_objective"]),
+                 history_max_rel=float(np.max(np.abs(ha[:n] - hb[:n]) / np.abs(ha[:n]))))
+    ok = m["initial_objective_rel"] <= INITIAL_OBJECTIVE_REL and \
+        m["initial_sensitivity_rel"] <= INITIAL_SENSITIVITY_REL
+    if "same_classification" in m:
+        ok = ok and m["same_classification"] >= SAME_CLASS and \
+            m["final_objective_rel"] <= OBJECTIVE_REL
+    m["agree"] = bool(ok)
+    return m
+
+
+def compare(case, model, engines, out_dir, evaluate_only=False, max_iterations=None):
+    """Run every engine, write compare.json / compare.md / designs.png; return the report."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    known = set(engine_names())
+    runs = {}
+    for name in engines:
+        if name not in known:
+            runs[name] = {"available": False, "reason": f"no engine named '{name}' is registered"}
+        else:
+            runs[name] = run_engine(name, case, model, evaluate_only, max_iterations)
+    ok = [n for n, r in runs.items() if r.get("available") and not r.get("failed")]
+    pairs = {f"{a}/{b}": pair_metrics(model, runs[a], runs[b]) for a, b in combinations(ok, 2)}
+    report = {"case": case.name, "evaluate_only": evaluate_only, "n_particles": model.n,
+              "engines": {n: {k: v for k, v in r.items()
+                              if k not in ("chi", "initial_sensitivity", "history")}
+                          for n, r in runs.items()},
+              "pairs": pairs, "all_agree": bool(pairs) and all(p["agree"] for p in pairs.values())}
+    (out_dir / "compare.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
+    if not evaluate_only and ok:
+        _plot_designs(out_dir / "designs.png", model, {n: runs[n] for n in ok})
+    _write_markdown(out_dir / "compare.md", report, picture=not evaluate_only and bool(ok))
+    for n in ok:
+        if "chi" in runs[n]:
+            np.save(out_dir / f"chi_{n}.npy", runs[n]["chi"])
+    return report
+
+
+def _plot_designs(path, model, runs):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from .output import draw_design
+    fig = plt.figure(figsize=(8, 3 * len(runs)))
+    for i, (name, r) in enumerate(runs.items()):
+        ax = fig.add_subplot(len(runs), 1, i + 1, **({"projection": "3d"} if model.dim == 3 else {}))
+        draw_design(fig, ax, model, r["chi"])
+        ax.set_title(f"{name}: J = {r['final_objective']:.5g}, {r['iterations']} iterations")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _write_markdown(path, report, picture):
+    lines = [f"# Cross-engine comparison: {report['case']}", "",
+             f"{report['n_particles']} particles; "
+             + ("initial design only" if report["evaluate_only"] else "full optimisation") + ".",
+             "", "| engine | status | initial J | final J | iterations | wall s |",
+             "|---|---|---|---|---|---|"]
+    for n, r in report["engines"].items():
+        if not r.get("available") or r.get("failed"):
+            status = ("failed: " if r.get("failed") else "not available: ") + \
+                r["reason"].splitlines()[0]
+            lines.append(f"| {n} | {status} | | | | |")
+            continue
+        fj = f"{r['final_objective']:.6g}" if "final_objective" in r else ""
+        lines.append(f"| {n} | ok | {r['initial_objective']:.8g} | {fj} | "
+                     f"{r.get('iterations', '')} | {r['wall_seconds']:.1f} |")
+    lines += ["", "| pair | initial J rel. diff | initial dJ rel. diff | same class | chi corr. "
+              "| final J rel. diff | max history rel. diff | agree |",
+              "|---|---|---|---|---|---|---|---|"]
+    for p, m in report["pairs"].items():
+        f = lambda k, fmt=".2e": format(m[k], fmt) if k in m else ""  # noqa: E731
+        lines.append(f"| {p} | {f('initial_objective_rel')} | {f('initial_sensitivity_rel')} | "
+                     f"{f('same_classification', '.3f')} | {f('chi_correlation', '.4f')} | "
+                     f"{f('final_objective_rel')} | {f('history_max_rel')} | "
+                     f"{'yes' if m['agree'] else 'NO'} |")
+    lines += ["", f"Verdict: {'all engines agree' if report['all_agree'] else 'engines DISAGREE'} "
+              f"(same class >= {SAME_CLASS:.0%}, final J within {OBJECTIVE_REL:.0%}, initial J "
+              f"within {INITIAL_OBJECTIVE_REL:g}, initial sensitivity within "
+              f"{INITIAL_SENSITIVITY_REL:g})."]
+    if picture:
+        lines += ["", "![final designs](designs.png)"]
+    path.write_text("\n".join(lines) + "\n")

@@ -1,0 +1,158 @@
+"""Conformance kit for engine backends: a pytest suite any engine package runs against itself.
+
+    from deto_engines.testing import EngineConformance
+
+    class TestMyEngine(EngineConformance):
+        engine_name = "my-engine"          # as registered in the entry-point group
+        engine_options = {}                # optional
+
+The suite checks evaluation against the reference engine (random designs, 2D and, where
+declared, 3D), that capability declarations are honoured (an unsupported case fails before
+any solve), the lifecycle (context manager, no leaked processes), caching and determinism.
+"""
+import copy
+import os
+
+import numpy as np
+import pytest
+
+from .case import parse_case
+from .engine import Capabilities, Engine
+from .errors import UnsupportedCase
+from .model import Model
+from .objectives import combine
+from .registry import create_engine, engine_class
+
+OBJECTIVE_REL = 1e-4
+SENSITIVITY_REL = 1e-3
+
+
+def small_case(dim=2, potential="harmonic", chi_map="continuous", force=-1.0):
+    """A small static case (2D hex beam or 3D HCP block) at a load in the linear range."""
+    D = 1e-3
+    if dim == 2:
+        nelx, nely = 16, 6
+        w, h = nelx * D, float((nely - 1) * np.sqrt(3) / 2 * D)
+        geometry = {"lattice": "hex2d", "nelx": nelx, "nely": nely, "diameter": D}
+        supports = [{"select": {"nearest": [0.0, 0.0]}, "fix": ["x", "y"]},
+                    {"select": {"nearest": [w, 0.0]}, "fix": ["y"]}]
+        loads = [{"select": {"nearest": [w / 2, h]}, "force": [0.0, force]}]
+    else:
+        geometry = {"lattice": "hcp3d", "nelx": 5, "nely": 4, "nelz": 3, "diameter": D}
+        supports = [{"select": {"box": [[None, 0.6 * D], [None, None], [None, None]]},
+                     "fix": ["x", "y", "z"]}]
+        loads = [{"select": {"box": [[4 * D, None], [None, None], [None, None]]},
+                  "force": [0.0, force, 0.0]}]
+    return {"name": f"conformance-{dim}d", "geometry": geometry,
+            "interaction": {"potential": potential, "k0": 1e8, "a": 4e5},
+            "design": {"volume_fraction": 0.5, "chi_map": chi_map},
+            "filter": {"radius": 1.5 * D}, "supports": supports,
+            "simulations": [{"name": "load", "loads": loads}]}
+
+
+def _children():
+    """PIDs of this process's children (Linux /proc), to catch leaked subprocesses."""
+    me, out = os.getpid(), set()
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                if int(fh.read().rsplit(")", 1)[1].split()[1]) == me:
+                    out.add(int(pid))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+class EngineConformance:
+    engine_name = None
+    engine_options = {}
+    load = -1.0     # N on a 1 mm lattice of k0 = 1e8 N/m: u/D ~ 1e-5; lower it for linear engines
+
+    # --- helpers --------------------------------------------------------------------------
+    @pytest.fixture(autouse=True)
+    def _available(self):
+        ok, _, reason = engine_class(self.engine_name).availability()
+        if not ok:
+            pytest.skip(f"engine '{self.engine_name}' is not available here: {reason}")
+
+    def make(self):
+        return create_engine(self.engine_name, copy.deepcopy(self.engine_options))
+
+    @property
+    def caps(self):
+        return engine_class(self.engine_name).capabilities
+
+    def chi_map(self):
+        return "continuous" if "continuous" in self.caps.chi_maps else {"levels": 11}
+
+    def check_against_reference(self, data, seed=0):
+        model = Model.from_case(parse_case(data))
+        chi = np.random.default_rng(seed).uniform(0.05, 1.0, model.n)
+        with create_engine("reference") as ref:
+            ref.setup(model)
+            J_ref, dJ_ref, _ = combine(model, ref.evaluate(chi))
+        with self.make() as eng:
+            eng.setup(model)
+            J, dJ, _ = combine(model, eng.evaluate(chi))
+        assert abs(J - J_ref) <= OBJECTIVE_REL * abs(J_ref), (J, J_ref)
+        assert np.linalg.norm(dJ - dJ_ref) <= SENSITIVITY_REL * np.linalg.norm(dJ_ref)
+
+    # --- the suite ------------------------------------------------------------------------
+    def test_declares_capabilities(self):
+        cls = engine_class(self.engine_name)
+        assert issubclass(cls, Engine) and isinstance(cls.capabilities, Capabilities)
+        ok, version, reason = cls.availability()
+        assert isinstance(ok, bool) and isinstance(reason, str)
+        assert "static" in cls.capabilities.simulation_types or \
+            "dynamic" in cls.capabilities.simulation_types
+
+    def test_agrees_with_reference_2d(self):
+        if 2 not in self.caps.dimensions or "static" not in self.caps.simulation_types:
+            pytest.skip(f"engine '{self.engine_name}' declares no static 2D solves")
+        self.check_against_reference(small_case(2, chi_map=self.chi_map(), force=self.load))
+
+    def test_agrees_with_reference_3d(self):
+        if 3 not in self.caps.dimensions or "static" not in self.caps.simulation_types:
+            pytest.skip(f"engine '{self.engine_name}' declares no static 3D solves")
+        self.check_against_reference(small_case(3, chi_map=self.chi_map(), force=self.load),
+                                     seed=1)
+
+    def test_unsupported_case_fails_before_solving(self):
+        data = small_case(2)
+        missing = [p for p in ("harmonic", "weak", "weak-t", "weak-c")
+                   if p not in self.caps.potentials]
+        if missing:
+            data["interaction"]["potential"] = missing[0]
+        elif "dynamic" not in self.caps.simulation_types:
+            data["simulations"][0].update(type="dynamic", timestep=1e-6, steps=10)
+        elif 3 not in self.caps.dimensions:
+            data = small_case(3)
+        else:
+            pytest.skip("the engine declares every feature this kit can ask for")
+        model = Model.from_case(parse_case(data))
+        with self.make() as eng:
+            with pytest.raises(UnsupportedCase, match=self.engine_name):
+                eng.setup(model)
+
+    def test_lifecycle_and_no_leaked_processes(self):
+        before = _children()
+        model = Model.from_case(parse_case(small_case(2, chi_map=self.chi_map())))
+        with self.make() as eng:
+            eng.setup(model)
+            eng.evaluate(model.initial_design())
+        eng.close()                       # closing twice is allowed
+        assert _children() - before == set()
+        with pytest.raises(RuntimeError):
+            self.make().evaluate(model.initial_design())   # evaluate before setup
+
+    def test_cached_and_deterministic(self):
+        model = Model.from_case(parse_case(small_case(2, chi_map=self.chi_map())))
+        chi = np.random.default_rng(7).uniform(0.1, 1.0, model.n)
+        values = []
+        for _ in range(2):
+            with self.make() as eng:
+                eng.setup(model)
+                ev = eng.evaluate(chi)
+                assert eng.evaluate(chi.copy()) is ev
+                values.append(combine(model, ev)[0])
+        assert abs(values[0] - values[1]) <= 1e-10 * abs(values[0])

@@ -1,0 +1,81 @@
+"""Cross-engine agreement on small cases, for every available engine, and `deto compare`."""
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from deto_engines.case import parse_case
+from deto_engines.cli import main
+from deto_engines.compare import compare
+from deto_engines.model import Model
+from deto_engines.registry import describe_engines
+
+from conftest import beam_dict, block_dict
+
+AVAILABLE = [r["name"] for r in describe_engines() if r["available"] and r["name"] != "reference"]
+
+
+def nonlinear_case():
+    data = beam_dict(nelx=30, nely=10, force=-10.0)     # a*s up to ~0.4: materially nonlinear
+    data["interaction"] = {"potential": "weak-t", "k0": 1e8, "a": 4e5}
+    data["design"]["chi_map"] = {"levels": 11}
+    return data
+
+
+def displacement_case():
+    data = beam_dict(nelx=30, nely=10)
+    data["simulations"][0]["loads"] = [{"select": {"nearest": [0.015, 0.0078]},
+                                        "displacement": [None, -1e-7]}]
+    data["simulations"][0]["objective"] = "strain_energy"
+    return data
+
+
+CASES = {"beam-2d": lambda: beam_dict(nelx=30, nely=10, force=-1.0),
+         "block-3d": lambda: block_dict(nelx=6, nely=5, nelz=4, force=-1.0),
+         "weak-t": nonlinear_case, "imposed-displacement": displacement_case}
+
+
+@pytest.mark.parametrize("engine", AVAILABLE)
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_same_topology_as_reference(tmp_path, engine, name):
+    data = CASES[name]()
+    data["optimiser"] = {"max_iterations": 25}
+    case = parse_case(data)
+    model = Model.from_case(case)
+    from deto_engines.registry import engine_class
+    caps = engine_class(engine).capabilities
+    if caps.problems(model) or (model.potential.name != "harmonic" and "levels" not in caps.chi_maps):
+        pytest.skip(f"{engine} does not declare what case {name} needs: {caps.problems(model)}")
+    report = compare(case, model, ["reference", engine], tmp_path)
+    pair = report["pairs"][f"reference/{engine}"]
+    assert pair["same_classification"] >= 0.95, pair
+    assert pair["final_objective_rel"] <= 0.02, pair
+    assert pair["agree"]
+
+
+def test_compare_cli_reports_missing_engines(tmp_path, capsys):
+    data = beam_dict(nelx=16, nely=6)
+    path = tmp_path / "beam.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "cmp"
+    rc = main(["compare", str(path), "--engines", "reference,nosuch", "--evaluate-only",
+               "--out", str(out)])
+    report = json.loads((out / "compare.json").read_text())
+    assert report["engines"]["nosuch"]["available"] is False
+    assert "no engine named 'nosuch'" in report["engines"]["nosuch"]["reason"]
+    assert "not available" in (out / "compare.md").read_text()
+    assert rc == 1            # a single engine is no agreement
+
+
+def test_compare_full_run_writes_pictures(tmp_path):
+    data = beam_dict(nelx=16, nely=6)
+    data["optimiser"] = {"max_iterations": 5}
+    case = parse_case(data)
+    engines = ["reference"] + AVAILABLE[:1]
+    report = compare(case, Model.from_case(case), engines, tmp_path)
+    assert (tmp_path / "designs.png").is_file() and (tmp_path / "compare.md").is_file()
+    for name in engines:
+        assert np.load(tmp_path / f"chi_{name}.npy").shape == (Model.from_case(case).n,)
+    if len(engines) > 1:
+        assert report["all_agree"]

@@ -1,0 +1,20 @@
+"""Every built-in engine and the example plugin pass the conformance kit."""
+import pytest
+
+from deto_engines.registry import engine_names
+from deto_engines.testing import EngineConformance
+
+
+class TestReferenceConformance(EngineConformance):
+    engine_name = "reference"
+
+
+class TestLammpsConformance(EngineConformance):
+    engine_name = "lammps"
+
+
+@pytest.mark.skipif("linear" not in engine_names(),
+                    reason="example plugin not installed: pip install -e examples/engine-plugin")
+class TestExamplePluginConformance(EngineConformance):
+    engine_name = "linear"
+    load = -1e-3     # a linear solver: compare where geometric nonlinearity is negligible
