@@ -9,7 +9,7 @@ from deto_engines.case import parse_case
 from deto_engines.cli import main
 from deto_engines.compare import compare
 from deto_engines.model import Model
-from deto_engines.registry import describe_engines
+from deto_engines.registry import describe_engines, engine_class
 
 from conftest import beam_dict, block_dict
 
@@ -36,17 +36,21 @@ CASES = {"beam-2d": lambda: beam_dict(nelx=30, nely=10, force=-1.0),
          "weak-t": nonlinear_case, "imposed-displacement": displacement_case}
 
 
-@pytest.mark.parametrize("engine", AVAILABLE)
-@pytest.mark.parametrize("name", sorted(CASES))
+def supported_pairs():
+    """(engine, case) pairs where the engine declares what the case needs."""
+    out = []
+    for name in sorted(CASES):
+        model = Model.from_case(parse_case(CASES[name]()))
+        out += [(e, name) for e in AVAILABLE if not engine_class(e).capabilities.problems(model)]
+    return out
+
+
+@pytest.mark.parametrize("engine, name", supported_pairs())
 def test_same_topology_as_reference(tmp_path, engine, name):
     data = CASES[name]()
     data["optimiser"] = {"max_iterations": 25}
     case = parse_case(data)
     model = Model.from_case(case)
-    from deto_engines.registry import engine_class
-    caps = engine_class(engine).capabilities
-    if caps.problems(model) or (model.potential.name != "harmonic" and "levels" not in caps.chi_maps):
-        pytest.skip(f"{engine} does not declare what case {name} needs: {caps.problems(model)}")
     report = compare(case, model, ["reference", engine], tmp_path)
     pair = report["pairs"][f"reference/{engine}"]
     assert pair["same_classification"] >= 0.95, pair

@@ -1,0 +1,33 @@
+import numpy as np
+
+from deto_engines.chimap import ChiMap
+
+
+def test_uniform_levels_and_nearest_level():
+    cm = ChiMap.uniform(11, 1e-3)
+    assert np.allclose(cm.levels, [1e-3, .1, .2, .3, .4, .5, .6, .7, .8, .9, 1.0])
+    assert cm.n_pairs == 66
+    chi = np.array([0.0, 0.04, 0.06, 0.149, 0.151, 0.96, 1.0])
+    assert np.allclose(cm.quantise(chi), [1e-3, 1e-3, 0.1, 0.1, 0.2, 1.0, 1.0])
+
+
+def test_pair_index_is_a_bijection():
+    cm = ChiMap.uniform(20, 1e-3)
+    ti, tj = np.meshgrid(np.arange(20), np.arange(20))
+    idx = cm.pair_index(ti.ravel(), tj.ravel())
+    assert np.array_equal(idx, cm.pair_index(tj.ravel(), ti.ravel()))     # order-free
+    assert set(idx) == set(range(cm.n_pairs)) and cm.n_pairs == 210
+
+
+def test_deto_chimap_file_round_trip(tmp_path):
+    # the thesis's Appendix A format
+    text = "num_mat 1\nPROPERTIES: chi material type mass\n" + "".join(
+        f"{c:g} homo {t} {c * 1e-7:g}\n" for t, c in enumerate(np.arange(1, 21) * 0.05, start=2))
+    (tmp_path / "chimap.dat").write_text(text)
+    cm = ChiMap.read(tmp_path / "chimap.dat")
+    assert np.allclose(cm.levels, np.arange(1, 21) * 0.05)
+    assert np.allclose(cm.properties["mass"], cm.levels * 1e-7)
+    cm.write(tmp_path / "out.dat")
+    again = ChiMap.read(tmp_path / "out.dat")
+    assert np.allclose(again.levels, cm.levels)
+    assert np.allclose(again.properties["mass"], cm.properties["mass"])
