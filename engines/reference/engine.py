@@ -89,7 +89,7 @@ class ReferenceEngine(Engine):
 
     def _factor(self, K, sim):
         try:
-            return self._pardiso(K) if self._use_pardiso(K) else splu(K)
+            return self._pardiso(K) if self._use_pardiso(K) else splu(K, permc_spec="MMD_AT_PLUS_A")
         except RuntimeError as e:
             weak = np.flatnonzero(np.bincount(self.model.bonds.ravel(), minlength=self.model.n)
                                   < self.model.dim) + 1
