@@ -7,6 +7,9 @@ search's energy epsilon) mean the same in any unit system: length unit F0/k0, fo
 chi maps: with levels, atom type = level + 1 and bond type = index of the level pair in the
 L(L+1)/2 pair table (Eq. 3.19), coefficients set once; each design only rewrites the bond types
 in place. Continuous chi uses one bond type per bond and rewrites the changed coefficients.
+Harmonic bonds use bond_style harmonic; the Weak laws are tabulated (bond_style table), one
+table per level pair. Static equilibrium: FIRE with Jacobi masses, judged by the force residual
+on free DOFs relative to the load, never by LAMMPS's stop message.
 """
 import ctypes
 import tempfile

@@ -8,7 +8,7 @@ import glob
 import os
 import sys
 
-REQUIRED_PACKAGES = ("MOLECULE", "LEPTON")
+REQUIRED_PACKAGES = ("MOLECULE",)   # bond styles harmonic and table
 _MPI_NAMES = ("libmpi.so.12", "libmpi.so.40", "libmpi.so")
 
 
