@@ -84,8 +84,9 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     # resume continues to a larger iteration budget from the checkpoint
     assert main(["run", str(case), "--quiet", "--resume", "--max-iter", "6"]) == 0
     rows2 = list(csv.DictReader(open(out / "history.csv")))
-    assert len(rows2) == 7 and rows2[:5] == rows[:5] or \
-        [r["objective"] for r in rows2[:5]] == [r["objective"] for r in rows]
+    assert len(rows2) == 7
+    assert [r["objective"] for r in rows2[:5]] == [r["objective"] for r in rows]
+    assert json.loads((out / "result.json").read_text())["iterations"] == 6
 
 
 def test_cli_evaluate_json(tmp_path, capsys):
