@@ -135,3 +135,22 @@ def test_rigid_body_mode_is_reported():
     m = model_of(data)
     with pytest.raises(MechanismError, match=r"rigid bodies.*along \['x'\]"):
         solve(m, np.ones(m.n))
+
+
+def test_weighted_simulations_match_central_differences():
+    """J = 0.3 C1 + 0.7 C2 (Eq. 5.1) over two load cases on the same design."""
+    data = beam_dict(nelx=10, nely=4, force=-0.5)
+    second = {"name": "side", "weight": 0.7,
+              "loads": [{"select": {"nearest": [0.005, 0.0026]}, "force": [0.4, 0.0]}]}
+    data["simulations"][0]["weight"] = 0.3
+    data["simulations"].append(second)
+    m = model_of(data)
+    chi = random_design(m, seed=5, lo=0.2)
+    J, dJ, values = combine(m, solve(m, chi))
+    assert np.isclose(J, 0.3 * values["load"] + 0.7 * values["side"], rtol=1e-14)
+    h, fd = 1e-5, np.empty(m.n)
+    for i in range(m.n):
+        e = np.zeros(m.n)
+        e[i] = h
+        fd[i] = (combine(m, solve(m, chi + e))[0] - combine(m, solve(m, chi - e))[0]) / (2 * h)
+    assert np.linalg.norm(fd - dJ) / np.linalg.norm(fd) < 1e-4
