@@ -74,7 +74,7 @@ def cmd_evaluate(args):
         J, dJ, values = combine(model, ev)
     out = {"engine": name, "objective": J, "simulations": values, "sensitivity": dJ.tolist(),
            "positions": model.positions.tolist(), "n_particles": model.n,
-           "info": {k: {kk: vv for kk, vv in r.info.items()} for k, r in ev.results.items()}}
+           "info": {k: r.info for k, r in ev.results.items()}}
     if args.json:
         print(json.dumps(out))
     else:

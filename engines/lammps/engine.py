@@ -166,18 +166,22 @@ class LammpsEngine(Engine):
         local = np.repeat(np.arange(n), num)
         slot = np.concatenate([np.arange(c) for c in num]) if num.sum() else np.zeros(0, int)
         flat = local * per_atom + slot
-        a, b = ids[local] - 1, partner[flat] - 1
-        key = np.minimum(a, b) * n + np.maximum(a, b)
-        model_key = model.bonds[:, 0] * n + model.bonds[:, 1]
-        order = np.argsort(model_key)
-        pos = np.searchsorted(model_key[order], key)
-        if len(key) != len(model.bonds) or not np.array_equal(model_key[order][pos], key):
-            raise EngineError(self.name, f"LAMMPS holds {len(key)} bonds, the model "
-                              f"{len(model.bonds)}: the topology did not load as written")
         self._slot_of_bond = np.empty(len(model.bonds), dtype=int)
-        self._slot_of_bond[order[pos]] = flat
+        self._slot_of_bond[self._model_bond_index(ids[local] - 1, partner[flat] - 1)] = flat
         self._type_array = np.ctypeslib.as_array(lmp.extract_atom("type"), shape=(n,))
         self._ids = ids
+
+    def _model_bond_index(self, a, b):
+        """Model bond index of each LAMMPS bond between atoms a and b (0-based, any order);
+        fails unless LAMMPS holds exactly the model's bonds."""
+        model, n = self.model, self.model.n
+        key = np.minimum(a, b) * n + np.maximum(a, b)
+        model_key = model.bonds[:, 0] * n + model.bonds[:, 1]     # sorted: find_bonds lexsorts
+        pos = np.minimum(np.searchsorted(model_key, key), len(model_key) - 1)
+        if len(key) != len(model_key) or not np.array_equal(model_key[pos], key):
+            raise EngineError(self.name, f"LAMMPS holds {len(key)} bonds, the model "
+                              f"{len(model_key)}: the topology does not match the model")
+        return pos
 
     def _coeff(self, btype, k, r0):
         return f"bond_coeff {btype} {0.5 * k:.17g} {r0:.17g}"   # harmonic: K = k / 2
@@ -221,6 +225,7 @@ class LammpsEngine(Engine):
         if self._applied is not None and np.array_equal(self._applied, chi):
             return
         model = self.model
+        k = model.bond_stiffness(chi) / model.k0
         if model.chi_map.levels is not None:
             level = model.chi_map.level_index(chi)
             self._type_array[:] = (level + 1)[self._ids - 1]
@@ -229,13 +234,11 @@ class LammpsEngine(Engine):
             self._btype[self._slot_of_bond] = model.chi_map.pair_index(level[b[:, 0]],
                                                                        level[b[:, 1]]) + 1
         else:
-            k = model.bond_stiffness(chi) / model.k0
             changed = np.flatnonzero(k != self._k_applied)
             self._cmd(*[self._coeff(i + 1, k[i], self.r0[i]) for i in changed])
             self._k_applied = k
         # Jacobi preconditioning of the damped dynamics (FIRE): each particle's mass is its
         # diagonal stiffness sum_j k_ij, so a 1e12 stiffness contrast does not set the pace
-        k = model.bond_stiffness(chi) / model.k0
         diag = np.bincount(model.bonds.ravel(), np.repeat(k, 2), model.n)
         np.ctypeslib.as_array(self.lmp.extract_atom("rmass"), shape=(model.n,))[:] = \
             diag[self._ids - 1]
@@ -349,12 +352,8 @@ class LammpsEngine(Engine):
         eng = np.array(self.lmp.numpy.extract_compute("bl", LMP_STYLE_LOCAL, LMP_TYPE_VECTOR))
         pairs = np.array(self.lmp.numpy.extract_compute("bp", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY),
                          dtype=np.int64) - 1
-        n = self.model.n
-        key = np.minimum(pairs[:, 0], pairs[:, 1]) * n + np.maximum(pairs[:, 0], pairs[:, 1])
-        model_key = self.model.bonds[:, 0] * n + self.model.bonds[:, 1]   # sorted (lexsort)
-        pos = np.searchsorted(model_key, key)
-        out = np.zeros(len(model_key))
-        out[pos] = eng
+        out = np.zeros(len(self.model.bonds))
+        out[self._model_bond_index(pairs[:, 0], pairs[:, 1])] = eng
         return out
 
     def _stop_reason(self):
