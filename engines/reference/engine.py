@@ -137,7 +137,7 @@ class ReferenceEngine(Engine):
 
         start = self._warm.get(sim.name) if opt["warm_start"] else None
         attempts = [(start, 1)] if start is not None else []
-        attempts += [(None, n) for n in (1, 4, 16, 64, opt["max_load_steps"])
+        attempts += [(None, n) for n in dict.fromkeys((1, 4, 16, 64, opt["max_load_steps"]))
                      if n <= opt["max_load_steps"]]
         last_error = None
         for u0, n_steps in attempts:
