@@ -50,6 +50,33 @@ def small_case(dim=2, potential="harmonic", chi_map="continuous", force=-1.0):
             "simulations": [{"name": "load", "loads": loads}]}
 
 
+def scale_case(data, length, force):
+    """The same case in other units: lengths x length, forces x force (k0 x force / length)."""
+    d = copy.deepcopy(data)
+
+    def points(sel):
+        kind, val = next(iter(sel.items()))
+        if kind == "nearest":
+            sel[kind] = [c * length for c in val]
+        elif kind == "box":
+            sel[kind] = [[None if c is None else c * length for c in ax] for ax in val]
+
+    d["geometry"]["diameter"] *= length
+    d["filter"]["radius"] *= length
+    d["interaction"]["k0"] *= force / length
+    if "a" in d["interaction"]:
+        d["interaction"]["a"] /= length
+    for s in d.get("supports", []):
+        points(s["select"])
+    for sim in d["simulations"]:
+        for ld in sim["loads"]:
+            points(ld["select"])
+            for kind, unit in (("force", force), ("displacement", length)):
+                if kind in ld:
+                    ld[kind] = [None if c is None else c * unit for c in ld[kind]]
+    return d
+
+
 def _children():
     """PIDs of this process's children (Linux /proc), to catch leaked subprocesses."""
     me, out = os.getpid(), set()
@@ -85,15 +112,19 @@ class EngineConformance:
     def chi_map(self):
         return "continuous" if "continuous" in self.caps.chi_maps else {"levels": 11}
 
-    def check_against_reference(self, data, seed=0):
+    def check_against_reference(self, data, seed=0, energy_unit=1.0, reference_data=None):
+        """The engine on `data` against the reference engine on `reference_data` (default the
+        same case), whose energies are `energy_unit` times smaller."""
         model = Model.from_case(parse_case(data))
+        ref_model = Model.from_case(parse_case(reference_data or data))
         chi = np.random.default_rng(seed).uniform(0.05, 1.0, model.n)
         with create_engine("reference") as ref:
-            ref.setup(model)
-            J_ref, dJ_ref, _ = combine(model, ref.evaluate(chi))
+            ref.setup(ref_model)
+            J_ref, dJ_ref, _ = combine(ref_model, ref.evaluate(chi))
         with self.make() as eng:
             eng.setup(model)
             J, dJ, _ = combine(model, eng.evaluate(chi))
+        J, dJ = J / energy_unit, dJ / energy_unit
         assert abs(J - J_ref) <= OBJECTIVE_REL * abs(J_ref), (J, J_ref)
         assert np.linalg.norm(dJ - dJ_ref) <= SENSITIVITY_REL * np.linalg.norm(dJ_ref)
 
@@ -116,6 +147,16 @@ class EngineConformance:
             pytest.skip(f"engine '{self.engine_name}' declares no static 3D solves")
         self.check_against_reference(small_case(3, chi_map=self.chi_map(), force=self.load),
                                      seed=1)
+
+    @pytest.mark.parametrize("length, force", [(1e3, 1e-3), (1.0, 1e-6), (1.0, 1e6)],
+                             ids=["mm-kN", "k0-and-loads-x1e-6", "k0-and-loads-x1e6"])
+    def test_results_do_not_depend_on_units(self, length, force):
+        """SI against mm/kN, and k0 and loads scaled together: same relative accuracy."""
+        if 2 not in self.caps.dimensions or "static" not in self.caps.simulation_types:
+            pytest.skip(f"engine '{self.engine_name}' declares no static 2D solves")
+        base = small_case(2, chi_map=self.chi_map(), force=self.load)
+        self.check_against_reference(scale_case(base, length, force), seed=2,
+                                     energy_unit=length * force, reference_data=base)
 
     def test_unsupported_case_fails_before_solving(self):
         data = small_case(2)

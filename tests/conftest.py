@@ -54,3 +54,35 @@ def random_design(model, seed=0, lo=0.05, hi=1.0):
 @pytest.fixture
 def beam_model():
     return model_of(beam_dict())
+
+
+def evaluate(engine, model, chi):
+    """(evaluation, (J, dJ, values)) of one design on a fresh engine."""
+    from deto_engines.objectives import combine
+    with engine:
+        engine.setup(model)
+        ev = engine.evaluate(chi)
+        return ev, combine(model, ev)
+
+
+def rel(a, b):
+    return np.linalg.norm(np.subtract(a, b)) / np.linalg.norm(b)
+
+
+def agree(engine, data, chi_seed=0):
+    """(objective error, sensitivity error, u_max) of `engine` against the reference engine on a
+    random design of the case `data`."""
+    from deto_backends.reference import ReferenceEngine
+    m = model_of(data)
+    chi = random_design(m, chi_seed)
+    ev_r, (Jr, dr, _) = evaluate(ReferenceEngine(), m, chi)
+    _, (J, d, _) = evaluate(engine, m, chi)
+    u_r = next(iter(ev_r.results.values())).displacement
+    return abs(J - Jr) / abs(Jr), rel(d, dr), np.abs(u_r).max()
+
+
+def same_topology(a, b, volume_fraction):
+    """Fraction of particles classified alike (solid = the top volume_fraction of chi)."""
+    solid_a = a >= np.quantile(a, 1 - volume_fraction)
+    solid_b = b >= np.quantile(b, 1 - volume_fraction)
+    return float((solid_a == solid_b).mean())

@@ -18,3 +18,7 @@ class TestLammpsConformance(EngineConformance):
 class TestExamplePluginConformance(EngineConformance):
     engine_name = "linear"
     load = -1e-3     # a linear solver: compare where geometric nonlinearity is negligible
+
+
+class TestYadeConformance(EngineConformance):
+    engine_name = "yade"

@@ -12,41 +12,21 @@ from deto_engines.optimiser import Optimiser
 from deto_backends.lammps import LammpsEngine
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict, block_dict, model_of, random_design
+from conftest import agree, beam_dict, block_dict, evaluate, model_of, random_design, rel, same_topology
 
 ok, version, reason = LammpsEngine.availability()
 pytestmark = pytest.mark.skipif(not ok, reason=f"LAMMPS is not installed here: {reason}")
 
 
-def evaluate(engine, model, chi):
-    with engine:
-        engine.setup(model)
-        ev = engine.evaluate(chi)
-        return ev, combine(model, ev)
-
-
-def rel(a, b):
-    return np.linalg.norm(np.subtract(a, b)) / np.linalg.norm(b)
-
-
-def agree(data, chi_seed=0, **options):
-    m = model_of(data)
-    chi = random_design(m, chi_seed)
-    ev_r, (Jr, dr, _) = evaluate(ReferenceEngine(), m, chi)
-    ev_l, (Jl, dl, _) = evaluate(LammpsEngine(**options), m, chi)
-    u_r = ev_r.results["load"].displacement
-    return abs(Jl - Jr) / abs(Jr), rel(dl, dr), np.abs(u_r).max()
-
-
 @pytest.mark.parametrize("seed", [0, 1])
 def test_random_design_2d_beam_linear_load(seed):
-    e_obj, e_sens, umax = agree(beam_dict(nelx=30, nely=10, force=-1.0), seed)
+    e_obj, e_sens, umax = agree(LammpsEngine(), beam_dict(nelx=30, nely=10, force=-1.0), seed)
     assert umax < 1e-2 * 1e-3          # linear response: u << D
     assert e_obj < 1e-4 and e_sens < 1e-3
 
 
 def test_random_design_3d_block_linear_load():
-    e_obj, e_sens, _ = agree(block_dict(force=-1.0))
+    e_obj, e_sens, _ = agree(LammpsEngine(), block_dict(force=-1.0))
     assert e_obj < 1e-4 and e_sens < 1e-3
 
 
@@ -74,7 +54,7 @@ def test_imposed_displacement_and_weak_potential():
     data["simulations"][0]["loads"] = [{"select": {"nearest": [0.01, 0.00433]},
                                         "displacement": [None, -2e-6]}]
     data["simulations"][0]["objective"] = "strain_energy"
-    e_obj, e_sens, _ = agree(data)
+    e_obj, e_sens, _ = agree(LammpsEngine(), data)
     assert e_obj < 1e-4 and e_sens < 1e-3
 
 
@@ -162,8 +142,5 @@ def test_full_optimisation_matches_reference():
             eng.setup(model)
             results[cls.name] = Optimiser(model, eng, case.optimiser).run()
     a, b = results["reference"], results["lammps"]
-    f = 0.5
-    solid_a = a.chi >= np.quantile(a.chi, 1 - f)
-    solid_b = b.chi >= np.quantile(b.chi, 1 - f)
-    assert (solid_a == solid_b).mean() >= 0.95
+    assert same_topology(a.chi, b.chi, 0.5) >= 0.95
     assert abs(a.final_objective - b.final_objective) / a.final_objective < 0.02

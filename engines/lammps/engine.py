@@ -22,6 +22,7 @@ from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.mechanics import bond_geometry
 from deto_engines.potentials import POTENTIALS
+from deto_engines.scaling import InternalUnits, jacobi_masses, row_groups
 
 from . import library
 
@@ -88,16 +89,9 @@ class LammpsEngine(Engine):
             self.workdir = Path(self._tmp.name)
         self.lmp = lammps(cmdargs=["-log", str(self.workdir / "log.lammps"), "-screen", "none",
                                    "-nocite"])
-        F0 = max(s.load_scale for s in model.simulations)
-        if F0 == 0:   # displacement-driven only: the force a bond would carry at that stretch
-            F0 = model.k0 * max(float(np.abs(s.displacement[s.imposed]).max())
-                                for s in model.simulations)
-        self.F0, self.L0 = F0, F0 / model.k0
-        # centred: forces come from differences of absolute positions, whose round-off grows
-        # with |x| (relative force floor ~ eps k0 |x| / F0)
-        centre = 0.5 * (model.positions.min(0) + model.positions.max(0))
-        self.x0 = (model.positions - centre) / self.L0
-        self.force_floor = np.finfo(float).eps * np.abs(self.x0).max()
+        self.units = InternalUnits.of(model)
+        self.F0, self.L0, self.x0 = self.units.F0, self.units.L0, self.units.x0
+        self.force_floor = self.units.force_floor
         self._write_data(model)
         dim = model.dim
         pot = model.potential
@@ -239,7 +233,7 @@ class LammpsEngine(Engine):
             self._k_applied = k
         # Jacobi preconditioning of the damped dynamics (FIRE): each particle's mass is its
         # diagonal stiffness sum_j k_ij, so a 1e12 stiffness contrast does not set the pace
-        diag = np.bincount(model.bonds.ravel(), np.repeat(k, 2), model.n)
+        diag = jacobi_masses(model, k)
         np.ctypeslib.as_array(self.lmp.extract_atom("rmass"), shape=(model.n,))[:] = \
             diag[self._ids - 1]
         self._applied = chi.copy()
@@ -248,23 +242,14 @@ class LammpsEngine(Engine):
     def _simulation_fixes(self, sim):
         """Support, imposed-displacement and load fixes for one simulation; returns fix ids."""
         model, fixes, cmds = self.model, [], []
-        held = model.supported | sim.imposed
-        patterns, which = np.unique(held, axis=0, return_inverse=True)
-        for p, pattern in enumerate(patterns):
-            if not pattern.any():
-                continue
-            ids = np.flatnonzero(which.ravel() == p) + 1
-            comps = " ".join("0.0" if h else "NULL" for h in pattern) + (" NULL" if model.dim == 2 else "")
-            cmds += [f"group hold{p} id {_ranges(ids)}", f"fix hold{p} hold{p} setforce {comps}"]
+        pad = " NULL" if model.dim == 2 else ""
+        for p, (pattern, idx) in enumerate(row_groups(model.supported | sim.imposed)):
+            comps = " ".join("0.0" if h else "NULL" for h in pattern) + pad
+            cmds += [f"group hold{p} id {_ranges(idx + 1)}", f"fix hold{p} hold{p} setforce {comps}"]
             fixes.append(f"hold{p}")
-        f = sim.force / self.F0
-        vectors, which = np.unique(f, axis=0, return_inverse=True)
-        for v, vec in enumerate(vectors):
-            if not vec.any():
-                continue
-            ids = np.flatnonzero(which.ravel() == v) + 1
+        for v, (vec, idx) in enumerate(row_groups(sim.force / self.F0)):
             comps = " ".join(f"{c:.17g}" for c in vec) + (" 0.0" if model.dim == 2 else "")
-            cmds += [f"group load{v} id {_ranges(ids)}", f"fix load{v} load{v} addforce {comps}",
+            cmds += [f"group load{v} id {_ranges(idx + 1)}", f"fix load{v} load{v} addforce {comps}",
                      f"fix_modify load{v} energy yes"]
             fixes.append(f"load{v}")
         self._cmd(*cmds)
@@ -277,9 +262,7 @@ class LammpsEngine(Engine):
         dim, order = model.dim, self._ids - 1
         start = self._warm.get(sim.name) if opt["warm_start"] else None
         fixes = self._simulation_fixes(sim)
-        scale = max(sim.load_scale / self.F0, 1e-300)
-        if not sim.force.any():
-            scale = 1.0   # displacement-driven: the force unit is the bond force at that stretch
+        scale = self.units.load_scale(sim)
         tol = opt["force_tolerance"] * scale
         iters, residual = 0, np.inf
         try:

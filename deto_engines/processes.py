@@ -1,0 +1,119 @@
+"""Child processes of subprocess engines: one contract for one-shot runs and long-lived workers.
+
+Children start in their own session (a Ctrl-C in the terminal reaches the adapter, which then
+closes them), are killed with their whole process group on close, timeout or garbage collection,
+and their output is kept in a file so that errors can quote it.
+"""
+import json
+import os
+import select
+import signal
+import subprocess
+import time
+import weakref
+from pathlib import Path
+
+from .errors import EngineError, EngineUnavailable
+
+
+def _kill_group(proc):
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+
+
+def tail(path, lines=25):
+    """The last lines of a log file, for error messages."""
+    try:
+        text = Path(path).read_bytes().decode("utf-8", errors="replace")
+    except OSError:
+        return "(no output)"
+    return "\n".join(text.rstrip().splitlines()[-lines:]) or "(no output)"
+
+
+def run_process(engine, argv, cwd, timeout, log, env=None, hint=None):
+    """Run argv to completion with stdout and stderr in `log`; EngineError on timeout or a
+    non-zero exit status, quoting the end of the output."""
+    with open(log, "wb") as out:
+        try:
+            proc = subprocess.Popen(argv, cwd=cwd, stdout=out, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+        except OSError as e:
+            raise EngineUnavailable(f"engine '{engine}': cannot start {argv[0]}: {e}") from None
+        guard = weakref.finalize(proc, _kill_group, proc)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise EngineError(engine, f"{Path(argv[0]).name} ran past its {timeout:.0f} s "
+                              f"limit and was killed; last output:\n{tail(log)}",
+                              hint or "raise the engine's timeout option") from None
+        finally:
+            guard()
+    if proc.returncode != 0:
+        raise EngineError(engine, f"{Path(argv[0]).name} exited with status {proc.returncode}; "
+                          f"last output:\n{tail(log)}", hint)
+
+
+class JsonLineWorker:
+    """A long-lived child speaking one JSON object per line on stdin/stdout.
+
+    The child first writes a greeting {"ok": true, ...}; then each request {"op", "args"}
+    gets one reply {"ok": true, ...} or {"ok": false, "error", "traceback"}.
+    """
+
+    def __init__(self, engine, argv, log, env=None, start_timeout=60.0, hint=None):
+        self.engine, self.log, self.hint = engine, Path(log), hint
+        self._err = open(self.log, "wb")
+        try:
+            self.proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                         stderr=self._err, env=env, start_new_session=True)
+        except OSError as e:
+            self._err.close()
+            raise EngineUnavailable(f"engine '{engine}': cannot start {argv[0]}: {e}") from None
+        self._guard = weakref.finalize(self, _kill_group, self.proc)
+        self.greeting = self._reply(start_timeout, "start-up")
+
+    def request(self, op, timeout, **args):
+        if self.proc.poll() is not None:
+            raise EngineError(self.engine, f"the worker has exited (status {self.proc.returncode})"
+                              f"; last output:\n{tail(self.log)}", self.hint)
+        self.proc.stdin.write((json.dumps({"op": op, "args": args}) + "\n").encode())
+        self.proc.stdin.flush()
+        return self._reply(timeout, f"request '{op}'")
+
+    def _reply(self, timeout, what):
+        t_end = time.monotonic() + timeout
+        while True:
+            ready, _, _ = select.select([self.proc.stdout], [], [], max(t_end - time.monotonic(), 0))
+            if ready:
+                line = self.proc.stdout.readline()
+                break
+            if time.monotonic() >= t_end:
+                self.close()
+                raise EngineError(self.engine, f"{what} got no answer within {timeout:.0f} s; "
+                                  "the worker was killed", self.hint or "raise the timeout option")
+        if not line:
+            self.proc.wait()
+            raise EngineError(self.engine, f"the worker died during {what} (status "
+                              f"{self.proc.returncode}); last output:\n{tail(self.log)}", self.hint)
+        reply = json.loads(line)
+        if not reply.pop("ok"):
+            raise EngineError(self.engine, f"{what} failed: {reply['error']}\n"
+                              f"{reply.get('traceback', '')}".rstrip(), self.hint)
+        return reply
+
+    def close(self):
+        """Ask the worker to quit, then make sure it and its group are gone."""
+        if self.proc.poll() is None:
+            try:
+                self.proc.stdin.write(b'{"op": "quit"}\n')
+                self.proc.stdin.flush()
+                self.proc.wait(timeout=5)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+        self._guard()
+        for stream in (self.proc.stdin, self.proc.stdout, self._err):
+            stream.close()

@@ -1,0 +1,145 @@
+"""YADE adapter: a YADE session in its own process (session.py), driven over JSON lines.
+
+The scene is built once per case; each evaluation sends the bond stiffnesses of the design, the
+particle masses, the start positions and the loads. Static equilibrium is damped dynamic
+relaxation (YADE's NewtonIntegrator, local damping) with each particle's mass set to its
+diagonal stiffness sum_j k_ij and dt = 1 in internal units, stopped by the force residual on
+free DOFs relative to the load, never by YADE's unbalancedForce (which counts reactions).
+"""
+import functools
+import glob
+import os
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from deto_engines.engine import Capabilities, Engine, SimulationResult
+from deto_engines.errors import ConvergenceError, EngineUnavailable
+from deto_engines.processes import JsonLineWorker
+from deto_engines.scaling import InternalUnits, jacobi_masses, row_groups
+
+SESSION = Path(__file__).with_name("session.py")
+HINT = "check the case's supports and loads, or the yade engine options (max_steps, " \
+       "wall_seconds, force_tolerance); the session log is kept with option keep_directory"
+
+
+def _default_yade_path():
+    found = sorted(glob.glob("/usr/lib/*/yade-double/py")) + sorted(glob.glob("/usr/lib/*/yade/py"))
+    return found[0] if found else ""
+
+
+@functools.lru_cache(maxsize=None)
+def _probe(python, yade_path):
+    if not Path(python).is_file():
+        return False, None, f"{python} not found (YADE needs Debian's python3)"
+    if not yade_path or not Path(yade_path).is_dir():
+        return False, None, "YADE is not installed: apt-get install -y yade"
+    code = f"import sys; sys.path.insert(0, {yade_path!r}); import yade.config; " \
+           "print(yade.config.version)"
+    try:
+        out = subprocess.run([python, "-c", code], capture_output=True, text=True, timeout=60,
+                             env={**os.environ, "OMP_NUM_THREADS": "1"})
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return False, None, f"cannot run {python}: {e}"
+    if out.returncode != 0:
+        last = (out.stderr.strip().splitlines() or ["no output"])[-1]
+        return False, None, f"YADE does not import under {python}: {last}"
+    return True, f"YADE {out.stdout.strip().splitlines()[-1]} ({yade_path})", ""
+
+
+class YadeEngine(Engine):
+    name = "yade"
+    capabilities = Capabilities(simulation_types=frozenset({"static"}),
+                                potentials=frozenset({"harmonic"}),
+                                load_kinds=frozenset({"force", "displacement"}),
+                                chi_maps=frozenset({"continuous", "levels"}))
+    default_options = {
+        "python": "/usr/bin/python3",     # the interpreter YADE was built for
+        "yade_path": None,                # YADE's py folder (default: Debian's yade-double)
+        "force_tolerance": 1e-6,          # |residual|_2 on free DOFs relative to the load
+        "damping": 0.1,                   # NewtonIntegrator local damping (0.1..0.7 measured)
+        "timestep": 1.0,                  # internal units with Jacobi masses (stable below ~1.4)
+        "check_every": 200,               # steps between residual checks
+        "max_steps": 2_000_000,
+        "stall_steps": 400_000,           # steps without a 1 % better residual = stalled
+        "wall_seconds": 900.0,            # per static solve, checked by the session
+        "request_timeout": None,          # the adapter's limit per request (wall_seconds + 60)
+        "warm_start": True,               # start from the previous design's equilibrium
+        "keep_directory": None,
+    }
+
+    @classmethod
+    def availability(cls):
+        opts = cls.default_options
+        return _probe(opts["python"], opts["yade_path"] or _default_yade_path())
+
+    def _build(self, model):
+        opt = self.options
+        ok, _, reason = _probe(opt["python"], opt["yade_path"] or _default_yade_path())
+        if not ok:
+            raise EngineUnavailable(f"engine 'yade': {reason}")
+        if opt["keep_directory"]:
+            self.workdir = Path(opt["keep_directory"])
+            self.workdir.mkdir(parents=True, exist_ok=True)
+        else:
+            self._tmp = tempfile.TemporaryDirectory(prefix="deto-yade-")
+            self.workdir = Path(self._tmp.name)
+        self.units = InternalUnits.of(model)
+        self.worker = JsonLineWorker(
+            self.name, [opt["python"], str(SESSION), opt["yade_path"] or _default_yade_path()],
+            self.workdir / "session.log", env={**os.environ, "OMP_NUM_THREADS": "1"}, hint=HINT)
+        self.version = self.worker.greeting.get("version")
+        self.worker.request("build", 120.0, dim=model.dim, positions=self.units.x0.tolist(),
+                            radii=(0.5 * model.diameters / self.units.L0).tolist(),
+                            bonds=model.bonds.tolist())
+        self._warm = {}
+
+    def _run(self, sim, chi):
+        model, opt, units = self.model, self.options, self.units
+        t0 = time.perf_counter()
+        k = model.bond_stiffness(chi) / model.k0
+        held = model.supported | sim.imposed
+        u = self._warm.get(sim.name) if opt["warm_start"] else None
+        u = np.zeros((model.n, model.dim)) if u is None else u.copy()
+        u[sim.imposed] = sim.displacement[sim.imposed] / units.L0
+        u[model.supported & ~sim.imposed] = 0.0
+        scale = units.load_scale(sim)
+        reply = self.worker.request(
+            "static", opt["request_timeout"] or opt["wall_seconds"] + 60.0, stiffness=k.tolist(),
+            mass=jacobi_masses(model, k).tolist(), start=(units.x0 + u).tolist(),
+            held=[(int(j), "".join(a for a, h in zip("xyz", row) if h))
+                  for j, row in enumerate(held) if row.any()],
+            forces=[(vec.tolist(), idx.tolist()) for vec, idx in row_groups(sim.force / units.F0)],
+            tolerance=opt["force_tolerance"] * scale, check_every=opt["check_every"],
+            max_steps=opt["max_steps"], stall_steps=opt["stall_steps"],
+            wall_seconds=opt["wall_seconds"], damping=opt["damping"], dt=opt["timestep"])
+        residual = reply["residual"] / scale
+        if reply["status"] != "converged":
+            raise ConvergenceError(
+                self.name, f"simulation '{sim.name}' of case '{model.name}': damped relaxation "
+                f"{reply['status']} after {reply['steps']} steps at relative force residual "
+                f"{residual:.2e} > {opt['force_tolerance']:.1e}",
+                "raise max_steps / wall_seconds or relax force_tolerance (double precision floors "
+                f"the residual near {units.force_floor / scale:.1e} for this load)")
+        u = np.asarray(reply["positions"]) - units.x0
+        self._warm[sim.name] = u
+        disp = u * units.L0
+        energy = np.asarray(reply["bond_energy"]) * units.F0 * units.L0
+        return SimulationResult(
+            bond_energy=energy, displacement=disp,
+            external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
+            info={"steps": reply["steps"], "residual": residual, "seconds":
+                  time.perf_counter() - t0, "engine_seconds": reply["seconds"]})
+
+    def close(self):
+        worker = getattr(self, "worker", None)
+        if worker is not None:
+            worker.close()
+            self.worker = None
+        tmp = getattr(self, "_tmp", None)
+        if tmp is not None:
+            tmp.cleanup()
+            self._tmp = None
