@@ -42,6 +42,14 @@ class ChiMap:
         n = len(self.levels)
         return a * n - a * (a - 1) // 2 + (b - a)
 
+    def pair_intensities(self, penalty, floor=0.0):
+        """k / k0 = chi_a^p chi_b^p of every pair type, in pair_index order (floor: the least
+        chi an engine solves with)."""
+        c = np.maximum(self.levels, floor) ** penalty
+        ti, tj = np.triu_indices(len(c))
+        order = np.argsort(self.pair_index(ti, tj))
+        return c[ti[order]] * c[tj[order]]
+
     @property
     def n_pairs(self):
         n = len(self.levels)

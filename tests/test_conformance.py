@@ -22,3 +22,10 @@ class TestExamplePluginConformance(EngineConformance):
 
 class TestYadeConformance(EngineConformance):
     engine_name = "yade"
+
+
+class TestLiggghtsConformance(EngineConformance):
+    engine_name = "liggghts"
+    # CG's steps are limited by the round-off of absolute positions (eps |x| ~ 5e-11 in
+    # units of the 1 N displacement): u/D ~ 1e-3 instead of 1e-5, still a small load
+    load = -100.0

@@ -20,6 +20,7 @@ import numpy as np
 
 from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
+from deto_engines.lammps_data import box, id_ranges, write_data
 from deto_engines.mechanics import bond_geometry
 from deto_engines.potentials import POTENTIALS
 from deto_engines.scaling import InternalUnits, jacobi_masses, row_groups
@@ -31,14 +32,6 @@ EXP_SIDE = 30.0           # on an exponentially stiffening side the table ends a
 SATURATING = {"weak": (True, True), "weak-t": (False, True), "weak-c": (True, False)}
 FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS log is kept in " \
            "engine option keep_directory"
-
-
-def _ranges(ids):
-    """'1:4 7 9:12' style id list for LAMMPS group commands."""
-    ids = np.sort(np.asarray(ids))
-    breaks = np.flatnonzero(np.diff(ids) != 1)
-    starts, ends = np.r_[ids[0], ids[breaks + 1]], np.r_[ids[breaks], ids[-1]]
-    return " ".join(f"{a}" if a == b else f"{a}:{b}" for a, b in zip(starts, ends))
 
 
 class LammpsEngine(Engine):
@@ -128,23 +121,11 @@ class LammpsEngine(Engine):
         n_btypes = model.chi_map.n_pairs if self.pair_table else m
         x = np.zeros((n, 3))
         x[:, :dim] = self.x0
-        span = np.ptp(x[:, :dim], axis=0).max() + 10 * model.length_scale / self.L0
-        lo, hi = x.min(0) - span, x.max(0) + span
-        if dim == 2:
-            lo[2], hi[2] = -0.5, 0.5
-        lines = ["deto-engines model", "", f"{n} atoms", f"{m} bonds", f"{n_types} atom types",
-                 f"{n_btypes} bond types", ""]
-        lines += [f"{a:.17g} {b:.17g} {c}lo {c}hi" for a, b, c in zip(lo, hi, "xyz")]
-        lines += ["", "Masses", ""] + [f"{t + 1} 1.0" for t in range(n_types)]
-        lines += ["", "Atoms # bond", ""]
-        with open(self.workdir / "model.data", "w") as fh:
-            fh.write("\n".join(lines) + "\n")
-            np.savetxt(fh, np.column_stack([np.arange(1, n + 1), np.ones(n), np.ones(n), x]),
-                       fmt=["%d", "%d", "%d", "%.17g", "%.17g", "%.17g"])
-            fh.write("\nBonds\n\n")
-            np.savetxt(fh, np.column_stack([np.arange(1, m + 1),
-                                            np.ones(m, int) if self.pair_table else np.arange(1, m + 1),
-                                            model.bonds + 1]), fmt="%d")
+        lo, hi = box(x, dim, np.ptp(x[:, :dim], axis=0).max() + 10 * model.length_scale / self.L0)
+        atom_types = np.zeros(n, dtype=int)
+        bond_types = np.zeros(m, dtype=int) if self.pair_table else np.arange(m)
+        write_data(self.workdir / "model.data", x, lo, hi, atom_types, n_types, model.bonds,
+                   bond_types, n_btypes)
         self.r0 = r0
 
     def _bond_slots(self, model):
@@ -203,10 +184,7 @@ class LammpsEngine(Engine):
 
     def _set_coefficients(self, model):
         if self.pair_table:
-            c = model.chi_map.levels ** model.penalty
-            ti, tj = np.triu_indices(len(c))
-            order = np.argsort(model.chi_map.pair_index(ti, tj))
-            k = c[ti[order]] * c[tj[order]]          # k / k0 of pair type 1, 2, ...
+            k = model.chi_map.pair_intensities(model.penalty)   # k / k0 of pair type 1, 2, ...
             if model.potential.name == "harmonic":
                 self._cmd(*[self._coeff(t + 1, kt, self.r0[0]) for t, kt in enumerate(k)])
             else:
@@ -245,11 +223,11 @@ class LammpsEngine(Engine):
         pad = " NULL" if model.dim == 2 else ""
         for p, (pattern, idx) in enumerate(row_groups(model.supported | sim.imposed)):
             comps = " ".join("0.0" if h else "NULL" for h in pattern) + pad
-            cmds += [f"group hold{p} id {_ranges(idx + 1)}", f"fix hold{p} hold{p} setforce {comps}"]
+            cmds += [f"group hold{p} id {id_ranges(idx + 1)}", f"fix hold{p} hold{p} setforce {comps}"]
             fixes.append(f"hold{p}")
         for v, (vec, idx) in enumerate(row_groups(sim.force / self.F0)):
             comps = " ".join(f"{c:.17g}" for c in vec) + (" 0.0" if model.dim == 2 else "")
-            cmds += [f"group load{v} id {_ranges(idx + 1)}", f"fix load{v} load{v} addforce {comps}",
+            cmds += [f"group load{v} id {id_ranges(idx + 1)}", f"fix load{v} load{v} addforce {comps}",
                      f"fix_modify load{v} energy yes"]
             fixes.append(f"load{v}")
         self._cmd(*cmds)

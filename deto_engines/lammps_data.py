@@ -1,0 +1,44 @@
+"""LAMMPS-format model files, shared by the LAMMPS-family adapters (LAMMPS, LIGGGHTS).
+
+One writer for the data file (atoms with a molecule id, bonds, optional bond coefficients) and
+the compact id-range syntax of group commands, so both engines read the model the same way.
+"""
+import numpy as np
+
+
+def id_ranges(ids):
+    """'1:4 7 9:12' style list of 1-based atom ids for group commands."""
+    ids = np.sort(np.asarray(ids))
+    breaks = np.flatnonzero(np.diff(ids) != 1)
+    starts, ends = np.r_[ids[0], ids[breaks + 1]], np.r_[ids[breaks], ids[-1]]
+    return " ".join(f"{a}" if a == b else f"{a}:{b}" for a, b in zip(starts, ends))
+
+
+def box(x, dim, margin):
+    """Fixed box around positions x (n, 3) with a margin; a thin slab in z for 2D."""
+    lo, hi = x.min(0) - margin, x.max(0) + margin
+    if dim == 2:
+        lo[2], hi[2] = -0.5, 0.5
+    return lo, hi
+
+
+def write_data(path, x, lo, hi, atom_types, n_atom_types, bonds, bond_types, n_bond_types,
+               bond_coeffs=None):
+    """Data file for atom_style bond / molecular: 'id mol type x y z', bonds 'id type i j'
+    (atoms and bonds 0-based in, 1-based out); bond_coeffs (n_bond_types, k) rows if given."""
+    n, m = len(x), len(bonds)
+    lines = ["deto-engines model", "", f"{n} atoms", f"{m} bonds", f"{n_atom_types} atom types",
+             f"{n_bond_types} bond types", ""]
+    lines += [f"{a:.17g} {b:.17g} {c}lo {c}hi" for a, b, c in zip(lo, hi, "xyz")]
+    lines += ["", "Masses", ""] + [f"{t + 1} 1.0" for t in range(n_atom_types)]
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+        if bond_coeffs is not None:
+            fh.write("\nBond Coeffs\n\n")
+            np.savetxt(fh, np.column_stack([np.arange(1, n_bond_types + 1), bond_coeffs]),
+                       fmt=["%d"] + ["%.17g"] * np.shape(bond_coeffs)[1])
+        fh.write("\nAtoms\n\n")
+        np.savetxt(fh, np.column_stack([np.arange(1, n + 1), np.ones(n), atom_types + 1, x]),
+                   fmt=["%d", "%d", "%d", "%.17g", "%.17g", "%.17g"])
+        fh.write("\nBonds\n\n")
+        np.savetxt(fh, np.column_stack([np.arange(1, m + 1), bond_types + 1, bonds + 1]), fmt="%d")

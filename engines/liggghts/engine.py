@@ -1,0 +1,191 @@
+"""LIGGGHTS adapter: one LIGGGHTS process per evaluation, fed a data file and an input script.
+
+The input scripts are templates in `templates/`, parameterised with `-var` on the command line;
+the adapter writes the data file (atoms typed by chi-map level, bonds typed by the L(L+1)/2 pair
+table or one type per bond, coefficients in the data file) and an include file with the
+supports and loads. Static equilibrium is LIGGGHTS's conjugate gradients with the force-based
+line search, judged by the force residual on free DOFs relative to the load.
+
+Voids: unpreconditioned CG does not converge at stiffness contrasts beyond ~1e6-1e8 (chi_min
+0.01 failed, measured), so the engine solves with chi floored at `chi_floor` (default 0.05) and
+evaluates every bond's energy with its true stiffness k0 chi_i^p chi_j^p at LIGGGHTS's
+equilibrium positions. On a converged 60x20 beam design (chi_min 1e-3) this changes the
+compliance by 7e-8 and the sensitivity by 1e-4 relative (measured with the reference engine).
+"""
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from deto_engines.engine import Capabilities, Engine, SimulationResult
+from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable
+from deto_engines.lammps_data import box, id_ranges, write_data
+from deto_engines.mechanics import bond_geometry
+from deto_engines.processes import run_process, tail
+from deto_engines.scaling import InternalUnits, row_groups
+
+TEMPLATES = Path(__file__).with_name("templates")
+MAX_GROUPS = 30          # LIGGGHTS allows 32 groups, 'all' included
+# Open MPI singleton start-up: ~0.35 s by default, ~0.04 s with these (measured)
+MPI_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_pml": "ob1"}
+HINT = "run with engine option keep_directory to inspect the input, data file and log"
+
+
+class LiggghtsEngine(Engine):
+    name = "liggghts"
+    capabilities = Capabilities(simulation_types=frozenset({"static"}),
+                                potentials=frozenset({"harmonic"}),
+                                load_kinds=frozenset({"force", "displacement"}),
+                                chi_maps=frozenset({"continuous", "levels"}))
+    default_options = {
+        "executable": "liggghts",     # on PATH, or a full path
+        "force_tolerance": 2e-5,      # |residual|_2 on free DOFs relative to the load; CG
+                                  # stalls ("linesearch alpha is zero") near 1e-5 (measured)
+        "chi_floor": 0.05,            # least chi solved with (energies use the true chi)
+        "max_iterations": 100_000,    # CG iterations per minimize
+        "tries": 5,                   # minimize restarts after 'linesearch alpha is zero'
+        "dmax": 0.1,                  # max move per CG step, in particle diameters
+        "warm_start": True,           # start from the previous design's equilibrium
+        "timeout": 900.0,             # seconds per LIGGGHTS run
+        "keep_directory": None,
+    }
+
+    @classmethod
+    def availability(cls):
+        exe = shutil.which(cls.default_options["executable"])
+        if exe is None:
+            return False, None, "liggghts is not on PATH: apt-get install -y liggghts"
+        return True, f"LIGGGHTS ({exe})", ""
+
+    def _build(self, model):
+        exe = shutil.which(self.options["executable"])
+        if exe is None:
+            raise EngineUnavailable(f"engine 'liggghts': executable "
+                                    f"'{self.options['executable']}' not found; install it with "
+                                    "apt-get install -y liggghts or set engine option executable")
+        self.argv = ([shutil.which("stdbuf"), "-oL"] if shutil.which("stdbuf") else []) + [exe]
+        if self.options["keep_directory"]:
+            self.workdir = Path(self.options["keep_directory"])
+            self.workdir.mkdir(parents=True, exist_ok=True)
+        else:
+            self._tmp = tempfile.TemporaryDirectory(prefix="deto-liggghts-")
+            self.workdir = Path(self._tmp.name)
+        self.units = InternalUnits.of(model)
+        self.env = {**os.environ, **MPI_ENV}
+        self._warm = {}
+
+    # --- input files ----------------------------------------------------------------------
+    def _origin(self, sim):
+        """Initial positions shifted so that the load's work term -sum F.x (which the minimiser
+        adds to the energy) starts at zero: an offset of ~F |x| drowns the energy changes the
+        line search compares, and CG stalls ("linesearch alpha is zero") far above tolerance."""
+        x0, f = self.units.x0, sim.force / self.units.F0
+        total = f.sum(0)
+        if not total.any():
+            return x0
+        return x0 - np.sum(f * x0) / total.dot(total) * total
+
+    def _write_model(self, chi, x0, u):
+        model, units = self.model, self.units
+        solve_chi = np.maximum(chi, self.options["chi_floor"])
+        x = np.zeros((model.n, 3))
+        x[:, :model.dim] = x0 + u
+        lo, hi = box(x, model.dim, np.ptp(x0, axis=0).max() +
+                     10 * model.length_scale / units.L0)
+        r0 = model.rest_length / units.L0
+        cm = model.chi_map
+        if cm.levels is not None and np.ptp(r0) <= 1e-9 * r0.mean():
+            level = cm.level_index(chi)
+            atom_types, n_types = level, len(cm.levels)
+            bond_types = cm.pair_index(level[model.bonds[:, 0]], level[model.bonds[:, 1]])
+            k = cm.pair_intensities(model.penalty, self.options["chi_floor"])
+            coeffs = np.column_stack([0.5 * k, np.full(len(k), r0[0])])  # harmonic: K = k / 2
+        else:
+            atom_types, n_types = np.zeros(model.n, dtype=int), 1
+            bond_types = np.arange(len(model.bonds))
+            coeffs = np.column_stack([0.5 * model.bond_stiffness(solve_chi) / model.k0, r0])
+        write_data(self.workdir / "model.data", x, lo, hi, atom_types, n_types, model.bonds,
+                   bond_types, len(coeffs), coeffs)
+
+    def _write_fixes(self, sim):
+        model, lines, pad = self.model, [], " 0.0" if self.model.dim == 2 else ""
+        held = row_groups(model.supported | sim.imposed)
+        loads = row_groups(sim.force / self.units.F0)
+        if len(held) + len(loads) > MAX_GROUPS:
+            raise EngineError(self.name, f"simulation '{sim.name}' needs {len(held) + len(loads)} "
+                              f"groups for its supports and loads; LIGGGHTS allows {MAX_GROUPS}",
+                              "use fewer distinct load vectors or support patterns")
+        for p, (pattern, idx) in enumerate(held):
+            comps = " ".join("0.0" if h else "NULL" for h in pattern) + (" NULL" if pad else "")
+            lines += [f"group hold{p} id {id_ranges(idx + 1)}",
+                      f"fix hold{p} hold{p} setforce {comps}"]
+        for v, (vec, idx) in enumerate(loads):
+            comps = " ".join(f"{c:.17g}" for c in vec) + pad
+            lines += [f"group load{v} id {id_ranges(idx + 1)}",
+                      f"fix load{v} load{v} addforce {comps}", f"fix_modify load{v} energy yes"]
+        if model.dim == 2:
+            lines.append("fix plane all enforce2d")
+        (self.workdir / "fixes.in").write_text("\n".join(lines) + "\n")
+
+    # --- running --------------------------------------------------------------------------
+    def _run(self, sim, chi):
+        model, opt, units = self.model, self.options, self.units
+        t0 = time.perf_counter()
+        u = self._warm.get(sim.name) if opt["warm_start"] else None
+        u = np.zeros((model.n, model.dim)) if u is None else u.copy()
+        u[sim.imposed] = sim.displacement[sim.imposed] / units.L0
+        u[model.supported & ~sim.imposed] = 0.0
+        x0 = self._origin(sim)
+        self._write_model(chi, x0, u)
+        self._write_fixes(sim)
+        scale = units.load_scale(sim)
+        tol = opt["force_tolerance"] * scale
+        out, log = self.workdir / "final.dump", self.workdir / "liggghts.out"
+        out.unlink(missing_ok=True)
+        variables = {"dim": model.dim, "zbound": "p" if model.dim == 2 else "f",
+                     "data": "model.data", "fixes": "fixes.in", "ftol": f"{tol:.6g}",
+                     "maxiter": opt["max_iterations"], "maxeval": 10 * opt["max_iterations"],
+                     "tries": opt["tries"], "out": out.name,
+                     "dmax": f"{opt['dmax'] * model.length_scale / units.L0:.6g}"}
+        argv = self.argv + ["-in", str(TEMPLATES / "static.in"), "-log", "log.liggghts",
+                            "-nocite"]
+        for k, v in variables.items():
+            argv += ["-var", k, str(v)]
+        run_process(self.name, argv, self.workdir, opt["timeout"], log, self.env, HINT)
+        text = log.read_bytes().decode("utf-8", errors="replace")
+        if "ERROR" in text or not out.is_file():
+            raise EngineError(self.name, f"simulation '{sim.name}' of case '{model.name}': "
+                              f"LIGGGHTS reported an error:\n{tail(log)}", HINT)
+        dump = np.loadtxt(out, skiprows=9, ndmin=2)
+        x, f = dump[:, 1:1 + model.dim], dump[:, 4:4 + model.dim]
+        free = ~(model.supported | sim.imposed)
+        residual = float(np.linalg.norm(f[free])) / scale
+        iters = text.count("Minimization stats")
+        if residual > opt["force_tolerance"]:
+            reasons = [ln.strip() for ln in text.splitlines() if "Stopping criterion" in ln]
+            raise ConvergenceError(
+                self.name, f"simulation '{sim.name}' of case '{model.name}': conjugate gradients "
+                f"stopped at relative force residual {residual:.2e} > "
+                f"{opt['force_tolerance']:.1e} after {iters} minimize run(s) (LIGGGHTS: "
+                f"{reasons[-1] if reasons else 'no stopping criterion in the output'})",
+                "raise engine options max_iterations or tries, raise chi_floor, or relax "
+                f"force_tolerance (round-off floors it near {units.force_floor / scale:.1e})")
+        u = x - x0
+        self._warm[sim.name] = u
+        disp = u * units.L0
+        _, _, _, stretch = bond_geometry(model, disp)
+        energy = model.bond_stiffness(chi) * model.potential.energy(stretch)
+        return SimulationResult(
+            bond_energy=energy, displacement=disp,
+            external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
+            info={"residual": residual, "minimize_runs": iters,
+                  "seconds": time.perf_counter() - t0})
+
+    def close(self):
+        tmp = getattr(self, "_tmp", None)
+        if tmp is not None:
+            tmp.cleanup()
+            self._tmp = None
