@@ -34,9 +34,10 @@ def tail(path, lines=25):
     return "\n".join(text.rstrip().splitlines()[-lines:]) or "(no output)"
 
 
-def run_process(engine, argv, cwd, timeout, log, env=None, hint=None):
+def run_process(engine, argv, cwd, timeout, log, env=None, hint=None, program=None):
     """Run argv to completion with stdout and stderr in `log`; EngineError on timeout or a
-    non-zero exit status, quoting the end of the output."""
+    non-zero exit status, quoting the end of the output (`program` names it in messages)."""
+    program = program or Path(argv[0]).name
     with open(log, "wb") as out:
         try:
             proc = subprocess.Popen(argv, cwd=cwd, stdout=out, stderr=subprocess.STDOUT,
@@ -47,13 +48,13 @@ def run_process(engine, argv, cwd, timeout, log, env=None, hint=None):
         try:
             proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            raise EngineError(engine, f"{Path(argv[0]).name} ran past its {timeout:.0f} s "
+            raise EngineError(engine, f"{program} ran past its {timeout:.0f} s "
                               f"limit and was killed; last output:\n{tail(log)}",
                               hint or "raise the engine's timeout option") from None
         finally:
             guard()
     if proc.returncode != 0:
-        raise EngineError(engine, f"{Path(argv[0]).name} exited with status {proc.returncode}; "
+        raise EngineError(engine, f"{program} exited with status {proc.returncode}; "
                           f"last output:\n{tail(log)}", hint)
 
 

@@ -6,11 +6,12 @@ table or one type per bond, coefficients in the data file) and an include file w
 supports and loads. Static equilibrium is LIGGGHTS's conjugate gradients with the force-based
 line search, judged by the force residual on free DOFs relative to the load.
 
-Voids: unpreconditioned CG does not converge at stiffness contrasts beyond ~1e6-1e8 (chi_min
-0.01 failed, measured), so the engine solves with chi floored at `chi_floor` (default 0.05) and
-evaluates every bond's energy with its true stiffness k0 chi_i^p chi_j^p at LIGGGHTS's
-equilibrium positions. On a converged 60x20 beam design (chi_min 1e-3) this changes the
-compliance by 7e-8 and the sensitivity by 1e-4 relative (measured with the reference engine).
+Voids: at chi_min = 1e-3 (stiffness contrast 1e12) CG meets the force criterion while void
+particles are still far from equilibrium (sensitivity error 2.3e-3, measured), so the engine
+solves with chi floored at `chi_floor` (default 0.02) and evaluates every bond's energy with its
+true stiffness k0 chi_i^p chi_j^p at LIGGGHTS's equilibrium positions. On an optimised 60x20
+beam (chi_min 1e-3) that gives compliance 3e-9 and sensitivity 2e-5 relative to the reference
+engine (floor 0.05: 7e-8 / 1e-4 but 2.4x faster; docs/validation.md has the table).
 """
 import os
 import shutil
@@ -44,12 +45,13 @@ class LiggghtsEngine(Engine):
         "executable": "liggghts",     # on PATH, or a full path
         "force_tolerance": 2e-5,      # |residual|_2 on free DOFs relative to the load; CG
                                   # stalls ("linesearch alpha is zero") near 1e-5 (measured)
-        "chi_floor": 0.05,            # least chi solved with (energies use the true chi)
+        "chi_floor": 0.02,            # least chi solved with (energies use the true chi)
         "max_iterations": 100_000,    # CG iterations per minimize
         "tries": 5,                   # minimize restarts after 'linesearch alpha is zero'
         "dmax": 0.1,                  # max move per CG step, in particle diameters
         "warm_start": True,           # start from the previous design's equilibrium
         "timeout": 900.0,             # seconds per LIGGGHTS run
+        "commands": [],               # raw LIGGGHTS commands, run after supports and loads
         "keep_directory": None,
     }
 
@@ -128,6 +130,7 @@ class LiggghtsEngine(Engine):
                       f"fix load{v} load{v} addforce {comps}", f"fix_modify load{v} energy yes"]
         if model.dim == 2:
             lines.append("fix plane all enforce2d")
+        lines += list(self.options["commands"])
         (self.workdir / "fixes.in").write_text("\n".join(lines) + "\n")
 
     # --- running --------------------------------------------------------------------------
@@ -154,7 +157,8 @@ class LiggghtsEngine(Engine):
                             "-nocite"]
         for k, v in variables.items():
             argv += ["-var", k, str(v)]
-        run_process(self.name, argv, self.workdir, opt["timeout"], log, self.env, HINT)
+        run_process(self.name, argv, self.workdir, opt["timeout"], log, self.env, HINT,
+                    program="LIGGGHTS")
         text = log.read_bytes().decode("utf-8", errors="replace")
         if "ERROR" in text or not out.is_file():
             raise EngineError(self.name, f"simulation '{sim.name}' of case '{model.name}': "

@@ -1,0 +1,95 @@
+"""The LIGGGHTS engine against the reference engine (real LIGGGHTS runs)."""
+import copy
+
+import numpy as np
+import pytest
+
+from deto_engines.case import parse_case
+from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable
+from deto_engines.model import Model
+from deto_engines.optimiser import Optimiser
+from deto_backends.liggghts import LiggghtsEngine
+from deto_backends.reference import ReferenceEngine
+
+from conftest import agree, beam_dict, evaluate, model_of, random_design, rel, same_topology
+
+ok, version, reason = LiggghtsEngine.availability()
+pytestmark = pytest.mark.skipif(not ok, reason=f"LIGGGHTS is not installed here: {reason}")
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_random_design_2d_beam(seed):
+    e_obj, e_sens, umax = agree(LiggghtsEngine(), beam_dict(nelx=30, nely=10, force=-10.0), seed)
+    assert umax < 0.1 * 1e-3           # a random design with chi 0.05..1 is soft: u < D / 10
+    assert e_obj < 1e-4 and e_sens < 1e-3
+
+
+def test_pair_table_equals_per_bond_types():
+    data = beam_dict(nelx=20, nely=6, force=-100.0)
+    data["design"]["chi_map"] = {"levels": 11}
+    m = model_of(data)
+    chi = random_design(m, 4)
+    _, (J_table, d_table, _) = evaluate(LiggghtsEngine(), m, chi)
+    _, (J_ref, d_ref, _) = evaluate(ReferenceEngine(), m, chi)
+    assert abs(J_table - J_ref) / J_ref < 1e-5 and rel(d_table, d_ref) < 1e-3
+
+
+def test_void_design_with_chi_min_1e_3():
+    """An optimised design with voids at chi_min = 1e-3 (stiffness contrast 1e12): the engine's
+    chi floor keeps the solid within 1e-3 of the reference; energies use the true stiffness."""
+    data = beam_dict(nelx=30, nely=10, force=-100.0)
+    data["optimiser"] = {"max_iterations": 30}
+    case = parse_case(data)
+    m = Model.from_case(case)
+    with ReferenceEngine() as ref:
+        ref.setup(m)
+        chi = Optimiser(m, ref, case.optimiser).run().chi
+    assert (chi < 2e-3).mean() > 0.15            # many particles at chi_min
+    ev, (J, dJ, _) = evaluate(LiggghtsEngine(), m, chi)
+    ev_r, (J_ref, dJ_ref, _) = evaluate(ReferenceEngine(), m, chi)
+    assert abs(J - J_ref) / J_ref < 1e-4
+    assert rel(dJ, dJ_ref) < 1e-3
+    solid = chi > 0.5
+    u, u_ref = ev.results["load"].displacement, ev_r.results["load"].displacement
+    assert np.abs(u - u_ref)[solid].max() < 1e-3 * np.abs(u_ref).max()
+
+
+def test_non_convergence_quotes_liggghts():
+    m = model_of(beam_dict(nelx=20, nely=6, force=-100.0))
+    with pytest.raises(ConvergenceError, match=r"\[liggghts\].*residual.*LIGGGHTS: Stopping "
+                                               r"criterion = max iterations"):
+        evaluate(LiggghtsEngine(max_iterations=10, tries=1), m, np.ones(m.n))
+
+
+def test_timeout_and_missing_executable():
+    m = model_of(beam_dict(nelx=20, nely=6, force=-100.0))
+    with pytest.raises(EngineError, match=r"\[liggghts\].*LIGGGHTS ran past its 0 s limit"):
+        evaluate(LiggghtsEngine(timeout=1e-3), m, random_design(m, 1))
+    with pytest.raises(EngineUnavailable, match="not found"):
+        evaluate(LiggghtsEngine(executable="/nonexistent/liggghts"), m, np.ones(m.n))
+
+
+def test_liggghts_errors_are_quoted(tmp_path):
+    m = model_of(beam_dict(nelx=10, nely=4, force=-100.0))
+    eng = LiggghtsEngine(keep_directory=str(tmp_path), commands=["fix bad all nosuchfix"])
+    eng.setup(m)
+    with pytest.raises(EngineError, match=r"\[liggghts\] (simulation 'load'.*error|LIGGGHTS "
+                                          r"exited).*\n(.|\n)*ERROR.*[Ii]nvalid fix style"):
+        eng.evaluate(np.ones(m.n))
+    assert (tmp_path / "model.data").is_file() and (tmp_path / "fixes.in").is_file()
+
+
+@pytest.mark.slow
+def test_full_optimisation_matches_reference():
+    data = beam_dict(nelx=60, nely=20, force=-1000.0)      # chi_min 1e-3
+    data["optimiser"] = {"max_iterations": 60, "stop": ["change", "objective"]}
+    results = {}
+    for cls in (ReferenceEngine, LiggghtsEngine):
+        case = parse_case(copy.deepcopy(data))
+        model = Model.from_case(case)
+        with cls() as eng:
+            eng.setup(model)
+            results[cls.name] = Optimiser(model, eng, case.optimiser).run()
+    a, b = results["reference"], results["liggghts"]
+    assert same_topology(a.chi, b.chi, 0.5) >= 0.95
+    assert abs(a.final_objective - b.final_objective) / a.final_objective < 0.02
