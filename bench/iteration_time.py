@@ -3,9 +3,10 @@
     python bench/iteration_time.py [--engines reference,lammps] [--iterations 5] [--sizes ...]
 
 Each row runs a few OC iterations of a simply supported beam (or a 3D HCP cantilever block)
-from the uniform start and reports the first and the mean of the later iterations. For LAMMPS
-it also compares continuous chi with a 20-level chi map, and solves from rest (cold, the
-default) with solves from the previous equilibrium (warm).
+from the uniform start and reports the engine set-up (for YADE: the session start-up and scene
+build), the first and the mean of the later iterations. For LAMMPS it also compares continuous
+chi with a 20-level chi map; for LAMMPS, YADE and LIGGGHTS solves from rest (cold) with solves
+from the previous equilibrium (warm).
 """
 import argparse
 import copy
@@ -18,7 +19,12 @@ from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_engines.registry import create_engine
 
-SIZES = {"75x25": (75, 25, None), "135x45": (135, 45, None), "hcp-20k": (34, 24, 26)}
+SIZES = {"40x12": (40, 12, None), "60x20": (60, 20, None), "75x25": (75, 25, None),
+         "135x45": (135, 45, None), "hcp-20k": (34, 24, 26)}
+# (chi map, warm start) pairs measured per engine; the first is the engine's default
+VARIANTS = {"lammps": [("continuous", False), ({"levels": 20}, False), ("continuous", True)],
+            "yade": [("continuous", True), ("continuous", False)],
+            "liggghts": [("continuous", True), ("continuous", False)]}
 
 
 def case_dict(nelx, nely, nelz, chi_map):
@@ -73,10 +79,7 @@ def main():
     for size in args.sizes.split(","):
         nelx, nely, nelz = SIZES[size]
         for engine in args.engines.split(","):
-            variants = [("continuous", True)]
-            if engine == "lammps":
-                variants = [("continuous", False), ({"levels": 20}, False), ("continuous", True)]
-            for chi_map, warm_start in variants:
+            for chi_map, warm_start in VARIANTS.get(engine, [("continuous", True)]):
                 n, setup, first, later = measure(engine, case_dict(nelx, nely, nelz, chi_map),
                                                  args.iterations, {"warm_start": warm_start})
                 label = chi_map if isinstance(chi_map, str) else f"{chi_map['levels']} levels"

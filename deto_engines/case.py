@@ -76,6 +76,8 @@ class Simulation:
     sensitivity: str = "direct"
     timestep: float | None = None
     steps: int | None = None
+    fd_step: float | None = None        # finite-difference chi step (default: 0.01 or a level)
+    fd_scheme: str = "forward"          # forward (Eq. 2.7) | central
 
 
 @dataclass
@@ -87,6 +89,7 @@ class Optimiser:
     stop: list = field(default_factory=lambda: ["change"])
     window: int = 10
     objective_tolerance: float = 1e-4
+    workers: int = 1                    # processes for finite-difference evaluations
 
 
 @dataclass
@@ -334,11 +337,14 @@ def parse_case(data, path=None, overrides=None):
     for i, s in enumerate(sims):
         key = f"simulations[{i}]"
         r.section(s, key, ("name", "type", "loads", "objective", "weight", "sensitivity",
-                           "timestep", "steps"), required=("name",))
+                           "timestep", "steps", "fd_step", "fd_scheme"), required=("name",))
         sim = Simulation(str(s["name"]), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
                          objective=r.choice(s, "objective", key, OBJECTIVES, "compliance"),
                          weight=r.number(s, "weight", key, 1.0, lo=0.0),
-                         sensitivity=r.choice(s, "sensitivity", key, SENSITIVITIES, "direct"))
+                         sensitivity=r.choice(s, "sensitivity", key, SENSITIVITIES, "direct"),
+                         fd_step=r.number(s, "fd_step", key, None, positive=True, hi=0.5),
+                         fd_scheme=r.choice(s, "fd_scheme", key, ("forward", "central"),
+                                            "forward"))
         if sim.type == "dynamic":
             sim.timestep = r.number(s, "timestep", key, positive=True)
             sim.steps = r.number(s, "steps", key, integer=True, lo=1)
@@ -365,14 +371,15 @@ def parse_case(data, path=None, overrides=None):
 
     o = data.get("optimiser") or {}
     r.section(o, "optimiser", ("method", "move_limit", "max_iterations", "tolerance", "stop",
-                               "window", "objective_tolerance"))
+                               "window", "objective_tolerance", "workers"))
     optimiser = Optimiser(r.choice(o, "method", "optimiser", ("oc",), "oc"),
                           r.number(o, "move_limit", "optimiser", 0.2, lo=1e-6, hi=1.0),
                           r.number(o, "max_iterations", "optimiser", 200, integer=True, lo=0),
                           r.number(o, "tolerance", "optimiser", 4e-3, lo=0.0),
                           window=r.number(o, "window", "optimiser", 10, integer=True, lo=2),
                           objective_tolerance=r.number(o, "objective_tolerance", "optimiser",
-                                                       1e-4, lo=0.0))
+                                                       1e-4, lo=0.0),
+                          workers=r.number(o, "workers", "optimiser", 1, integer=True, lo=1))
     stop = o.get("stop", ["change"])
     stop = [stop] if isinstance(stop, str) else stop
     if not isinstance(stop, list) or not stop or not all(x in STOP_RULES for x in stop):

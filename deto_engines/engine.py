@@ -128,6 +128,15 @@ class Engine(ABC):
         self._cache = Evaluation(used, results)
         return self._cache
 
+    def simulate(self, name, chi):
+        """One simulation on design chi, uncached: what finite differences perturb."""
+        if self.model is None:
+            raise RuntimeError(f"engine '{self.name}': call setup(model) before simulate()")
+        sim = next((s for s in self.model.simulations if s.name == name), None)
+        if sim is None:
+            raise KeyError(f"case '{self.model.name}' has no simulation '{name}'")
+        return self._run(sim, self.model.chi_map.quantise(np.asarray(chi, dtype=float)))
+
     @abstractmethod
     def _build(self, model):
         """Create the engine-side model (particles, bonds, supports) once."""

@@ -28,6 +28,8 @@ class SimulationModel:
     velocity: np.ndarray              # initial velocity (dynamic)
     timestep: float | None = None
     steps: int | None = None
+    fd_step: float | None = None
+    fd_scheme: str = "forward"
 
     @property
     def load_scale(self):
@@ -166,7 +168,8 @@ class Model:
             if s.type == "static" and not (force.any() or (imposed & (disp != 0)).any()):
                 raise CaseError(path, f"simulations[{i}].loads", "a non-zero force or displacement")
             sims.append(SimulationModel(s.name, s.type, s.objective, s.weight, s.sensitivity,
-                                        force, imposed, disp, vel, s.timestep, s.steps))
+                                        force, imposed, disp, vel, s.timestep, s.steps,
+                                        s.fd_step, s.fd_scheme))
         return cls(case.name, dim, pos, diam, bonds, r0,
                    make_potential(case.interaction.potential, case.interaction.a),
                    case.interaction.k0, design.penalty, design.chi_min, chi_map, design_mask,

@@ -42,17 +42,25 @@ def energy_sensitivity(model, chi, bond_energy):
     return model.penalty / chi * per_particle
 
 
-def combine(model, evaluation):
-    """(J, dJ/dchi, {simulation: C_s}) for an engine evaluation, direct sensitivities."""
+def combine(model, evaluation, gradients=None):
+    """(J, dJ/dchi, {simulation: C_s}) for an engine evaluation.
+
+    Direct sensitivities come from the bond energies; a simulation with sensitivity
+    'finite_difference' takes dC_s/dchi from `gradients[name]`. Methods mix by weighted
+    addition of sensitivities (Eq. 5.2)."""
     total, grad, values = 0.0, np.zeros(model.n), {}
     for sim in model.simulations:
-        if sim.sensitivity != "direct":
-            raise UnsupportedCase(f"simulation '{sim.name}': sensitivity '{sim.sensitivity}' is "
-                                  "not available yet; use 'direct'")
         obj = OBJECTIVES[sim.objective]
         res = evaluation.results[sim.name]
         values[sim.name] = obj.value(res)
         total += sim.weight * obj.sense * values[sim.name]
-        # both objectives: sense * dC/dchi = -dU_tot/dchi
-        grad -= sim.weight * energy_sensitivity(model, evaluation.chi, res.bond_energy)
+        if sim.sensitivity == "direct":
+            # both objectives: sense * dC/dchi = -dU_tot/dchi
+            grad -= sim.weight * energy_sensitivity(model, evaluation.chi, res.bond_energy)
+        elif gradients is None or sim.name not in gradients:
+            raise UnsupportedCase(f"simulation '{sim.name}' asks for finite-difference "
+                                  "sensitivities: pass its gradient (deto_engines."
+                                  "finite_difference.fd_gradient) or run it through the Optimiser")
+        else:
+            grad += sim.weight * obj.sense * gradients[sim.name]
     return total, grad, values

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .filter import SensitivityFilter
+from .finite_difference import PerturbationPool, fd_gradient
 from .oc import oc_update
 from .objectives import combine
 
@@ -57,8 +58,9 @@ class Checkpoint:
 
 
 class Optimiser:
-    def __init__(self, model, engine, settings, checkpoint=None, observers=()):
+    def __init__(self, model, engine, settings, checkpoint=None, observers=(), workers=None):
         self.model, self.engine, self.settings = model, engine, settings
+        self.workers = workers or settings.workers
         self.filter = SensitivityFilter(model.positions, model.filter_radius)
         self.checkpoint = Checkpoint(checkpoint) if checkpoint else None
         self.observers = list(observers)
@@ -71,6 +73,14 @@ class Optimiser:
         return {"case": self.model.name, "n": self.model.n}
 
     def run(self, max_iterations=None, resume=False):
+        fd_sims = [s for s in self.model.simulations if s.sensitivity == "finite_difference"]
+        if not fd_sims:
+            return self._run(max_iterations, resume, None, [])
+        with PerturbationPool(self.engine.name, self.engine.options, self.model,
+                              self.workers) as pool:
+            return self._run(max_iterations, resume, pool, fd_sims)
+
+    def _run(self, max_iterations, resume, pool, fd_sims):
         model, st = self.model, self.settings
         max_it = st.max_iterations if max_iterations is None else max_iterations
         design = model.design_mask
@@ -89,7 +99,8 @@ class Optimiser:
         while True:
             t0 = time.perf_counter()
             ev = self.engine.evaluate(chi)
-            J, dJ, values = combine(model, ev)
+            gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd_sims}
+            J, dJ, values = combine(model, ev, gradients)
             recent = np.vstack([recent, chi[None]])[-2 * st.window:]
             row = {"iteration": it, "objective": J, "volume_fraction": float(chi[design].mean()),
                    "change": float(change), "seconds": 0.0, "simulations": values}

@@ -1,0 +1,106 @@
+"""Finite-difference sensitivities (Eq. 2.7) against the direct ones, serial and parallel."""
+import copy
+
+import numpy as np
+import pytest
+
+from deto_engines.case import parse_case
+from deto_engines.errors import UnsupportedCase
+from deto_engines.finite_difference import PerturbationPool, fd_gradient, step_bounds
+from deto_engines.model import Model
+from deto_engines.objectives import combine, energy_sensitivity
+from deto_engines.optimiser import Optimiser
+from deto_engines.registry import engine_class
+
+from conftest import beam_dict, model_of, random_design, rel
+
+
+def fd_beam(scheme="central", step=1e-3, **over):
+    data = beam_dict(nelx=12, nely=4, force=-1.0, **over)
+    data["simulations"][0].update(sensitivity="finite_difference", fd_scheme=scheme,
+                                  fd_step=step)
+    return data
+
+
+def direct_gradient(model, chi):
+    with engine_class("reference")() as eng:
+        eng.setup(model)
+        res = eng.evaluate(chi).results["load"]
+    return -energy_sensitivity(model, chi, res.bond_energy)      # dU*/dchi
+
+
+@pytest.mark.parametrize("engine", ["reference", "lammps"])
+def test_central_differences_match_direct_sensitivity(engine):
+    if not engine_class(engine).availability()[0]:
+        pytest.skip(f"engine '{engine}' is not available here")
+    m = model_of(fd_beam())
+    chi = random_design(m, 0, 0.2, 0.9)
+    with PerturbationPool(engine, {}, m) as pool:
+        grad, runs = fd_gradient(pool, m, m.simulations[0], chi)
+    assert runs == 1 + 2 * m.design_mask.sum()
+    assert rel(grad, direct_gradient(m, chi)) < 1e-3
+
+
+def test_forward_differences_step_down_at_the_upper_bound():
+    m = model_of(fd_beam(scheme="forward", step=0.01))
+    chi = random_design(m, 1, 0.2, 0.9)
+    chi[:5] = 1.0
+    down, up = step_bounds(m, m.simulations[0], chi)
+    assert np.all(up[:5] == 1.0) and np.allclose(down[:5], 0.99)
+    assert np.all(down[5:] == chi[5:]) and np.allclose(up[5:], chi[5:] + 0.01)
+    with PerturbationPool("reference", {}, m) as pool:
+        grad, runs = fd_gradient(pool, m, m.simulations[0], chi)
+    assert runs == 1 + m.design_mask.sum()
+    assert rel(grad, direct_gradient(m, chi)) < 0.05          # forward: O(h) error
+
+
+def test_level_chi_map_steps_one_level():
+    data = fd_beam(scheme="central")
+    data["design"]["chi_map"] = {"levels": 11}
+    m = model_of(data)
+    chi = m.chi_map.quantise(random_design(m, 2, 0.2, 1.0))
+    down, up = step_bounds(m, m.simulations[0], chi)
+    top = chi == 1.0
+    assert np.allclose((up - chi)[~top], 0.1) and np.all(up[top] == 1.0)
+    assert np.allclose((chi - down)[top], 0.1)
+
+
+def test_parallel_pool_gives_the_same_bits():
+    m = model_of(fd_beam())
+    chi = random_design(m, 3, 0.2, 0.9)
+    with PerturbationPool("reference", {}, m, workers=1) as pool:
+        serial, _ = fd_gradient(pool, m, m.simulations[0], chi)
+    with PerturbationPool("reference", {}, m, workers=2) as pool:
+        parallel, _ = fd_gradient(pool, m, m.simulations[0], chi)
+    assert np.array_equal(serial, parallel)
+
+
+def test_combine_needs_the_gradient():
+    m = model_of(fd_beam())
+    with engine_class("reference")() as eng:
+        eng.setup(m)
+        ev = eng.evaluate(m.initial_design())
+    with pytest.raises(UnsupportedCase, match="finite-difference"):
+        combine(m, ev)
+
+
+def test_mixed_methods_add_weighted_sensitivities():
+    """Two simulations, one direct and one by finite differences (Eq. 5.2), against the same
+    case with both direct: the optimiser's designs agree."""
+    data = beam_dict(nelx=12, nely=4, force=-1.0)
+    w, h = 12e-3, float(3 * np.sqrt(3) / 2 * 1e-3)
+    data["simulations"].append({"name": "side", "weight": 0.5, "loads": [
+        {"select": {"nearest": [w, h]}, "force": [-1.0, 0.0]}]})
+    data["optimiser"] = {"max_iterations": 4}
+    runs = []
+    for sens in ("direct", "finite_difference"):
+        d = copy.deepcopy(data)
+        d["simulations"][1].update(sensitivity=sens, fd_scheme="central", fd_step=1e-3)
+        case = parse_case(d)
+        model = Model.from_case(case)
+        with engine_class("reference")() as eng:
+            eng.setup(model)
+            runs.append(Optimiser(model, eng, case.optimiser).run())
+    a, b = runs
+    assert np.abs(a.chi - b.chi).max() < 1e-3
+    assert abs(a.final_objective - b.final_objective) < 1e-6 * abs(a.final_objective)
