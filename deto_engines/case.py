@@ -16,7 +16,8 @@ from .potentials import POTENTIALS
 REQUIRED = object()
 LATTICES = ("hex2d", "hcp3d", "file")
 SIMULATION_TYPES = ("static", "dynamic")
-OBJECTIVES = ("compliance", "strain_energy")
+OBJECTIVES = ("compliance", "strain_energy", "kinetic_energy")
+STATISTICS = ("final", "max", "mean")
 SENSITIVITIES = ("direct", "finite_difference")
 LOAD_KINDS = ("force", "displacement", "velocity")
 STOP_RULES = ("change", "window", "objective")
@@ -40,6 +41,7 @@ class Interaction:
     k0: float
     a: float | None = None
     bond_cutoff: float = 1.01
+    density: float | None = None        # mass per volume (particles as spheres); dynamics
 
 
 @dataclass
@@ -78,6 +80,8 @@ class Simulation:
     steps: int | None = None
     fd_step: float | None = None        # finite-difference chi step (default: 0.01 or a level)
     fd_scheme: str = "forward"          # forward (Eq. 2.7) | central
+    record_every: int | None = None     # dynamic: steps between recorded states
+    statistic: str = "final"            # dynamic: final | max | mean of the objective's energy
 
 
 @dataclass
@@ -272,7 +276,8 @@ def parse_case(data, path=None, overrides=None):
         r.fail("geometry.remove", "a list of selections", remove)
     geometry.remove = [r.selection(s, f"geometry.remove[{i}]", dim) for i, s in enumerate(remove)]
 
-    it = r.section(data["interaction"], "interaction", ("potential", "k0", "a", "bond_cutoff"),
+    it = r.section(data["interaction"], "interaction", ("potential", "k0", "a", "bond_cutoff",
+                                                        "density"),
                    required=("potential", "k0"))
     pot = r.choice(it, "potential", "interaction", tuple(POTENTIALS))
     interaction = Interaction(pot, r.number(it, "k0", "interaction", positive=True),
@@ -280,6 +285,7 @@ def parse_case(data, path=None, overrides=None):
                                                    hi=3.0))
     if POTENTIALS[pot].needs_a:
         interaction.a = r.number(it, "a", "interaction", positive=True)
+    interaction.density = r.number(it, "density", "interaction", None, positive=True)
 
     d = r.section(data["design"], "design",
                   ("volume_fraction", "penalty", "chi_min", "chi_map", "fixed", "initial"),
@@ -337,17 +343,35 @@ def parse_case(data, path=None, overrides=None):
     for i, s in enumerate(sims):
         key = f"simulations[{i}]"
         r.section(s, key, ("name", "type", "loads", "objective", "weight", "sensitivity",
-                           "timestep", "steps", "fd_step", "fd_scheme"), required=("name",))
+                           "timestep", "steps", "fd_step", "fd_scheme", "record_every",
+                           "statistic"), required=("name",))
         sim = Simulation(str(s["name"]), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
                          objective=r.choice(s, "objective", key, OBJECTIVES, "compliance"),
                          weight=r.number(s, "weight", key, 1.0, lo=0.0),
-                         sensitivity=r.choice(s, "sensitivity", key, SENSITIVITIES, "direct"),
+                         sensitivity=r.choice(s, "sensitivity", key, SENSITIVITIES,
+                                              "finite_difference" if s.get("type") == "dynamic"
+                                              else "direct"),
                          fd_step=r.number(s, "fd_step", key, None, positive=True, hi=0.5),
                          fd_scheme=r.choice(s, "fd_scheme", key, ("forward", "central"),
                                             "forward"))
         if sim.type == "dynamic":
             sim.timestep = r.number(s, "timestep", key, positive=True)
             sim.steps = r.number(s, "steps", key, integer=True, lo=1)
+            sim.record_every = r.number(s, "record_every", key, max(1, sim.steps // 200),
+                                        integer=True, lo=1)
+            sim.statistic = r.choice(s, "statistic", key, STATISTICS, "final")
+            if interaction.density is None:
+                r.fail("interaction.density", "a particle density (mass per volume) for the "
+                       f"dynamic simulation '{sim.name}'")
+            if sim.sensitivity == "direct":
+                r.fail(key + ".sensitivity", "finite_difference: a dynamic simulation has no "
+                       "direct sensitivity", "direct")
+        elif "statistic" in s or "record_every" in s:
+            r.fail(key + ".statistic", "no statistic or record_every on a static simulation",
+                   s.get("statistic", s.get("record_every")))
+        if sim.objective == "kinetic_energy" and sim.type != "dynamic":
+            r.fail(key + ".objective", "compliance or strain_energy for a static simulation",
+                   sim.objective)
         loads = s.get("loads") or []
         if not isinstance(loads, list):
             r.fail(key + ".loads", "a list of loads", loads)

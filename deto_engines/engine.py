@@ -53,6 +53,7 @@ class SimulationResult:
     displacement: (n, dim) final minus initial positions.
     external_work: sum F . u of the imposed forces.
     strain_energy: total bond energy U_tot.
+    series: for dynamic runs, arrays step, time, kinetic, strain, work, total.
     info: engine diagnostics (iterations, residual, seconds, ...).
     """
     bond_energy: np.ndarray
@@ -60,6 +61,7 @@ class SimulationResult:
     external_work: float
     strain_energy: float
     reaction: np.ndarray | None = None
+    series: dict | None = None           # dynamic runs: energies over time (dynamics.py)
     info: dict = field(default_factory=dict)
 
 

@@ -50,8 +50,8 @@ class _Worker:
 
     @classmethod
     def value(cls, task):
-        sim_name, objective, chi = task
-        return OBJECTIVES[objective].value(cls.engine.simulate(sim_name, chi))
+        sim_name, objective, statistic, chi = task
+        return OBJECTIVES[objective].value(cls.engine.simulate(sim_name, chi), statistic)
 
 
 class PerturbationPool:
@@ -72,7 +72,7 @@ class PerturbationPool:
                                              initargs=(engine_name, options, model))
 
     def values(self, sim, designs):
-        tasks = [(sim.name, sim.objective, d) for d in designs]
+        tasks = [(sim.name, sim.objective, sim.statistic, d) for d in designs]
         if self._pool is None:
             return np.array([self._local.value(t) for t in tasks])
         chunk = max(1, len(tasks) // (4 * self.workers))

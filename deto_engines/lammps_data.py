@@ -23,14 +23,16 @@ def box(x, dim, margin):
 
 
 def write_data(path, x, lo, hi, atom_types, n_atom_types, bonds, bond_types, n_bond_types,
-               bond_coeffs=None):
+               bond_coeffs=None, masses=None, velocities=None):
     """Data file for atom_style bond / molecular: 'id mol type x y z', bonds 'id type i j'
-    (atoms and bonds 0-based in, 1-based out); bond_coeffs (n_bond_types, k) rows if given."""
+    (atoms and bonds 0-based in, 1-based out); bond_coeffs (n_bond_types, k) rows, per-type
+    masses and velocities (n, 3) if given."""
     n, m = len(x), len(bonds)
     lines = ["deto-engines model", "", f"{n} atoms", f"{m} bonds", f"{n_atom_types} atom types",
              f"{n_bond_types} bond types", ""]
     lines += [f"{a:.17g} {b:.17g} {c}lo {c}hi" for a, b, c in zip(lo, hi, "xyz")]
-    lines += ["", "Masses", ""] + [f"{t + 1} 1.0" for t in range(n_atom_types)]
+    masses = np.ones(n_atom_types) if masses is None else masses
+    lines += ["", "Masses", ""] + [f"{t + 1} {mt:.17g}" for t, mt in enumerate(masses)]
     with open(path, "w") as fh:
         fh.write("\n".join(lines) + "\n")
         if bond_coeffs is not None:
@@ -40,5 +42,9 @@ def write_data(path, x, lo, hi, atom_types, n_atom_types, bonds, bond_types, n_b
         fh.write("\nAtoms\n\n")
         np.savetxt(fh, np.column_stack([np.arange(1, n + 1), np.ones(n), atom_types + 1, x]),
                    fmt=["%d", "%d", "%d", "%.17g", "%.17g", "%.17g"])
+        if velocities is not None:
+            fh.write("\nVelocities\n\n")
+            np.savetxt(fh, np.column_stack([np.arange(1, n + 1), velocities]),
+                       fmt=["%d", "%.17g", "%.17g", "%.17g"])
         fh.write("\nBonds\n\n")
         np.savetxt(fh, np.column_stack([np.arange(1, m + 1), bond_types + 1, bonds + 1]), fmt="%d")

@@ -30,6 +30,8 @@ class SimulationModel:
     steps: int | None = None
     fd_step: float | None = None
     fd_scheme: str = "forward"
+    record_every: int | None = None
+    statistic: str = "final"
 
     @property
     def load_scale(self):
@@ -55,6 +57,7 @@ class Model:
     supported: np.ndarray            # bool (n, dim): DOF held at zero displacement
     simulations: list
     volume: float                    # domain volume (thickness 1 in 2D) for per-particle stress
+    masses: np.ndarray | None        # (n,) particle masses (spheres of the density), dynamics
     volume_fraction: float
     initial_chi: float
     filter_radius: float
@@ -169,9 +172,12 @@ class Model:
                 raise CaseError(path, f"simulations[{i}].loads", "a non-zero force or displacement")
             sims.append(SimulationModel(s.name, s.type, s.objective, s.weight, s.sensitivity,
                                         force, imposed, disp, vel, s.timestep, s.steps,
-                                        s.fd_step, s.fd_scheme))
+                                        s.fd_step, s.fd_scheme, s.record_every, s.statistic))
         return cls(case.name, dim, pos, diam, bonds, r0,
                    make_potential(case.interaction.potential, case.interaction.a),
                    case.interaction.k0, design.penalty, design.chi_min, chi_map, design_mask,
-                   fixed_chi, supported, sims, volume, design.volume_fraction, design.initial,
+                   fixed_chi, supported, sims, volume,
+                   None if case.interaction.density is None else
+                   case.interaction.density * np.pi / 6 * diam ** 3,
+                   design.volume_fraction, design.initial,
                    case.filter_radius, case)

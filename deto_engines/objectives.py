@@ -23,15 +23,26 @@ class Objective:
     sense: int
     description: str
 
-    def value(self, result):
-        if self.name == "compliance":
-            return result.external_work - result.strain_energy
-        return result.strain_energy
+    def value(self, result, statistic="final"):
+        """The objective of a result; for dynamic runs `statistic` (final, max, mean) of its
+        energy over time."""
+        if result.series is None or statistic == "final":
+            if self.name == "compliance":
+                return result.external_work - result.strain_energy
+            if self.name == "kinetic_energy":
+                return float(result.series["kinetic"][-1])
+            return result.strain_energy
+        s = result.series
+        series = {"compliance": s["work"] - s["strain"], "strain_energy": s["strain"],
+                  "kinetic_energy": s["kinetic"]}[self.name]
+        return float(series.max() if statistic == "max" else series.mean())
 
 
 OBJECTIVES = {
     "compliance": Objective("compliance", +1, "complementary energy U* = F.u - U (minimised)"),
     "strain_energy": Objective("strain_energy", -1, "strain energy U (maximised)"),
+    "kinetic_energy": Objective("kinetic_energy", +1, "kinetic energy of a dynamic run "
+                                "(minimised)"),
 }
 
 
@@ -52,7 +63,7 @@ def combine(model, evaluation, gradients=None):
     for sim in model.simulations:
         obj = OBJECTIVES[sim.objective]
         res = evaluation.results[sim.name]
-        values[sim.name] = obj.value(res)
+        values[sim.name] = obj.value(res, sim.statistic)
         total += sim.weight * obj.sense * values[sim.name]
         if sim.sensitivity == "direct":
             # both objectives: sense * dC/dchi = -dU_tot/dchi

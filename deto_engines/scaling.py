@@ -31,6 +31,12 @@ class InternalUnits:
         x0 = (model.positions - centre) / L0
         return cls(F0, L0, x0, float(np.finfo(float).eps * np.abs(x0).max()))
 
+    def time_and_mass(self, sim):
+        """(T0, M0) for a dynamic simulation: time unit = its timestep (dt = 1 internally), mass
+        unit F0 T0^2 / L0, velocity unit L0 / T0."""
+        T0 = sim.timestep
+        return T0, self.F0 * T0 ** 2 / self.L0
+
     def load_scale(self, sim):
         """Force scale of one simulation in internal units (1 when it is displacement-driven)."""
         return sim.load_scale / self.F0 if sim.force.any() else 1.0

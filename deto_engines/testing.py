@@ -166,6 +166,7 @@ class EngineConformance:
             data["interaction"]["potential"] = missing[0]
         elif "dynamic" not in self.caps.simulation_types:
             data["simulations"][0].update(type="dynamic", timestep=1e-6, steps=10)
+            data["interaction"]["density"] = 2500.0
         elif 3 not in self.caps.dimensions:
             data = small_case(3)
         else:

@@ -16,24 +16,28 @@ from conftest import beam_dict, block_dict
 AVAILABLE = [r["name"] for r in describe_engines() if r["available"] and r["name"] != "reference"]
 
 
-def nonlinear_case():
+def nonlinear_case(scale=1.0):
     data = beam_dict(nelx=30, nely=10, force=-10.0)     # a*s up to ~0.4: materially nonlinear
     data["interaction"] = {"potential": "weak-t", "k0": 1e8, "a": 4e5}
     data["design"]["chi_map"] = {"levels": 11}
     return data
 
 
-def displacement_case():
+def displacement_case(scale=1.0):
     data = beam_dict(nelx=30, nely=10)
     data["simulations"][0]["loads"] = [{"select": {"nearest": [0.015, 0.0078]},
-                                        "displacement": [None, -1e-7]}]
+                                        "displacement": [None, -1e-5 * scale]}]
     data["simulations"][0]["objective"] = "strain_energy"
     return data
 
 
-CASES = {"beam-2d": lambda: beam_dict(nelx=30, nely=10, force=-1.0),
-         "block-3d": lambda: block_dict(nelx=6, nely=5, nelz=4, force=-1.0),
+# loads give u/D ~ 1e-3: small, and within reach of every engine (LIGGGHTS's CG steps are limited
+# by the round-off of absolute positions near u/D ~ 1e-5)
+CASES = {"beam-2d": lambda scale=1.0: beam_dict(nelx=30, nely=10, force=-100.0 * scale),
+         "block-3d": lambda scale=1.0: block_dict(nelx=6, nely=5, nelz=4, force=-100.0 * scale),
          "weak-t": nonlinear_case, "imposed-displacement": displacement_case}
+# a linear solver is compared where geometric nonlinearity is negligible (u/D ~ 1e-5)
+LOAD_SCALE = {"linear": 0.01}
 
 
 def supported_pairs():
@@ -47,7 +51,7 @@ def supported_pairs():
 
 @pytest.mark.parametrize("engine, name", supported_pairs())
 def test_same_topology_as_reference(tmp_path, engine, name):
-    data = CASES[name]()
+    data = CASES[name](LOAD_SCALE.get(engine, 1.0))
     data["optimiser"] = {"max_iterations": 25}
     case = parse_case(data)
     model = Model.from_case(case)

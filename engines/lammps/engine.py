@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
 from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
@@ -36,9 +37,9 @@ FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS l
 
 class LammpsEngine(Engine):
     name = "lammps"
-    capabilities = Capabilities(simulation_types=frozenset({"static"}),
+    capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset(POTENTIALS),
-                                load_kinds=frozenset({"force", "displacement"}),
+                                load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}))
     default_options = {
         "min_style": "fire",         # damped dynamics with Jacobi masses (see _apply_design)
@@ -234,6 +235,8 @@ class LammpsEngine(Engine):
         return fixes
 
     def _run(self, sim, chi):
+        if sim.type == "dynamic":
+            return self._run_dynamic(sim, chi)
         model, opt = self.model, self.options
         t0 = time.perf_counter()
         self._apply_design(chi)
@@ -295,6 +298,42 @@ class LammpsEngine(Engine):
             external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
             info={"iterations": iters, "residual": residual, "warm_start": u0 is not None,
                   "seconds": time.perf_counter() - t0})
+
+    def _run_dynamic(self, sim, chi):
+        """Velocity Verlet (fix nve) with physical masses, constant loads and held DOFs."""
+        model, units, t0 = self.model, self.units, time.perf_counter()
+        T0, M0 = units.time_and_mass(sim)
+        self._apply_design(chi)
+        order = self._ids - 1
+        np.ctypeslib.as_array(self.lmp.extract_atom("rmass"), shape=(model.n,))[:] = \
+            (model.masses / M0)[order]
+        self._applied = None            # the next static solve restores the Jacobi masses
+        u0, v0 = initial_state(model, sim)
+        self.lmp.numpy.extract_atom("x")[:, :model.dim] = (self.x0 + u0 / self.L0)[order]
+        self.lmp.numpy.extract_atom("v")[:, :model.dim] = (v0 * T0 / self.L0)[order]
+        fixes = self._simulation_fixes(sim)
+        self._cmd("fix integrate all nve", "timestep 1.0", "reset_timestep 0")
+        back = np.argsort(order)
+        steps, us, vs = [], [], []
+        try:
+            done = 0
+            while True:
+                lmp_x = self.lmp.numpy.extract_atom("x")[:, :model.dim][back]
+                lmp_v = self.lmp.numpy.extract_atom("v")[:, :model.dim][back]
+                steps.append(done)
+                us.append((lmp_x - self.x0) * self.L0)
+                vs.append(lmp_v * self.L0 / T0)
+                if done >= sim.steps:
+                    break
+                n = min(sim.record_every, sim.steps - done)
+                self._cmd(f"run {n} pre {'yes' if done == 0 else 'no'} post no")
+                done += n
+        finally:
+            self._cmd("unfix integrate", *[f"unfix {f}" for f in fixes],
+                      *[f"group {f} delete" for f in fixes], "reset_timestep 0")
+        return dynamic_result(model, sim, chi,
+                              Trajectory(np.array(steps), np.array(us), np.array(vs)),
+                              {"steps": sim.steps, "seconds": time.perf_counter() - t0})
 
     def _place(self, sim, u0):
         """Positions at the start of a minimisation: u0 (internal units) or rest, plus the

@@ -21,14 +21,27 @@ from pathlib import Path
 
 import numpy as np
 
+from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
 from deto_engines.engine import Capabilities, Engine, SimulationResult
-from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable
+from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
 from deto_engines.mechanics import bond_geometry
 from deto_engines.processes import run_process, tail
 from deto_engines.scaling import InternalUnits, row_groups
 
 TEMPLATES = Path(__file__).with_name("templates")
+
+
+def _read_frames(path, n):
+    """[(step, rows)] of a LAMMPS-style custom dump with n atoms per frame."""
+    lines = path.read_text().splitlines()
+    frames, i = [], 0
+    while i < len(lines):
+        step = int(lines[i + 1])
+        rows = np.loadtxt(lines[i + 9:i + 9 + n], ndmin=2)
+        frames.append((step, rows))
+        i += 9 + n
+    return frames
 MAX_GROUPS = 30          # LIGGGHTS allows 32 groups, 'all' included
 # Open MPI singleton start-up: ~0.35 s by default, ~0.04 s with these (measured)
 MPI_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_pml": "ob1"}
@@ -37,9 +50,9 @@ HINT = "run with engine option keep_directory to inspect the input, data file an
 
 class LiggghtsEngine(Engine):
     name = "liggghts"
-    capabilities = Capabilities(simulation_types=frozenset({"static"}),
+    capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset({"harmonic"}),
-                                load_kinds=frozenset({"force", "displacement"}),
+                                load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}))
     default_options = {
         "executable": "liggghts",     # on PATH, or a full path
@@ -90,9 +103,9 @@ class LiggghtsEngine(Engine):
             return x0
         return x0 - np.sum(f * x0) / total.dot(total) * total
 
-    def _write_model(self, chi, x0, u):
+    def _write_model(self, chi, x0, u, floor, mass=1.0, velocity=None):
         model, units = self.model, self.units
-        solve_chi = np.maximum(chi, self.options["chi_floor"])
+        solve_chi = np.maximum(chi, floor)
         x = np.zeros((model.n, 3))
         x[:, :model.dim] = x0 + u
         lo, hi = box(x, model.dim, np.ptp(x0, axis=0).max() +
@@ -103,14 +116,18 @@ class LiggghtsEngine(Engine):
             level = cm.level_index(chi)
             atom_types, n_types = level, len(cm.levels)
             bond_types = cm.pair_index(level[model.bonds[:, 0]], level[model.bonds[:, 1]])
-            k = cm.pair_intensities(model.penalty, self.options["chi_floor"])
+            k = cm.pair_intensities(model.penalty, floor)
             coeffs = np.column_stack([0.5 * k, np.full(len(k), r0[0])])  # harmonic: K = k / 2
         else:
             atom_types, n_types = np.zeros(model.n, dtype=int), 1
             bond_types = np.arange(len(model.bonds))
             coeffs = np.column_stack([0.5 * model.bond_stiffness(solve_chi) / model.k0, r0])
+        v = None
+        if velocity is not None:
+            v = np.zeros((model.n, 3))
+            v[:, :model.dim] = velocity
         write_data(self.workdir / "model.data", x, lo, hi, atom_types, n_types, model.bonds,
-                   bond_types, len(coeffs), coeffs)
+                   bond_types, len(coeffs), coeffs, np.full(n_types, mass), v)
 
     def _write_fixes(self, sim):
         model, lines, pad = self.model, [], " 0.0" if self.model.dim == 2 else ""
@@ -135,6 +152,8 @@ class LiggghtsEngine(Engine):
 
     # --- running --------------------------------------------------------------------------
     def _run(self, sim, chi):
+        if sim.type == "dynamic":
+            return self._run_dynamic(sim, chi)
         model, opt, units = self.model, self.options, self.units
         t0 = time.perf_counter()
         u = self._warm.get(sim.name) if opt["warm_start"] else None
@@ -142,27 +161,14 @@ class LiggghtsEngine(Engine):
         u[sim.imposed] = sim.displacement[sim.imposed] / units.L0
         u[model.supported & ~sim.imposed] = 0.0
         x0 = self._origin(sim)
-        self._write_model(chi, x0, u)
+        self._write_model(chi, x0, u, opt["chi_floor"])
         self._write_fixes(sim)
         scale = units.load_scale(sim)
         tol = opt["force_tolerance"] * scale
-        out, log = self.workdir / "final.dump", self.workdir / "liggghts.out"
-        out.unlink(missing_ok=True)
-        variables = {"dim": model.dim, "zbound": "p" if model.dim == 2 else "f",
-                     "data": "model.data", "fixes": "fixes.in", "ftol": f"{tol:.6g}",
-                     "maxiter": opt["max_iterations"], "maxeval": 10 * opt["max_iterations"],
-                     "tries": opt["tries"], "out": out.name,
-                     "dmax": f"{opt['dmax'] * model.length_scale / units.L0:.6g}"}
-        argv = self.argv + ["-in", str(TEMPLATES / "static.in"), "-log", "log.liggghts",
-                            "-nocite"]
-        for k, v in variables.items():
-            argv += ["-var", k, str(v)]
-        run_process(self.name, argv, self.workdir, opt["timeout"], log, self.env, HINT,
-                    program="LIGGGHTS")
-        text = log.read_bytes().decode("utf-8", errors="replace")
-        if "ERROR" in text or not out.is_file():
-            raise EngineError(self.name, f"simulation '{sim.name}' of case '{model.name}': "
-                              f"LIGGGHTS reported an error:\n{tail(log)}", HINT)
+        text, out = self._liggghts(sim, "static.in", {
+            "ftol": f"{tol:.6g}", "maxiter": opt["max_iterations"],
+            "maxeval": 10 * opt["max_iterations"], "tries": opt["tries"],
+            "dmax": f"{opt['dmax'] * model.length_scale / units.L0:.6g}"})
         dump = np.loadtxt(out, skiprows=9, ndmin=2)
         x, f = dump[:, 1:1 + model.dim], dump[:, 4:4 + model.dim]
         free = ~(model.supported | sim.imposed)
@@ -187,6 +193,47 @@ class LiggghtsEngine(Engine):
             external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
             info={"residual": residual, "minimize_runs": iters,
                   "seconds": time.perf_counter() - t0})
+
+    def _liggghts(self, sim, template, variables):
+        """Run one input template; (output text, path of its dump) or a clear error."""
+        out, log = self.workdir / "result.dump", self.workdir / "liggghts.out"
+        out.unlink(missing_ok=True)
+        variables = {"dim": self.model.dim, "zbound": "p" if self.model.dim == 2 else "f",
+                     "data": "model.data", "fixes": "fixes.in", "out": out.name, **variables}
+        argv = self.argv + ["-in", str(TEMPLATES / template), "-log", "log.liggghts", "-nocite"]
+        for k, v in variables.items():
+            argv += ["-var", k, str(v)]
+        run_process(self.name, argv, self.workdir, self.options["timeout"], log, self.env, HINT,
+                    program="LIGGGHTS")
+        text = log.read_bytes().decode("utf-8", errors="replace")
+        if "ERROR" in text or not out.is_file():
+            raise EngineError(self.name, f"simulation '{sim.name}' of case '{self.model.name}': "
+                              f"LIGGGHTS reported an error:\n{tail(log)}", HINT)
+        return text, out
+
+    def _run_dynamic(self, sim, chi):
+        """Undamped velocity Verlet (fix nve) with the true stiffness (no chi floor)."""
+        model, units, t0 = self.model, self.units, time.perf_counter()
+        if np.ptp(model.masses) > 1e-12 * model.masses.mean():
+            raise UnsupportedCase(f"engine 'liggghts': dynamic simulation '{sim.name}' needs equal "
+                                  "particle masses (masses are per atom type here)")
+        T0, M0 = units.time_and_mass(sim)
+        u0, v0 = initial_state(model, sim)
+        x0 = self._origin(sim)
+        self._write_model(chi, x0, u0 / units.L0, 0.0, model.masses[0] / M0,
+                          v0 * T0 / units.L0)
+        self._write_fixes(sim)
+        _, out = self._liggghts(sim, "dynamic.in", {"steps": sim.steps,
+                                                    "every": sim.record_every})
+        frames = _read_frames(out, model.n)
+        steps = np.array([f[0] for f in frames])
+        keep = (steps % sim.record_every == 0) | (steps == sim.steps)
+        dim = model.dim
+        x = np.array([f[1][:, 1:1 + dim] for f in frames])[keep]
+        v = np.array([f[1][:, 4:4 + dim] for f in frames])[keep]
+        return dynamic_result(model, sim, chi,
+                              Trajectory(steps[keep], (x - x0) * units.L0, v * units.L0 / T0),
+                              {"steps": sim.steps, "seconds": time.perf_counter() - t0})
 
     def close(self):
         tmp = getattr(self, "_tmp", None)

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
 from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError, EngineUnavailable
 from deto_engines.processes import JsonLineWorker
@@ -52,9 +53,9 @@ def _probe(python, yade_path):
 
 class YadeEngine(Engine):
     name = "yade"
-    capabilities = Capabilities(simulation_types=frozenset({"static"}),
+    capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset({"harmonic"}),
-                                load_kinds=frozenset({"force", "displacement"}),
+                                load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}))
     default_options = {
         "python": "/usr/bin/python3",     # the interpreter YADE was built for
@@ -97,11 +98,19 @@ class YadeEngine(Engine):
                             bonds=model.bonds.tolist())
         self._warm = {}
 
+    def _held_and_forces(self, sim):
+        held = self.model.supported | sim.imposed
+        return ([(int(j), "".join(a for a, h in zip("xyz", row) if h))
+                 for j, row in enumerate(held) if row.any()],
+                [(vec.tolist(), idx.tolist()) for vec, idx in row_groups(sim.force / self.units.F0)])
+
     def _run(self, sim, chi):
+        if sim.type == "dynamic":
+            return self._run_dynamic(sim, chi)
         model, opt, units = self.model, self.options, self.units
         t0 = time.perf_counter()
         k = model.bond_stiffness(chi) / model.k0
-        held = model.supported | sim.imposed
+        held, forces = self._held_and_forces(sim)
         u = self._warm.get(sim.name) if opt["warm_start"] else None
         u = np.zeros((model.n, model.dim)) if u is None else u.copy()
         u[sim.imposed] = sim.displacement[sim.imposed] / units.L0
@@ -110,9 +119,7 @@ class YadeEngine(Engine):
         reply = self.worker.request(
             "static", opt["request_timeout"] or opt["wall_seconds"] + 60.0, stiffness=k.tolist(),
             mass=jacobi_masses(model, k).tolist(), start=(units.x0 + u).tolist(),
-            held=[(int(j), "".join(a for a, h in zip("xyz", row) if h))
-                  for j, row in enumerate(held) if row.any()],
-            forces=[(vec.tolist(), idx.tolist()) for vec, idx in row_groups(sim.force / units.F0)],
+            held=held, forces=forces,
             tolerance=opt["force_tolerance"] * scale, check_every=opt["check_every"],
             max_steps=opt["max_steps"], stall_steps=opt["stall_steps"],
             wall_seconds=opt["wall_seconds"], damping=opt["damping"], dt=opt["timestep"])
@@ -133,6 +140,24 @@ class YadeEngine(Engine):
             external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
             info={"steps": reply["steps"], "residual": residual, "seconds":
                   time.perf_counter() - t0, "engine_seconds": reply["seconds"]})
+
+    def _run_dynamic(self, sim, chi):
+        model, units, t0 = self.model, self.units, time.perf_counter()
+        T0, M0 = units.time_and_mass(sim)
+        u0, v0 = initial_state(model, sim)
+        held, forces = self._held_and_forces(sim)
+        reply = self.worker.request(
+            "dynamic", self.options["request_timeout"] or self.options["wall_seconds"] + 60.0,
+            stiffness=(model.bond_stiffness(chi) / model.k0).tolist(),
+            mass=(model.masses / M0).tolist(), start=(units.x0 + u0 / units.L0).tolist(),
+            velocity=(v0 * T0 / units.L0).tolist(), held=held, forces=forces,
+            steps=sim.steps, record_every=sim.record_every)
+        steps = np.array([r[0] for r in reply["records"]])
+        u = (np.array([r[1] for r in reply["records"]]) - units.x0) * units.L0
+        v = np.array([r[2] for r in reply["records"]]) * units.L0 / T0
+        return dynamic_result(model, sim, chi, Trajectory(steps, u, v),
+                              {"steps": sim.steps, "seconds": time.perf_counter() - t0,
+                               "engine_seconds": reply["seconds"]})
 
     def close(self):
         worker = getattr(self, "worker", None)

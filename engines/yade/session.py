@@ -3,7 +3,7 @@
 Runs under the interpreter YADE was built for (Debian's python3), not the project's, so it
 imports nothing from deto-engines: the protocol carries everything. One JSON object per line:
 
-  request  {"op": "build" | "static" | "quit", "args": {...}}
+  request  {"op": "build" | "static" | "dynamic" | "quit", "args": {...}}
   reply    {"ok": true, ...}  or  {"ok": false, "error": "...", "traceback": "..."}
 
 All quantities are in the adapter's internal units (force F0, length F0/k0). Bonds are explicit
@@ -50,7 +50,7 @@ class Session:
         return {"bodies": len(O.bodies), "interactions": len(O.interactions)}
 
     # --- one design and one simulation ----------------------------------------------------
-    def _prepare(self, stiffness, mass, start, held, forces, damping, dt):
+    def _prepare(self, stiffness, mass, start, held, forces, damping, dt, velocity=None):
         for i, k in zip(self.bonds, stiffness):
             i.phys.kn = k
         held = {int(j): axes for j, axes in held}
@@ -59,7 +59,8 @@ class Session:
             s.mass = mass[j]
             s.inertia = Vector3(mass[j], mass[j], mass[j])
             s.pos = Vector3(*(list(start[j]) + [0.0] * (3 - self.dim)))
-            s.vel = Vector3(0, 0, 0)
+            s.vel = Vector3(*(list(velocity[j]) + [0.0] * (3 - self.dim))) if velocity \
+                else Vector3(0, 0, 0)
             s.angVel = Vector3(0, 0, 0)
             s.blockedDOFs = self.base_blocked + held.get(j, "")
         loads = [yw.ForceEngine(ids=[int(j) for j in ids],
@@ -117,6 +118,22 @@ class Session:
         pos, energy = self._state()
         return {"status": status, "steps": steps, "residual": residual, "positions": pos,
                 "bond_energy": energy, "seconds": time.time() - t0}
+
+
+    def dynamic(self, stiffness, mass, start, velocity, held, forces, steps, record_every):
+        """Undamped leapfrog (NewtonIntegrator, damping 0), dt = 1; positions and velocities
+        recorded every record_every steps."""
+        self._prepare(stiffness, mass, start, held, forces, 0.0, 1.0, velocity)
+        t0, done, records = time.time(), 0, []
+        while True:
+            records.append([done, [list(b.state.pos)[: self.dim] for b in O.bodies],
+                            [list(b.state.vel)[: self.dim] for b in O.bodies]])
+            if done >= steps:
+                break
+            for _ in range(min(record_every, steps - done)):
+                O.step()
+            done = min(done + record_every, steps)
+        return {"records": records, "seconds": time.time() - t0}
 
 
 def main():

@@ -1,0 +1,120 @@
+"""Dynamic runs on every engine that declares them: an analytic oscillator, energy
+conservation, cross-engine trajectories, and an optimisation with a dynamic objective."""
+import copy
+
+import numpy as np
+import pytest
+
+from deto_engines.case import parse_case
+from deto_engines.errors import CaseError
+from deto_engines.model import Model
+from deto_engines.optimiser import Optimiser
+from deto_engines.registry import describe_engines, engine_class
+
+from conftest import beam_dict, model_of
+
+DYNAMIC = [r["name"] for r in describe_engines()
+           if r["available"] and "dynamic" in r["capabilities"].get("simulation_types", [])]
+pytestmark = pytest.mark.skipif(not DYNAMIC, reason="no engine with dynamic runs is installed")
+
+RHO, D, K0 = 2500.0, 1e-3, 1e8
+
+
+def impact_beam(nelx=20, nely=6, steps=4000):
+    """A beam hit at the top centre: a patch of particles starts at 0.1 m/s downwards."""
+    data = beam_dict(nelx=nelx, nely=nely)
+    data["interaction"]["density"] = RHO
+    w, h = nelx * D, float((nely - 1) * np.sqrt(3) / 2 * D)
+    data["simulations"] = [{"name": "impact", "type": "dynamic", "timestep": 1e-8,
+                            "steps": steps, "record_every": 100, "loads": [
+                                {"select": {"box": [[w / 2 - 2 * D, w / 2 + 2 * D],
+                                                    [h - 0.1 * D, None]]},
+                                 "velocity": [0.0, -0.1]}]}]
+    return data
+
+
+def run(engine, data, chi=None):
+    m = model_of(data)
+    chi = np.random.default_rng(0).uniform(0.3, 1.0, m.n) if chi is None else chi
+    with engine_class(engine)() as eng:
+        eng.setup(m)
+        return m, eng.evaluate(chi).results[m.simulations[0].name]
+
+
+@pytest.mark.parametrize("engine", DYNAMIC)
+def test_single_bond_oscillator(tmp_path, engine):
+    """Two particles, one held: the free one starts at v and oscillates with omega = sqrt(k/m);
+    a quarter period turns all kinetic energy into bond energy."""
+    (tmp_path / "pair.csv").write_text(f"x,y\n0,0\n{D},0\n")
+    m_p = RHO * np.pi / 6 * D ** 3
+    omega = np.sqrt(K0 / m_p)
+    dt = 2 * np.pi / omega / 400
+    data = {"name": "oscillator", "geometry": {"lattice": "file", "file": str(tmp_path / "pair.csv"),
+                                               "diameter": D},
+            "interaction": {"potential": "harmonic", "k0": K0, "density": RHO},
+            "design": {"volume_fraction": 0.5},
+            "filter": {"radius": 1.5 * D},
+            "supports": [{"select": {"ids": [1]}, "fix": ["x", "y"]},
+                         {"select": {"ids": [2]}, "fix": ["y"]}],
+            "simulations": [{"name": "swing", "type": "dynamic", "timestep": dt, "steps": 400,
+                             "record_every": 1, "statistic": "max", "objective": "strain_energy",
+                             "loads": [{"select": {"ids": [2]}, "velocity": [1e-3, 0.0]}]}]}
+    model, res = run(engine, data, np.ones(2))
+    K0_kin = 0.5 * m_p * 1e-6
+    s = res.series
+    assert abs(s["strain"].max() - K0_kin) < 1e-3 * K0_kin
+    quarter = int(np.argmax(s["strain"][:200]))
+    assert abs(quarter - 100) <= 1                            # T / 4 = 100 steps
+    u = res.displacement[1, 0]
+    assert abs(u - 1e-3 / omega * np.sin(omega * 400 * dt)) < 1e-2 * 1e-3 / omega
+
+
+@pytest.mark.parametrize("engine", DYNAMIC)
+def test_energy_is_conserved(engine):
+    _, res = run(engine, impact_beam())
+    total = res.series["total"]
+    assert np.abs(total - total[0]).max() < 1e-2 * total[0]
+    assert res.series["strain"].max() > 0.1 * total[0]     # the impact loads the bonds
+
+
+def test_engines_follow_the_same_trajectory():
+    if len(DYNAMIC) < 2:
+        pytest.skip("fewer than two engines with dynamic runs installed")
+    series = {e: run(e, impact_beam())[1].series for e in DYNAMIC}
+    first = series[DYNAMIC[0]]
+    for e in DYNAMIC[1:]:
+        # positions agree closely; YADE's leapfrog reports half-step velocities
+        assert np.abs(series[e]["strain"] - first["strain"]).max() < 1e-6 * first["strain"].max()
+        assert np.abs(series[e]["kinetic"] - first["kinetic"]).max() < 2e-2 * first["kinetic"][0]
+
+
+def test_dynamic_cases_need_density_and_differences():
+    data = impact_beam()
+    del data["interaction"]["density"]
+    with pytest.raises(CaseError, match="interaction.density"):
+        parse_case(data)
+    data = impact_beam()
+    data["simulations"][0]["sensitivity"] = "direct"
+    with pytest.raises(CaseError, match="finite_difference"):
+        parse_case(data)
+
+
+def test_optimisation_with_a_dynamic_objective():
+    """The peak strain energy of an impact as objective, by finite differences: two workers
+    give the same designs as one."""
+    engine = "lammps" if "lammps" in DYNAMIC else DYNAMIC[0]
+    data = impact_beam(nelx=10, nely=4, steps=1000)
+    data["simulations"][0].update(objective="strain_energy", statistic="max")
+    data["engine"] = engine
+    data["optimiser"] = {"max_iterations": 2}
+    runs = []
+    for workers in (1, 2):
+        case = parse_case(copy.deepcopy(data))
+        case.optimiser.workers = workers
+        model = Model.from_case(case)
+        with engine_class(engine)() as eng:
+            eng.setup(model)
+            runs.append(Optimiser(model, eng, case.optimiser).run())
+    a, b = runs
+    assert np.array_equal(a.chi, b.chi)
+    assert len(a.history) == 3 and np.isfinite([r["objective"] for r in a.history]).all()
