@@ -1,4 +1,4 @@
-"""The `deto` command line: run, evaluate, engines."""
+"""The `deto` command line: run, evaluate, compare, study, engines."""
 import argparse
 import json
 import sys
@@ -95,6 +95,26 @@ def cmd_compare(args):
     return 0 if report["all_agree"] else 1
 
 
+def cmd_study(args):
+    from .study import run_study
+    rows, out = run_study(args.study, args.out, args.engine, args.max_iter,
+                          None if args.quiet else _Progress())
+    print((out / "summary.md").read_text())
+    print(f"-> {out}")
+    return 0
+
+
+def cmd_sensitivity_check(args):
+    from .sensitivity_check import check
+    case = load_case(args.case)
+    out = Path(args.out) if args.out else case.output.directory / "sensitivity-check"
+    check(case, args.engine or case.engine, [float(x) for x in args.load_factors.split(",")],
+          [int(x) for x in args.iterations.split(",")], out, args.workers)
+    print((out / "check.md").read_text())
+    print(f"-> {out}")
+    return 0
+
+
 def cmd_engines(args):
     rows = describe_engines()
     if args.json:
@@ -141,6 +161,25 @@ def build_parser():
                    help="compare one evaluation of the initial design, no optimisation")
     c.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
     c.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser("study", help="run a parametric study (a sweep of case keys)")
+    s.add_argument("study", help="study file (YAML)")
+    s.add_argument("--engine", help="engine for every variant (overrides the study and cases)")
+    s.add_argument("--out", help="output directory (default: the study's output)")
+    s.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
+    s.add_argument("--quiet", action="store_true", help="no progress bars")
+    s.set_defaults(func=cmd_study)
+
+    k = sub.add_parser("sensitivity-check",
+                       help="full (finite-difference) vs partial (direct) sensitivities, Eq. 4.2")
+    k.add_argument("case", help="case file (YAML)")
+    k.add_argument("--engine", help="engine name (overrides the case's engine)")
+    k.add_argument("--load-factors", default="0.2,2,20", help="factors on the case's forces")
+    k.add_argument("--iterations", default="0,10",
+                   help="compare on the designs after these optimisation iterations")
+    k.add_argument("--workers", type=int, default=1, help="processes for finite differences")
+    k.add_argument("--out", help="output directory")
+    k.set_defaults(func=cmd_sensitivity_check)
 
     g = sub.add_parser("engines", help="list registered engines")
     g.add_argument("--json", action="store_true")

@@ -1,0 +1,169 @@
+"""Parametric studies: one case, a sweep of case keys, one summary table and figure.
+
+    name: penalty-study
+    case: ../cases/penalty_75x25.yaml      # relative to this file
+    engine: reference                      # optional: overrides the case's engine
+    parameter: design.penalty              # a dotted case key, list items as name[i]
+    values: [1, 2, 3]
+    # or instead of parameter/values, named variants setting several keys:
+    # variants: [{label: pinned, set: {"supports[1].fix": [x, y]}}, ...]
+    fit: exponential                       # optional: c(n) = k1 + k2 exp(-n / k3) (Table 4.2)
+    output: runs/studies/penalty           # optional
+
+Each variant is a full optimisation written like `deto run` (its own folder); the study adds
+summary.csv, summary.md, designs.png and convergence.png.
+"""
+import copy
+import csv
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .case import CaseError, _Loader, parse_case
+from .model import Model
+from .optimiser import Optimiser
+from .output import RunWriter, draw_design
+from .registry import create_engine
+
+_ITEM = re.compile(r"^(\w+)\[(\d+)\]$")
+
+
+def set_key(data, dotted, value, path=None):
+    """Set a dotted key ('design.penalty', 'supports[1].fix') in a case mapping."""
+    node, parts = data, dotted.split(".")
+    for i, part in enumerate(parts):
+        m = _ITEM.match(part)
+        key, index = (m.group(1), int(m.group(2))) if m else (part, None)
+        last = i == len(parts) - 1
+        if not isinstance(node, dict) or (key not in node and (index is not None or not last)):
+            raise CaseError(path, dotted, f"a key present in the case ('{key}' is missing)")
+        if index is None:
+            if last:
+                node[key] = value
+                return
+            node = node[key]
+        else:
+            items = node[key]
+            if not isinstance(items, list) or index >= len(items):
+                raise CaseError(path, dotted, f"an index below {len(items)} in '{key}'")
+            if last:
+                items[index] = value
+                return
+            node = items[index]
+
+
+def fit_exponential(history):
+    """(k1, k2, k3) of c(n) = k1 + k2 exp(-n / k3) fitted to an objective history."""
+    from scipy.optimize import curve_fit
+    c = np.asarray(history, dtype=float)
+    n = np.arange(len(c), dtype=float)
+    p0 = (c[-1], c[0] - c[-1], max(len(c) / 5.0, 1.0))
+    (k1, k2, k3), _ = curve_fit(lambda x, a, b, t: a + b * np.exp(-x / t), n, c, p0=p0,
+                                maxfev=20000)
+    return float(k1), float(k2), float(k3)
+
+
+def load_study(path):
+    path = Path(path)
+    try:
+        data = yaml.load(path.read_text(), Loader=_Loader)
+    except (OSError, yaml.YAMLError) as e:
+        raise CaseError(path, "(file)", "a readable YAML study file", str(e)) from None
+    if not isinstance(data, dict) or "case" not in data:
+        raise CaseError(path, "case", "the path of the base case file")
+    if "variants" in data:
+        variants = data["variants"]
+        if not isinstance(variants, list) or not all(isinstance(v, dict) and "label" in v
+                                                      and isinstance(v.get("set"), dict)
+                                                      for v in variants):
+            raise CaseError(path, "variants", "a list of {label: ..., set: {key: value}}")
+    elif "parameter" in data and isinstance(data.get("values"), list) and data["values"]:
+        variants = [{"label": f"{data['parameter']}={v}", "set": {data["parameter"]: v}}
+                    for v in data["values"]]
+    else:
+        raise CaseError(path, "parameter", "parameter with a non-empty list of values, or "
+                        "variants")
+    if data.get("fit") not in (None, "exponential"):
+        raise CaseError(path, "fit", "'exponential' or nothing", data.get("fit"))
+    base_path = (path.parent / data["case"]).resolve()
+    try:
+        base = yaml.load(base_path.read_text(), Loader=_Loader)
+    except (OSError, yaml.YAMLError) as e:
+        raise CaseError(path, "case", "a readable case file", str(e)) from None
+    return data, base_path, base, variants
+
+
+def run_study(path, out=None, engine=None, max_iterations=None, progress=None):
+    data, base_path, base, variants = load_study(path)
+    name = data.get("name", Path(path).stem)
+    out = Path(out or data.get("output") or f"runs/studies/{name}")
+    out.mkdir(parents=True, exist_ok=True)
+    rows, designs = [], []
+    for v in variants:
+        case_data = copy.deepcopy(base)
+        for key, value in v["set"].items():
+            set_key(case_data, key, value, path)
+        case_data["name"] = f"{case_data['name']}-{_slug(v['label'])}"
+        case = parse_case(case_data, base_path)
+        model = Model.from_case(case)
+        eng_name = engine or data.get("engine") or case.engine
+        folder = out / _slug(v["label"])
+        with create_engine(eng_name, case.engine_options if eng_name == case.engine else {}) as eng:
+            eng.setup(model)
+            observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
+            observers += [progress] if progress else []
+            res = Optimiser(model, eng, case.optimiser, observers=observers).run(max_iterations)
+        history = [r["objective"] for r in res.history]
+        row = {"variant": v["label"], "engine": eng_name, "final_objective": res.final_objective,
+               "iterations": res.iterations, "stopped_by": res.stopped_by,
+               "volume_fraction": float(res.chi[model.design_mask].mean()),
+               "seconds": round(res.wall_seconds, 2)}
+        if data.get("fit") == "exponential" and len(history) >= 4:
+            row.update(zip(("k1", "k2", "k3"), fit_exponential(history)))
+        rows.append(row)
+        designs.append((v["label"], model, res.chi, history))
+    _write_summary(out, name, rows, designs)
+    return rows, out
+
+
+def _slug(label):
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", str(label)).strip("_")
+
+
+def _write_summary(out, name, rows, designs):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with open(out / "summary.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, keys)
+        w.writeheader()
+        w.writerows(rows)
+    fmt = lambda x: f"{x:.6g}" if isinstance(x, float) else str(x)  # noqa: E731
+    md = [f"# Study {name}", "", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    md += ["| " + " | ".join(fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
+    (out / "summary.md").write_text("\n".join(md) + "\n")
+    (out / "summary.json").write_text(json.dumps(rows, indent=2))
+    ncol = min(3, len(designs))
+    nrow = -(-len(designs) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.5 * ncol, 2.2 * nrow), squeeze=False)
+    for ax, (label, model, chi, history) in zip(axes.ravel(), designs):
+        draw_design(fig, ax, model, chi)
+        ax.set_title(f"{label}: c = {history[-1]:.4g}", fontsize=9)
+    for ax in axes.ravel()[len(designs):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(out / "designs.png", dpi=120)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, _, _, history in designs:
+        ax.plot(history, label=label)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("objective")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "convergence.png", dpi=120)
+    plt.close(fig)

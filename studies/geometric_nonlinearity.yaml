@@ -1,0 +1,9 @@
+# Thesis Fig. 4.10: rollers vs pins on the central axis, 10 kN at the centre. A linear solver
+# (engine 'linear', examples/engine-plugin) gives the same design for both; DETO's geometrically
+# exact engines do not (catenary action of the pins).
+name: geometric-nonlinearity
+case: ../cases/geometric_nonlinearity.yaml
+variants:
+  - {label: rollers, set: {}}
+  - {label: pins, set: {"supports[0].fix": [x, y], "supports[1].fix": [x, y]}}
+output: runs/studies/geometric-nonlinearity

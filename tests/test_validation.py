@@ -1,0 +1,95 @@
+"""The shipped validation cases and studies: they load, and the fast ones reproduce the
+thesis's qualitative findings."""
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from deto_engines.case import _Loader, load_case, parse_case
+from deto_engines.model import Model
+from deto_engines.optimiser import Optimiser
+from deto_engines.registry import engine_class, engine_names
+from deto_engines.study import load_study, run_study, set_key
+
+from conftest import same_topology
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "studies").glob("*.yaml")), ids=lambda p: p.stem)
+def test_studies_load(path):
+    data, base_path, base, variants = load_study(path)
+    for v in variants:
+        d = copy.deepcopy(base)
+        for k, val in v["set"].items():
+            set_key(d, k, val, path)
+        Model.from_case(parse_case(d, base_path))
+
+
+def central_axis_beam(nelx=41, nely=17, force=-3000.0):
+    """The geometric-nonlinearity case (Fig. 4.10) on a smaller lattice. As in the shipped case,
+    the middle row is a full row (odd nelx, nely = 4k + 1): the supports and the load sit on it
+    and the lattice is mirror-symmetric about it and about the centre line."""
+    data = yaml.load((ROOT / "cases/geometric_nonlinearity.yaml").read_text(), Loader=_Loader)
+    D = 1e-3
+    w, h = nelx * D, (nely - 1) * np.sqrt(3) / 2 * D
+    data["geometry"].update(nelx=nelx, nely=nely)
+    data["supports"] = [{"select": {"nearest": [0.0, h / 2]}, "fix": ["y"]},
+                        {"select": {"nearest": [w, h / 2]}, "fix": ["y"]},
+                        {"select": {"nearest": [w / 2, h / 2]}, "fix": ["x"]}]
+    data["simulations"][0]["loads"] = [{"select": {"nearest": [w / 2, h / 2]},
+                                        "force": [0.0, force]}]
+    data["optimiser"] = {"max_iterations": 30, "stop": ["change"]}
+    return data
+
+
+def optimise(data, engine):
+    case = parse_case(copy.deepcopy(data))
+    model = Model.from_case(case)
+    with engine_class(engine)() as eng:
+        eng.setup(model)
+        return Optimiser(model, eng, case.optimiser).run().chi
+
+
+@pytest.mark.skipif("linear" not in engine_names(),
+                    reason="example plugin not installed: pip install -e examples/engine-plugin")
+def test_geometric_nonlinearity_rollers_vs_pins():
+    """Fig. 4.10: with a linear solve rollers and pins give the same design; the geometrically
+    exact engine gives visibly different ones (catenary action of the pins)."""
+    rollers = central_axis_beam()
+    pins = copy.deepcopy(rollers)
+    pins["supports"][0]["fix"] = pins["supports"][1]["fix"] = ["x", "y"]
+    lin_r, lin_p = optimise(rollers, "linear"), optimise(pins, "linear")
+    assert np.abs(lin_r - lin_p).max() < 1e-6
+    ref_r, ref_p = optimise(rollers, "reference"), optimise(pins, "reference")
+    assert same_topology(ref_r, ref_p, 0.6) < 0.9
+
+
+def test_penalty_study_orders_the_objective(tmp_path):
+    """Table 4.2: final c grows with the penalty (here on a 40 x 14 version of the 75 x 25 case)."""
+    study = tmp_path / "penalty.yaml"
+    case = yaml.load((ROOT / "cases/penalty_75x25.yaml").read_text(), Loader=_Loader)
+    case["geometry"].update(nelx=40, nely=14)
+    case["supports"][1]["select"]["nearest"] = [0.04, 0.0]
+    case["simulations"][0]["loads"][0]["select"]["nearest"] = [0.02, 0.0113]
+    (tmp_path / "case.yaml").write_text(yaml.safe_dump(case))
+    study.write_text(yaml.safe_dump({"name": "penalty", "case": "case.yaml",
+                                     "parameter": "design.penalty", "values": [1, 2, 3],
+                                     "fit": "exponential"}))
+    rows, out = run_study(study, tmp_path / "out")
+    c = [r["final_objective"] for r in rows]
+    assert c[0] < c[1] < c[2]
+    assert all(r["k3"] > 0 for r in rows)
+    for name in ("summary.csv", "summary.md", "designs.png", "convergence.png"):
+        assert (out / name).is_file()
+
+
+def test_shipped_cases_run_on_the_reference_engine():
+    for path in sorted((ROOT / "cases").glob("*.yaml")):
+        case = load_case(path)
+        model = Model.from_case(case)
+        with engine_class("reference")() as eng:
+            eng.setup(model)
+            assert np.isfinite(Optimiser(model, eng, case.optimiser).run(1).final_objective)

@@ -1,0 +1,69 @@
+"""Cross-evaluation of the material-nonlinearity designs (thesis Fig. 4.21).
+
+    python validation/cross_material.py [runs/studies/material-nonlinearity]
+
+Each design of studies/material_nonlinearity.yaml is evaluated under the other materials at the
+same imposed displacement. Reported: the strain energy U and the plate force F = 2U/u (secant)
+and, for the linear material, the stiffness 2U/u^2. "Lin from Weak" = the Weak design under the
+linear material, "Weak from Lin" = the linear design under the Weak material.
+"""
+import copy
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from deto_engines.case import _Loader, parse_case
+from deto_engines.model import Model
+from deto_engines.registry import create_engine
+
+ROOT = Path(__file__).resolve().parents[1]
+MATERIALS = {"harmonic": "Lin", "weak": "Weak", "weak-t": "Weak-T", "weak-c": "Weak-C"}
+
+
+def evaluate(base, potential, chi):
+    data = copy.deepcopy(base)
+    data["interaction"]["potential"] = potential
+    model = Model.from_case(parse_case(data))
+    with create_engine("reference") as eng:
+        eng.setup(model)
+        res = eng.evaluate(chi).results["press"]
+    u = float(np.abs(model.simulations[0].displacement).max())
+    return res.strain_energy, u
+
+
+def main(folder="runs/studies/material-nonlinearity"):
+    folder = Path(folder)
+    base = yaml.load((ROOT / "cases/three_supports.yaml").read_text(), Loader=_Loader)
+    designs = {p: np.load(folder / f"interaction.potential={p}" / "chi.npy") for p in MATERIALS
+               if (folder / f"interaction.potential={p}" / "chi.npy").is_file()}
+    table = {}
+    for design, chi in designs.items():
+        for material in MATERIALS:
+            U, u = evaluate(base, material, chi)
+            table[f"{MATERIALS[material]} from {MATERIALS[design]}"] = {
+                "strain_energy_J": U, "secant_force_N": 2 * U / u,
+                "stiffness_N_per_m": 2 * U / u ** 2}
+    lines = ["| material from design | U (J) | 2U/u (N) | 2U/u^2 (kN/mm) |", "|---|---|---|---|"]
+    for k, v in table.items():
+        lines.append(f"| {k} | {v['strain_energy_J']:.5g} | {v['secant_force_N']:.5g} | "
+                     f"{v['stiffness_N_per_m'] * 1e-6:.4g} |")
+    if "harmonic" in designs and "weak" in designs:
+        lin, lin_w = table["Lin from Lin"], table["Lin from Weak"]
+        weak, weak_l = table["Weak from Weak"], table["Weak from Lin"]
+        summary = {"lin_from_weak_stiffness_loss": 1 - lin_w["stiffness_N_per_m"] / lin["stiffness_N_per_m"],
+                   "weak_from_lin_strain_energy_loss": 1 - weak_l["strain_energy_J"] / weak["strain_energy_J"]}
+        table["summary"] = summary
+        lines += ["", f"Lin-from-Weak stiffness loss: {100 * summary['lin_from_weak_stiffness_loss']:.1f} %"
+                  " (thesis 11 %)",
+                  f"Weak-from-Lin strain-energy loss: {100 * summary['weak_from_lin_strain_energy_loss']:.1f} %"
+                  " (thesis: force 22 %, strain energy 10 %)"]
+    (folder / "cross_material.json").write_text(json.dumps(table, indent=2))
+    (folder / "cross_material.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])
