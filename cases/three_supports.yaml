@@ -1,11 +1,15 @@
 # Material nonlinearity, thesis Fig. 4.18-4.21: a beam on three supports with an imposed
-# displacement u = 0.4 mm at a plate at the top middle; maximise the strain energy at that
+# displacement at a plate at the top middle; maximise the strain energy at that
 # displacement, f = 0.3. This file is the linear material (Lin); studies/material_nonlinearity.yaml
 # runs Weak, Weak-T and Weak-C (a = 400 / mm, Table 4.3) as well.
 # Chosen here (the thesis gives no dimensions): a 60 x 30 lattice of D = 1 mm, supports and plate
-# 6 mm wide, all held in x and y; supports and plate are solid non-design particles.
+# 6 mm wide, all held in x and y; supports and plate are solid non-design particles; u = 0.2 mm
+# (the thesis: 0.4 mm on its own lattice; at 0.4 mm here the saturated Weak bonds turn designs
+# into near-mechanisms that the Newton solver cannot follow).
 name: three-supports
-engine: reference
+# the exponentially stiffening Weak-T / Weak-C bonds leave round-off residuals near 1e-9 of the
+# plate force: the reference engine's default 1e-10 is relaxed to 1e-8
+engine: {name: reference, options: {force_tolerance: 1.0e-8}}
 geometry: {lattice: hex2d, nelx: 60, nely: 30, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8, a: 4.0e5}
 design:
@@ -25,7 +29,7 @@ supports:
 simulations:
   - name: press
     objective: strain_energy
-    loads: [{select: {box: [[0.0265, 0.0335], [0.0247, null]]}, displacement: [0.0, -4.0e-4]}]
+    loads: [{select: {box: [[0.0265, 0.0335], [0.0247, null]]}, displacement: [0.0, -2.0e-4]}]
 optimiser: {move_limit: 0.2, max_iterations: 150, tolerance: 4.0e-3,
             stop: [change, window, objective], window: 10, objective_tolerance: 1.0e-4}
 output: {directory: runs/three-supports, dump_every: 0}

@@ -109,7 +109,7 @@ def cmd_sensitivity_check(args):
     case = load_case(args.case)
     out = Path(args.out) if args.out else case.output.directory / "sensitivity-check"
     check(case, args.engine or case.engine, [float(x) for x in args.load_factors.split(",")],
-          [int(x) for x in args.iterations.split(",")], out, args.workers)
+          [int(x) for x in args.iterations.split(",")], out, args.workers, args.scheme)
     print((out / "check.md").read_text())
     print(f"-> {out}")
     return 0
@@ -178,6 +178,8 @@ def build_parser():
     k.add_argument("--iterations", default="0,10",
                    help="compare on the designs after these optimisation iterations")
     k.add_argument("--workers", type=int, default=1, help="processes for finite differences")
+    k.add_argument("--scheme", choices=("forward", "central"),
+                   help="finite-difference scheme (default: the case's fd_scheme)")
     k.add_argument("--out", help="output directory")
     k.set_defaults(func=cmd_sensitivity_check)
 

@@ -5,8 +5,10 @@ SimulationResult per simulation of the case and caches them against the design (
 engine actually uses, i.e. after the chi map), like an ASE calculator caches against atoms.
 Backends implement `_build` and `_run`; everything generic lives here.
 """
+import tempfile
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -107,6 +109,24 @@ class Engine(ABC):
 
     def close(self):
         """Release processes, files and libraries. Safe to call twice."""
+        self._remove_workdir()
+
+    def _make_workdir(self, prefix):
+        """The folder for an engine's input files and logs: option keep_directory, else a
+        temporary one removed on close."""
+        keep = self.options.get("keep_directory")
+        if keep:
+            path = Path(keep)
+            path.mkdir(parents=True, exist_ok=True)
+            return path
+        self._tmp = tempfile.TemporaryDirectory(prefix=prefix)
+        return Path(self._tmp.name)
+
+    def _remove_workdir(self):
+        tmp = getattr(self, "_tmp", None)
+        if tmp is not None:
+            tmp.cleanup()
+            self._tmp = None
 
     def __enter__(self):
         return self

@@ -30,7 +30,7 @@ def scaled(case_data, factor):
     return data
 
 
-def check(case, engine_name, factors, iterations, out, workers=1):
+def check(case, engine_name, factors, iterations, out, workers=1, scheme=None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -41,6 +41,8 @@ def check(case, engine_name, factors, iterations, out, workers=1):
         data = scaled(case.raw, factor)
         for sim in data["simulations"]:
             sim["sensitivity"] = "direct"
+            if scheme:
+                sim["fd_scheme"] = scheme
         c = parse_case(data, case.path)
         model = Model.from_case(c)
         options = case.engine_options if engine_name == case.engine else {}

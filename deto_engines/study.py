@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from .case import CaseError, _Loader, parse_case
+from .errors import DetoError
 from .model import Model
 from .optimiser import Optimiser
 from .output import RunWriter, draw_design
@@ -111,11 +112,18 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None):
         model = Model.from_case(case)
         eng_name = engine or data.get("engine") or case.engine
         folder = out / _slug(v["label"])
-        with create_engine(eng_name, case.engine_options if eng_name == case.engine else {}) as eng:
-            eng.setup(model)
-            observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
-            observers += [progress] if progress else []
-            res = Optimiser(model, eng, case.optimiser, observers=observers).run(max_iterations)
+        try:
+            with create_engine(eng_name, case.engine_options if eng_name == case.engine
+                               else {}) as eng:
+                eng.setup(model)
+                observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
+                observers += [progress] if progress else []
+                res = Optimiser(model, eng, case.optimiser, observers=observers).run(
+                    max_iterations)
+        except DetoError as e:        # one failed variant is reported, the others still run
+            rows.append({"variant": v["label"], "engine": eng_name,
+                         "error": str(e).splitlines()[0]})
+            continue
         history = [r["objective"] for r in res.history]
         row = {"variant": v["label"], "engine": eng_name, "final_objective": res.final_objective,
                "iterations": res.iterations, "stopped_by": res.stopped_by,
@@ -147,6 +155,8 @@ def _write_summary(out, name, rows, designs):
     md += ["| " + " | ".join(fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
     (out / "summary.md").write_text("\n".join(md) + "\n")
     (out / "summary.json").write_text(json.dumps(rows, indent=2))
+    if not designs:
+        return
     ncol = min(3, len(designs))
     nrow = -(-len(designs) // ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.5 * ncol, 2.2 * nrow), squeeze=False)

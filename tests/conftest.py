@@ -86,3 +86,23 @@ def same_topology(a, b, volume_fraction):
     solid_a = a >= np.quantile(a, 1 - volume_fraction)
     solid_b = b >= np.quantile(b, 1 - volume_fraction)
     return float((solid_a == solid_b).mean())
+
+
+def optimisation_agreement(engine_cls, nelx, nely, force=-1000.0, max_iterations=60):
+    """(fraction classified alike, relative final-J difference) of full optimisations of a
+    simply supported beam (f = 0.5) on `engine_cls` and on the reference engine."""
+    from deto_engines.case import parse_case
+    from deto_engines.optimiser import Optimiser
+    from deto_backends.reference import ReferenceEngine
+    data = beam_dict(nelx=nelx, nely=nely, force=force)
+    data["optimiser"] = {"max_iterations": max_iterations, "stop": ["change", "objective"]}
+    results = []
+    for cls in (ReferenceEngine, engine_cls):
+        case = parse_case(copy.deepcopy(data))
+        model = Model.from_case(case)
+        with cls() as eng:
+            eng.setup(model)
+            results.append(Optimiser(model, eng, case.optimiser).run())
+    a, b = results
+    return (same_topology(a.chi, b.chi, 0.5),
+            abs(a.final_objective - b.final_objective) / a.final_objective)

@@ -4,15 +4,12 @@ import copy
 import numpy as np
 import pytest
 
-from deto_engines.case import parse_case
 from deto_engines.errors import ConvergenceError, EngineError, UnsupportedCase
-from deto_engines.model import Model
 from deto_engines.objectives import combine
-from deto_engines.optimiser import Optimiser
 from deto_backends.lammps import LammpsEngine
 from deto_backends.reference import ReferenceEngine
 
-from conftest import agree, beam_dict, block_dict, evaluate, model_of, random_design, rel, same_topology
+from conftest import optimisation_agreement, agree, beam_dict, block_dict, evaluate, model_of, random_design, rel
 
 ok, version, reason = LammpsEngine.availability()
 pytestmark = pytest.mark.skipif(not ok, reason=f"LAMMPS is not installed here: {reason}")
@@ -131,16 +128,5 @@ def test_lammps_errors_become_exceptions():
 
 
 def test_full_optimisation_matches_reference():
-    data = beam_dict(nelx=60, nely=20, force=-1000.0)
-    data["design"]["volume_fraction"] = 0.5
-    data["optimiser"] = {"max_iterations": 60, "stop": ["change", "objective"]}
-    results = {}
-    for cls in (ReferenceEngine, LammpsEngine):
-        case = parse_case(copy.deepcopy(data))
-        model = Model.from_case(case)
-        with cls() as eng:
-            eng.setup(model)
-            results[cls.name] = Optimiser(model, eng, case.optimiser).run()
-    a, b = results["reference"], results["lammps"]
-    assert same_topology(a.chi, b.chi, 0.5) >= 0.95
-    assert abs(a.final_objective - b.final_objective) / a.final_objective < 0.02
+    same, dJ = optimisation_agreement(LammpsEngine, 60, 20)
+    assert same >= 0.95 and dJ < 0.02

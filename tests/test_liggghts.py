@@ -1,5 +1,4 @@
 """The LIGGGHTS engine against the reference engine (real LIGGGHTS runs)."""
-import copy
 
 import numpy as np
 import pytest
@@ -11,7 +10,7 @@ from deto_engines.optimiser import Optimiser
 from deto_backends.liggghts import LiggghtsEngine
 from deto_backends.reference import ReferenceEngine
 
-from conftest import agree, beam_dict, evaluate, model_of, random_design, rel, same_topology
+from conftest import optimisation_agreement, agree, beam_dict, evaluate, model_of, random_design, rel
 
 ok, version, reason = LiggghtsEngine.availability()
 pytestmark = pytest.mark.skipif(not ok, reason=f"LIGGGHTS is not installed here: {reason}")
@@ -81,18 +80,9 @@ def test_liggghts_errors_are_quoted(tmp_path):
 
 @pytest.mark.slow
 def test_full_optimisation_matches_reference():
-    data = beam_dict(nelx=60, nely=20, force=-1000.0)      # chi_min 1e-3
-    data["optimiser"] = {"max_iterations": 60, "stop": ["change", "objective"]}
-    results = {}
-    for cls in (ReferenceEngine, LiggghtsEngine):
-        case = parse_case(copy.deepcopy(data))
-        model = Model.from_case(case)
-        with cls() as eng:
-            eng.setup(model)
-            results[cls.name] = Optimiser(model, eng, case.optimiser).run()
-    a, b = results["reference"], results["liggghts"]
-    assert same_topology(a.chi, b.chi, 0.5) >= 0.95
-    assert abs(a.final_objective - b.final_objective) / a.final_objective < 0.02
+    # chi_min = 1e-3: voids handled by the engine's chi floor
+    same, dJ = optimisation_agreement(LiggghtsEngine, 60, 20)
+    assert same >= 0.95 and dJ < 0.02
 
 
 def test_granular_smoke_hertz_overlap_per_type():

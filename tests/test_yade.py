@@ -1,19 +1,14 @@
 """The YADE engine against the reference engine (real YADE sessions)."""
-import copy
 import os
 import signal
 
 import numpy as np
 import pytest
 
-from deto_engines.case import parse_case
 from deto_engines.errors import ConvergenceError, EngineError
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
-from deto_backends.reference import ReferenceEngine
 from deto_backends.yade import YadeEngine
 
-from conftest import agree, beam_dict, block_dict, model_of, random_design, same_topology
+from conftest import optimisation_agreement, agree, beam_dict, block_dict, model_of, random_design
 
 ok, version, reason = YadeEngine.availability()
 pytestmark = pytest.mark.skipif(not ok, reason=f"YADE is not usable here: {reason}")
@@ -86,15 +81,5 @@ def test_request_timeout_kills_the_session():
 
 @pytest.mark.slow
 def test_full_optimisation_matches_reference():
-    data = beam_dict(nelx=40, nely=12, force=-1000.0)
-    data["optimiser"] = {"max_iterations": 60, "stop": ["change", "objective"]}
-    results = {}
-    for cls in (ReferenceEngine, YadeEngine):
-        case = parse_case(copy.deepcopy(data))
-        model = Model.from_case(case)
-        with cls() as eng:
-            eng.setup(model)
-            results[cls.name] = Optimiser(model, eng, case.optimiser).run()
-    a, b = results["reference"], results["yade"]
-    assert same_topology(a.chi, b.chi, 0.5) >= 0.95
-    assert abs(a.final_objective - b.final_objective) / a.final_objective < 0.02
+    same, dJ = optimisation_agreement(YadeEngine, 40, 12)
+    assert same >= 0.95 and dJ < 0.02

@@ -12,9 +12,7 @@ table per level pair. Static equilibrium: FIRE with Jacobi masses, judged by the
 on free DOFs relative to the load, never by LAMMPS's stop message.
 """
 import ctypes
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -75,12 +73,7 @@ class LammpsEngine(Engine):
             lammps = library.load_lammps()
         except ImportError as e:
             raise EngineUnavailable(f"engine 'lammps': {e}") from None
-        if self.options["keep_directory"]:
-            self.workdir = Path(self.options["keep_directory"])
-            self.workdir.mkdir(parents=True, exist_ok=True)
-        else:
-            self._tmp = tempfile.TemporaryDirectory(prefix="deto-lammps-")
-            self.workdir = Path(self._tmp.name)
+        self.workdir = self._make_workdir("deto-lammps-")
         self.lmp = lammps(cmdargs=["-log", str(self.workdir / "log.lammps"), "-screen", "none",
                                    "-nocite"])
         self.units = InternalUnits.of(model)
@@ -368,7 +361,4 @@ class LammpsEngine(Engine):
         if lmp is not None:
             lmp.close()
             self.lmp = None
-        tmp = getattr(self, "_tmp", None)
-        if tmp is not None:
-            tmp.cleanup()
-            self._tmp = None
+        self._remove_workdir()

@@ -15,7 +15,6 @@ engine (floor 0.05: 7e-8 / 1e-4 but 2.4x faster; docs/validation.md has the tabl
 """
 import os
 import shutil
-import tempfile
 import time
 from pathlib import Path
 
@@ -82,12 +81,7 @@ class LiggghtsEngine(Engine):
                                     f"'{self.options['executable']}' not found; install it with "
                                     "apt-get install -y liggghts or set engine option executable")
         self.argv = ([shutil.which("stdbuf"), "-oL"] if shutil.which("stdbuf") else []) + [exe]
-        if self.options["keep_directory"]:
-            self.workdir = Path(self.options["keep_directory"])
-            self.workdir.mkdir(parents=True, exist_ok=True)
-        else:
-            self._tmp = tempfile.TemporaryDirectory(prefix="deto-liggghts-")
-            self.workdir = Path(self._tmp.name)
+        self.workdir = self._make_workdir("deto-liggghts-")
         self.units = InternalUnits.of(model)
         self.env = {**os.environ, **MPI_ENV}
         self._warm = {}
@@ -234,9 +228,3 @@ class LiggghtsEngine(Engine):
         return dynamic_result(model, sim, chi,
                               Trajectory(steps[keep], (x - x0) * units.L0, v * units.L0 / T0),
                               {"steps": sim.steps, "seconds": time.perf_counter() - t0})
-
-    def close(self):
-        tmp = getattr(self, "_tmp", None)
-        if tmp is not None:
-            tmp.cleanup()
-            self._tmp = None

@@ -10,7 +10,6 @@ import functools
 import glob
 import os
 import subprocess
-import tempfile
 import time
 from pathlib import Path
 
@@ -82,12 +81,7 @@ class YadeEngine(Engine):
         ok, _, reason = _probe(opt["python"], opt["yade_path"] or _default_yade_path())
         if not ok:
             raise EngineUnavailable(f"engine 'yade': {reason}")
-        if opt["keep_directory"]:
-            self.workdir = Path(opt["keep_directory"])
-            self.workdir.mkdir(parents=True, exist_ok=True)
-        else:
-            self._tmp = tempfile.TemporaryDirectory(prefix="deto-yade-")
-            self.workdir = Path(self._tmp.name)
+        self.workdir = self._make_workdir("deto-yade-")
         self.units = InternalUnits.of(model)
         self.worker = JsonLineWorker(
             self.name, [opt["python"], str(SESSION), opt["yade_path"] or _default_yade_path()],
@@ -164,7 +158,4 @@ class YadeEngine(Engine):
         if worker is not None:
             worker.close()
             self.worker = None
-        tmp = getattr(self, "_tmp", None)
-        if tmp is not None:
-            tmp.cleanup()
-            self._tmp = None
+        self._remove_workdir()
