@@ -72,11 +72,16 @@ class PerturbationPool:
                                              initargs=(engine_name, options, model))
 
     def values(self, sim, designs):
+        """Objective values of `designs`, with a progress bar on a terminal."""
+        from tqdm import tqdm
         tasks = [(sim.name, sim.objective, sim.statistic, d) for d in designs]
         if self._pool is None:
-            return np.array([self._local.value(t) for t in tasks])
-        chunk = max(1, len(tasks) // (4 * self.workers))
-        return np.array(list(self._pool.map(_Worker.value, tasks, chunksize=chunk)))
+            results = map(self._local.value, tasks)
+        else:
+            chunk = max(1, len(tasks) // (4 * self.workers))
+            results = self._pool.map(_Worker.value, tasks, chunksize=chunk)
+        return np.array(list(tqdm(results, total=len(tasks), disable=None, leave=False,
+                                  desc=f"finite differences '{sim.name}'", unit="run")))
 
     def close(self):
         if self._pool is not None:

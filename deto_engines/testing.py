@@ -169,8 +169,17 @@ class EngineConformance:
             data["interaction"]["density"] = 2500.0
         elif 3 not in self.caps.dimensions:
             data = small_case(3)
-        else:
-            pytest.skip("the engine declares every feature this kit can ask for")
+        else:   # the engine declares everything the kit can ask for: ask for continuous chi
+            data["design"]["chi_map"] = "continuous"     # from a levels-only variant of it
+            restricted = type(engine_class(self.engine_name))(
+                "Restricted", (engine_class(self.engine_name),),
+                {"capabilities": Capabilities(**{**vars(self.caps),
+                                                 "chi_maps": frozenset({"levels"})})})
+            model = Model.from_case(parse_case(data))
+            with restricted(**copy.deepcopy(self.engine_options)) as eng:
+                with pytest.raises(UnsupportedCase, match=self.engine_name):
+                    eng.setup(model)
+            return
         model = Model.from_case(parse_case(data))
         with self.make() as eng:
             with pytest.raises(UnsupportedCase, match=self.engine_name):

@@ -93,3 +93,21 @@ def test_shipped_cases_run_on_the_reference_engine():
         with engine_class("reference")() as eng:
             eng.setup(model)
             assert np.isfinite(Optimiser(model, eng, case.optimiser).run(1).final_objective)
+
+
+def test_two_load_cantilever_is_symmetric():
+    """Fig. 5.4: C = 0.5 C_up + 0.5 C_down on one design gives a design mirror-symmetric about
+    the mid-height (the single-load designs are not)."""
+    from scipy.spatial import cKDTree
+    case = load_case(ROOT / "cases/two_load_cantilever.yaml")
+    model = Model.from_case(case)
+    with engine_class("reference")() as eng:
+        eng.setup(model)
+        chi = Optimiser(model, eng, case.optimiser).run(30).chi
+    p = model.positions
+    mirrored = p.copy()
+    mirrored[:, 1] = p[:, 1].max() + p[:, 1].min() - p[:, 1]
+    dist, partner = cKDTree(p).query(mirrored)
+    assert dist.max() < 1e-9
+    assert np.abs(chi - chi[partner]).max() < 1e-6
+    assert np.ptp(chi) > 0.9                                   # a real 0-1 design
