@@ -16,7 +16,7 @@ from .potentials import POTENTIALS
 REQUIRED = object()
 LATTICES = ("hex2d", "hcp3d", "file")
 SIMULATION_TYPES = ("static", "dynamic")
-OBJECTIVES = ("compliance", "strain_energy", "kinetic_energy")
+OBJECTIVES = ("compliance", "strain_energy", "kinetic_energy", "fracture_energy")
 STATISTICS = ("final", "max", "mean")
 SENSITIVITIES = ("direct", "finite_difference")
 LOAD_KINDS = ("force", "displacement", "velocity")
@@ -42,6 +42,7 @@ class Interaction:
     a: float | None = None
     bond_cutoff: float = 1.01
     density: float | None = None        # mass per volume (particles as spheres); dynamics
+    break_strain: float | None = None   # dynamic runs: bonds removed beyond this |strain|
 
 
 @dataclass
@@ -277,7 +278,7 @@ def parse_case(data, path=None, overrides=None):
     geometry.remove = [r.selection(s, f"geometry.remove[{i}]", dim) for i, s in enumerate(remove)]
 
     it = r.section(data["interaction"], "interaction", ("potential", "k0", "a", "bond_cutoff",
-                                                        "density"),
+                                                        "density", "break_strain"),
                    required=("potential", "k0"))
     pot = r.choice(it, "potential", "interaction", tuple(POTENTIALS))
     interaction = Interaction(pot, r.number(it, "k0", "interaction", positive=True),
@@ -286,6 +287,8 @@ def parse_case(data, path=None, overrides=None):
     if POTENTIALS[pot].needs_a:
         interaction.a = r.number(it, "a", "interaction", positive=True)
     interaction.density = r.number(it, "density", "interaction", None, positive=True)
+    interaction.break_strain = r.number(it, "break_strain", "interaction", None, positive=True,
+                                        hi=1.0)
 
     d = r.section(data["design"], "design",
                   ("volume_fraction", "penalty", "chi_min", "chi_map", "fixed", "initial"),
@@ -369,7 +372,7 @@ def parse_case(data, path=None, overrides=None):
         elif "statistic" in s or "record_every" in s:
             r.fail(key + ".statistic", "no statistic or record_every on a static simulation",
                    s.get("statistic", s.get("record_every")))
-        if sim.objective == "kinetic_energy" and sim.type != "dynamic":
+        if sim.objective in ("kinetic_energy", "fracture_energy") and sim.type != "dynamic":
             r.fail(key + ".objective", "compliance or strain_energy for a static simulation",
                    sim.objective)
         loads = s.get("loads") or []

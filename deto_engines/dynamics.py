@@ -4,7 +4,9 @@ Engines integrate undamped explicit dynamics (constant loads, held DOFs, initial
 and record displacements and velocities every `record_every` steps. The energies are formed
 here, the same way for every engine, so engines are compared on their trajectories:
 kinetic sum m v^2 / 2, strain U(t) = sum k g(s), work W(t) = F . u(t) of the constant loads,
-and total = kinetic + strain - work, which is conserved without damping or fracture.
+and total = kinetic + strain - work, which is conserved without damping or fracture; with
+breakable bonds, broken bonds hold no energy and fracture = total(0) - total(t) is the energy
+the breaks took out (U_frac = E_in - E_final, Ch. 5.5).
 """
 from dataclasses import dataclass
 
@@ -19,20 +21,25 @@ class Trajectory:
     steps: np.ndarray           # (R,) step numbers of the records, 0 first
     displacement: np.ndarray    # (R, n, dim)
     velocity: np.ndarray        # (R, n, dim)
+    intact: np.ndarray | None = None   # (R, m) bool: bonds not yet broken (None: all intact)
 
 
 def energy_series(model, sim, chi, trajectory):
     k = model.bond_stiffness(chi)
     strain, kinetic, work = [], [], []
-    for u, v in zip(trajectory.displacement, trajectory.velocity):
+    intact = trajectory.intact
+    if intact is None:
+        intact = np.ones((len(trajectory.steps), len(model.bonds)), dtype=bool)
+    for u, v, alive in zip(trajectory.displacement, trajectory.velocity, intact):
         _, _, _, s = bond_geometry(model, u)
-        strain.append(float(np.sum(k * model.potential.energy(s))))
+        strain.append(float(np.sum((k * model.potential.energy(s))[alive])))
         kinetic.append(float(0.5 * np.sum(model.masses[:, None] * v * v)))
         work.append(float(np.sum(sim.force * u)))
     strain, kinetic, work = map(np.array, (strain, kinetic, work))
+    total = kinetic + strain - work
     return {"step": trajectory.steps, "time": trajectory.steps * sim.timestep,
-            "kinetic": kinetic, "strain": strain, "work": work,
-            "total": kinetic + strain - work}
+            "kinetic": kinetic, "strain": strain, "work": work, "total": total,
+            "fracture": total[0] - total, "broken": (~intact).sum(1)}
 
 
 def dynamic_result(model, sim, chi, trajectory, info):
@@ -40,10 +47,18 @@ def dynamic_result(model, sim, chi, trajectory, info):
     u = trajectory.displacement[-1]
     _, _, _, s = bond_geometry(model, u)
     energy = model.bond_stiffness(chi) * model.potential.energy(s)
+    if trajectory.intact is not None:
+        energy = np.where(trajectory.intact[-1], energy, 0.0)
     return SimulationResult(bond_energy=energy, displacement=u,
                             external_work=float(np.sum(sim.force * u)),
                             strain_energy=float(energy.sum()),
                             series=energy_series(model, sim, chi, trajectory), info=info)
+
+
+def bonds_to_break(model, u, intact):
+    """Intact bonds whose |strain| (stretch / rest length) exceeds model.break_strain."""
+    _, _, _, s = bond_geometry(model, u)
+    return intact & (np.abs(s) > model.break_strain * model.rest_length)
 
 
 def initial_state(model, sim):

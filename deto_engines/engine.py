@@ -36,6 +36,9 @@ class Capabilities:
         kind = "continuous" if model.chi_map.continuous else "levels"
         if kind not in self.chi_maps:
             out.append(f"{kind} chi maps (supports {sorted(self.chi_maps)})")
+        if model.break_strain is not None and not self.breakable_bonds and \
+                any(s.type == "dynamic" for s in model.simulations):
+            out.append("breakable bonds (interaction.break_strain)")
         for s in model.simulations:
             if s.type not in self.simulation_types:
                 out.append(f"{s.type} simulation '{s.name}' (supports {sorted(self.simulation_types)})")

@@ -29,12 +29,13 @@ class Objective:
         if result.series is None or statistic == "final":
             if self.name == "compliance":
                 return result.external_work - result.strain_energy
-            if self.name == "kinetic_energy":
-                return float(result.series["kinetic"][-1])
+            if self.name in ("kinetic_energy", "fracture_energy"):
+                key = "kinetic" if self.name == "kinetic_energy" else "fracture"
+                return float(result.series[key][-1])
             return result.strain_energy
         s = result.series
         series = {"compliance": s["work"] - s["strain"], "strain_energy": s["strain"],
-                  "kinetic_energy": s["kinetic"]}[self.name]
+                  "kinetic_energy": s["kinetic"], "fracture_energy": s["fracture"]}[self.name]
         return float(series.max() if statistic == "max" else series.mean())
 
 
@@ -43,6 +44,8 @@ OBJECTIVES = {
     "strain_energy": Objective("strain_energy", -1, "strain energy U (maximised)"),
     "kinetic_energy": Objective("kinetic_energy", +1, "kinetic energy of a dynamic run "
                                 "(minimised)"),
+    "fracture_energy": Objective("fracture_energy", +1, "energy taken out by broken bonds, "
+                                 "U_frac = E_in - E_final (minimised)"),
 }
 
 

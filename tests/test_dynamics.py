@@ -118,3 +118,58 @@ def test_optimisation_with_a_dynamic_objective():
     a, b = runs
     assert np.array_equal(a.chi, b.chi)
     assert len(a.history) == 3 and np.isfinite([r["objective"] for r in a.history]).all()
+
+
+def pair_case(tmp_path, v0, break_strain):
+    (tmp_path / "pair.csv").write_text(f"x,y\n0,0\n{D},0\n")
+    m_p = RHO * np.pi / 6 * D ** 3
+    dt = 2 * np.pi / np.sqrt(K0 / m_p) / 2000
+    return {"name": "pull", "geometry": {"lattice": "file", "file": str(tmp_path / "pair.csv"),
+                                         "diameter": D},
+            "interaction": {"potential": "harmonic", "k0": K0, "density": RHO,
+                            "break_strain": break_strain},
+            "design": {"volume_fraction": 0.5}, "filter": {"radius": 1.5 * D},
+            "supports": [{"select": {"ids": [1]}, "fix": ["x", "y"]},
+                         {"select": {"ids": [2]}, "fix": ["y"]}],
+            "simulations": [{"name": "pull", "type": "dynamic", "timestep": dt, "steps": 2000,
+                             "record_every": 1, "objective": "fracture_energy",
+                             "loads": [{"select": {"ids": [2]}, "velocity": [v0, 0.0]}]}]}, m_p
+
+
+@pytest.mark.skipif(not any(engine_class(e).capabilities.breakable_bonds for e in DYNAMIC),
+                    reason="no installed engine declares breakable bonds")
+def test_bond_breaks_at_the_strain_threshold(tmp_path):
+    """A bond pulled fast enough breaks at 10 % strain: the energy it held (k (0.1 D)^2 / 2) is
+    the fracture energy, the particle flies on with what is left, one broken bond is counted."""
+    engine = next(e for e in DYNAMIC if engine_class(e).capabilities.breakable_bonds)
+    eps = 0.1
+    data, m_p = pair_case(tmp_path, 0.0, eps)
+    stored = 0.5 * K0 * (eps * D) ** 2
+    v0 = np.sqrt(2 * 2.0 * stored / m_p)            # twice the energy the bond can hold
+    data["simulations"][0]["loads"][0]["velocity"] = [v0, 0.0]
+    with engine_class(engine)(break_every=1) as eng:
+        model = model_of(data)
+        eng.setup(model)
+        res = eng.evaluate(np.ones(2)).results["pull"]
+    s = res.series
+    assert s["broken"][0] == 0 and s["broken"][-1] == 1
+    assert abs(s["fracture"][-1] - stored) < 0.02 * stored     # broken one step past 10 %
+    assert abs(s["kinetic"][-1] - (0.5 * m_p * v0 ** 2 - s["fracture"][-1])) < 1e-3 * stored
+    assert res.strain_energy == 0.0
+    # a slow pull (half the energy) never breaks and conserves energy
+    data["simulations"][0]["loads"][0]["velocity"] = [v0 / 2, 0.0]
+    with engine_class(engine)(break_every=1) as eng:
+        model = model_of(data)
+        eng.setup(model)
+        res = eng.evaluate(np.ones(2)).results["pull"]
+    assert res.series["broken"][-1] == 0 and abs(res.series["fracture"]).max() < 1e-3 * stored
+
+
+def test_engines_without_breakable_bonds_refuse_them():
+    for e in DYNAMIC:
+        if engine_class(e).capabilities.breakable_bonds:
+            continue
+        data = impact_beam()
+        data["interaction"]["break_strain"] = 0.1
+        with pytest.raises(Exception, match="breakable bonds"):
+            engine_class(e)().setup(model_of(data))

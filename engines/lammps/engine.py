@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
+from deto_engines.dynamics import Trajectory, bonds_to_break, dynamic_result, initial_state
 from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
@@ -38,7 +38,8 @@ class LammpsEngine(Engine):
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset(POTENTIALS),
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
-                                chi_maps=frozenset({"continuous", "levels"}))
+                                chi_maps=frozenset({"continuous", "levels"}),
+                                breakable_bonds=True)
     default_options = {
         "min_style": "fire",         # damped dynamics with Jacobi masses (see _apply_design)
         "fire_timestep": 0.07,       # internal units; measured best of 0.03..0.14 (docs)
@@ -50,6 +51,7 @@ class LammpsEngine(Engine):
         "min_modify": "",            # extra min_modify keywords (e.g. FIRE's tmax, abcfire)
         "warm_start": False,         # FIRE from the previous equilibrium often crawls (>50k
                                      # steps) where from rest it needs ~3k (measured, docs)
+        "break_every": 10,           # dynamic runs: steps between checks for broken bonds
         "commands": [],              # raw LAMMPS commands run after the model is built
         "keep_directory": None,      # where to keep the data file and log (default: temporary)
     }
@@ -307,26 +309,45 @@ class LammpsEngine(Engine):
         fixes = self._simulation_fixes(sim)
         self._cmd("fix integrate all nve", "timestep 1.0", "reset_timestep 0")
         back = np.argsort(order)
-        steps, us, vs = [], [], []
+        breakable = model.break_strain is not None
+        intact = np.ones(len(model.bonds), dtype=bool)
+        slot_types = self._btype[self._slot_of_bond].copy()
+        steps, us, vs, alive = [], [], [], []
         try:
-            done = 0
+            done, fresh = 0, True
             while True:
-                lmp_x = self.lmp.numpy.extract_atom("x")[:, :model.dim][back]
-                lmp_v = self.lmp.numpy.extract_atom("v")[:, :model.dim][back]
-                steps.append(done)
-                us.append((lmp_x - self.x0) * self.L0)
-                vs.append(lmp_v * self.L0 / T0)
+                x = self.lmp.numpy.extract_atom("x")[:, :model.dim][back]
+                u = (x - self.x0) * self.L0
+                if breakable:
+                    # bonds past the break strain are switched off (LAMMPS skips bonds of type
+                    # <= 0 when it rebuilds its bond list at the next run's set-up)
+                    gone = bonds_to_break(model, u, intact)
+                    if gone.any():
+                        intact &= ~gone
+                        self._btype[self._slot_of_bond[gone]] = -np.abs(slot_types[gone])
+                        fresh = True
+                if done % sim.record_every == 0 or done >= sim.steps:
+                    steps.append(done)
+                    us.append(u)
+                    vs.append(self.lmp.numpy.extract_atom("v")[:, :model.dim][back]
+                              * self.L0 / T0)
+                    alive.append(intact.copy())
                 if done >= sim.steps:
                     break
-                n = min(sim.record_every, sim.steps - done)
-                self._cmd(f"run {n} pre {'yes' if done == 0 else 'no'} post no")
-                done += n
+                to_record = sim.record_every - done % sim.record_every
+                n = min(to_record, sim.steps - done,
+                        self.options["break_every"] if breakable else to_record)
+                self._cmd(f"run {n} pre {'yes' if fresh else 'no'} post no")
+                done, fresh = done + n, False
         finally:
+            self._btype[self._slot_of_bond] = slot_types
             self._cmd("unfix integrate", *[f"unfix {f}" for f in fixes],
                       *[f"group {f} delete" for f in fixes], "reset_timestep 0")
         return dynamic_result(model, sim, chi,
-                              Trajectory(np.array(steps), np.array(us), np.array(vs)),
-                              {"steps": sim.steps, "seconds": time.perf_counter() - t0})
+                              Trajectory(np.array(steps), np.array(us), np.array(vs),
+                                         np.array(alive) if breakable else None),
+                              {"steps": sim.steps, "broken": int((~intact).sum()),
+                               "seconds": time.perf_counter() - t0})
 
     def _place(self, sim, u0):
         """Positions at the start of a minimisation: u0 (internal units) or rest, plus the
