@@ -43,6 +43,7 @@ class Interaction:
     bond_cutoff: float = 1.01
     density: float | None = None        # mass per volume (particles as spheres); dynamics
     break_strain: float | None = None   # dynamic runs: bonds removed beyond this |strain|
+    contact: tuple | None = None        # dynamic runs: Hertz contact (young, poisson)
 
 
 @dataclass
@@ -278,7 +279,7 @@ def parse_case(data, path=None, overrides=None):
     geometry.remove = [r.selection(s, f"geometry.remove[{i}]", dim) for i, s in enumerate(remove)]
 
     it = r.section(data["interaction"], "interaction", ("potential", "k0", "a", "bond_cutoff",
-                                                        "density", "break_strain"),
+                                                        "density", "break_strain", "contact"),
                    required=("potential", "k0"))
     pot = r.choice(it, "potential", "interaction", tuple(POTENTIALS))
     interaction = Interaction(pot, r.number(it, "k0", "interaction", positive=True),
@@ -289,6 +290,12 @@ def parse_case(data, path=None, overrides=None):
     interaction.density = r.number(it, "density", "interaction", None, positive=True)
     interaction.break_strain = r.number(it, "break_strain", "interaction", None, positive=True,
                                         hi=1.0)
+    if it.get("contact") is not None:
+        ct = r.section(it["contact"], "interaction.contact", ("young", "poisson"),
+                       required=("young",))
+        interaction.contact = (r.number(ct, "young", "interaction.contact", positive=True),
+                               r.number(ct, "poisson", "interaction.contact", 0.3, lo=-0.99,
+                                        hi=0.49))
 
     d = r.section(data["design"], "design",
                   ("volume_fraction", "penalty", "chi_min", "chi_map", "fixed", "initial"),

@@ -68,11 +68,18 @@ def cmd_evaluate(args):
     chi = np.load(args.chi) if args.chi else model.initial_design()
     if chi.shape != (model.n,):
         raise DetoError(f"{args.chi}: expected {model.n} chi values, got shape {chi.shape}")
+    fd = [s for s in model.simulations if s.sensitivity == "finite_difference"]
     with engine:
         engine.setup(model)
         ev = engine.evaluate(chi)
-        J, dJ, values = combine(model, ev)
-    out = {"engine": name, "objective": J, "simulations": values, "sensitivity": dJ.tolist(),
+        gradients = {}
+        if fd and not args.no_sensitivity:
+            from .finite_difference import PerturbationPool, fd_gradient
+            with PerturbationPool(name, engine.options, model, args.workers) as pool:
+                gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd}
+        J, dJ, values = combine(model, ev, gradients, not args.no_sensitivity)
+    out = {"engine": name, "objective": J, "simulations": values,
+           "sensitivity": None if dJ is None else dJ.tolist(),
            "positions": model.positions.tolist(), "n_particles": model.n,
            "info": {k: r.info for k, r in ev.results.items()}}
     if args.json:
@@ -150,6 +157,9 @@ def build_parser():
     engine_args(e)
     e.add_argument("--chi", help="design as a .npy array (default: the initial design)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.add_argument("--no-sensitivity", action="store_true",
+                   help="objectives only (skips finite-difference runs)")
+    e.add_argument("--workers", type=int, default=1, help="processes for finite differences")
     e.set_defaults(func=cmd_evaluate)
 
     c = sub.add_parser("compare", help="run a case on several engines and compare them")

@@ -3,8 +3,9 @@
 Engines integrate undamped explicit dynamics (constant loads, held DOFs, initial velocities)
 and record displacements and velocities every `record_every` steps. The energies are formed
 here, the same way for every engine, so engines are compared on their trajectories:
-kinetic sum m v^2 / 2, strain U(t) = sum k g(s), work W(t) = F . u(t) of the constant loads,
-and total = kinetic + strain - work, which is conserved without damping or fracture; with
+kinetic sum m v^2 / 2, strain U(t) = sum k g(s), Hertz contact energy where the case has
+contacts, work W(t) = F . u(t) of the constant loads, and total = kinetic + strain + contact -
+work, which is conserved without damping or fracture; with
 breakable bonds, broken bonds hold no energy and fracture = total(0) - total(t) is the energy
 the breaks took out (U_frac = E_in - E_final, Ch. 5.5).
 """
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .engine import SimulationResult
-from .mechanics import bond_geometry
+from .mechanics import bond_geometry, contact_energy
 
 
 @dataclass
@@ -26,7 +27,7 @@ class Trajectory:
 
 def energy_series(model, sim, chi, trajectory):
     k = model.bond_stiffness(chi)
-    strain, kinetic, work = [], [], []
+    strain, kinetic, work, contact = [], [], [], []
     intact = trajectory.intact
     if intact is None:
         intact = np.ones((len(trajectory.steps), len(model.bonds)), dtype=bool)
@@ -35,10 +36,12 @@ def energy_series(model, sim, chi, trajectory):
         strain.append(float(np.sum((k * model.potential.energy(s))[alive])))
         kinetic.append(float(0.5 * np.sum(model.masses[:, None] * v * v)))
         work.append(float(np.sum(sim.force * u)))
-    strain, kinetic, work = map(np.array, (strain, kinetic, work))
-    total = kinetic + strain - work
+        contact.append(contact_energy(model, chi, u) if model.contact else 0.0)
+    strain, kinetic, work, contact = map(np.array, (strain, kinetic, work, contact))
+    total = kinetic + strain + contact - work
     return {"step": trajectory.steps, "time": trajectory.steps * sim.timestep,
-            "kinetic": kinetic, "strain": strain, "work": work, "total": total,
+            "kinetic": kinetic, "strain": strain, "contact": contact, "work": work,
+            "total": total,
             "fracture": total[0] - total, "broken": (~intact).sum(1)}
 
 

@@ -39,6 +39,9 @@ class Capabilities:
         if model.break_strain is not None and not self.breakable_bonds and \
                 any(s.type == "dynamic" for s in model.simulations):
             out.append("breakable bonds (interaction.break_strain)")
+        if model.contact is not None and not self.contacts and \
+                any(s.type == "dynamic" for s in model.simulations):
+            out.append("contacts (interaction.contact)")
         for s in model.simulations:
             if s.type not in self.simulation_types:
                 out.append(f"{s.type} simulation '{s.name}' (supports {sorted(self.simulation_types)})")
@@ -139,17 +142,20 @@ class Engine(ABC):
         return False
 
     # --- evaluation -----------------------------------------------------------------------
-    def evaluate(self, chi):
-        """Run every simulation of the case on design chi (cached on the chi the engine uses)."""
+    def evaluate(self, chi, names=None):
+        """Run the case's simulations (or those in `names`) on design chi, cached on the chi the
+        engine uses and the simulations asked for."""
         if self.model is None:
             raise RuntimeError(f"engine '{self.name}': call setup(model) before evaluate()")
         chi = np.asarray(chi, dtype=float)
         if chi.shape != (self.model.n,):
             raise ValueError(f"chi has shape {chi.shape}, expected ({self.model.n},)")
         used = self.model.chi_map.quantise(chi)
-        if self._cache is not None and np.array_equal(self._cache.chi, used):
+        sims = [s for s in self.model.simulations if names is None or s.name in names]
+        if self._cache is not None and np.array_equal(self._cache.chi, used) and \
+                set(self._cache.results) == {s.name for s in sims}:
             return self._cache
-        results = {s.name: self._run(s, used) for s in self.model.simulations}
+        results = {s.name: self._run(s, used) for s in sims}
         self._cache = Evaluation(used, results)
         return self._cache
 

@@ -15,10 +15,11 @@ def id_ranges(ids):
 
 
 def box(x, dim, margin):
-    """Fixed box around positions x (n, 3) with a margin; a thin slab in z for 2D."""
+    """Fixed box around positions x (n, 3) with a margin; in 2D a slab of +-margin in z (as
+    thick as the cutoffs, so that neighbour binning works)."""
     lo, hi = x.min(0) - margin, x.max(0) + margin
     if dim == 2:
-        lo[2], hi[2] = -0.5, 0.5
+        lo[2], hi[2] = -margin, margin
     return lo, hi
 
 

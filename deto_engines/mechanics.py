@@ -56,3 +56,25 @@ def particle_stress(model, k, u):
     else:
         vm2 = 1.5 * np.einsum("nij,nij->n", dev, dev)
     return sigma, hyd, np.sqrt(vm2)
+
+
+def hertz_scale(model, chi_a, chi_b):
+    """4/3 E* sqrt(R*) of Hertz contacts between equal spheres (R* = D/4), with the modulus
+    penalised like the bonds, chi_a^p chi_b^p (Eq. 3.18): force = scale * overlap^1.5."""
+    young, poisson = model.contact
+    e_star = young / (2.0 * (1.0 - poisson ** 2))
+    return 4.0 / 3.0 * e_star * np.sqrt(model.length_scale / 4.0) * \
+        (chi_a * chi_b) ** model.penalty
+
+
+def contact_energy(model, chi, u):
+    """Total Hertz energy (2/5) scale overlap^2.5 of all particle pairs closer than D."""
+    from scipy.spatial import cKDTree
+    x = model.positions + u
+    D = model.length_scale
+    pairs = cKDTree(x).query_pairs(D, output_type="ndarray")
+    if len(pairs) == 0:
+        return 0.0
+    overlap = np.maximum(D - np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1), 0.0)
+    scale = hertz_scale(model, chi[pairs[:, 0]], chi[pairs[:, 1]])
+    return float(np.sum(0.4 * scale * overlap ** 2.5))

@@ -59,6 +59,7 @@ class Model:
     volume: float                    # domain volume (thickness 1 in 2D) for per-particle stress
     masses: np.ndarray | None        # (n,) particle masses (spheres of the density), dynamics
     break_strain: float | None       # dynamic runs: bonds break beyond this |strain|
+    contact: tuple | None            # dynamic runs: Hertz contact (young, poisson)
     volume_fraction: float
     initial_chi: float
     filter_radius: float
@@ -180,6 +181,6 @@ class Model:
                    fixed_chi, supported, sims, volume,
                    None if case.interaction.density is None else
                    case.interaction.density * np.pi / 6 * diam ** 3,
-                   case.interaction.break_strain,
+                   case.interaction.break_strain, case.interaction.contact,
                    design.volume_fraction, design.initial,
                    case.filter_radius, case)

@@ -56,18 +56,22 @@ def energy_sensitivity(model, chi, bond_energy):
     return model.penalty / chi * per_particle
 
 
-def combine(model, evaluation, gradients=None):
+def combine(model, evaluation, gradients=None, sensitivities=True):
     """(J, dJ/dchi, {simulation: C_s}) for an engine evaluation.
 
     Direct sensitivities come from the bond energies; a simulation with sensitivity
     'finite_difference' takes dC_s/dchi from `gradients[name]`. Methods mix by weighted
-    addition of sensitivities (Eq. 5.2)."""
+    addition of sensitivities (Eq. 5.2). sensitivities=False: objectives only (dJ is None)."""
     total, grad, values = 0.0, np.zeros(model.n), {}
     for sim in model.simulations:
+        if sim.name not in evaluation.results:      # not run: a weight-0 simulation
+            continue
         obj = OBJECTIVES[sim.objective]
         res = evaluation.results[sim.name]
         values[sim.name] = obj.value(res, sim.statistic)
         total += sim.weight * obj.sense * values[sim.name]
+        if not sensitivities:
+            continue
         if sim.sensitivity == "direct":
             # both objectives: sense * dC/dchi = -dU_tot/dchi
             grad -= sim.weight * energy_sensitivity(model, evaluation.chi, res.bond_energy)
@@ -77,4 +81,4 @@ def combine(model, evaluation, gradients=None):
                                   "finite_difference.fd_gradient) or run it through the Optimiser")
         else:
             grad += sim.weight * obj.sense * gradients[sim.name]
-    return total, grad, values
+    return total, grad if sensitivities else None, values

@@ -73,12 +73,17 @@ class Optimiser:
         return {"case": self.model.name, "n": self.model.n}
 
     def run(self, max_iterations=None, resume=False):
-        fd_sims = [s for s in self.model.simulations if s.sensitivity == "finite_difference"]
+        fd_sims = [s for s in self.model.simulations
+                   if s.sensitivity == "finite_difference" and s.weight > 0]
         if not fd_sims:
             return self._run(max_iterations, resume, None, [])
         with PerturbationPool(self.engine.name, self.engine.options, self.model,
                               self.workers) as pool:
             return self._run(max_iterations, resume, pool, fd_sims)
+
+    @property
+    def _weighted(self):
+        return [s.name for s in self.model.simulations if s.weight > 0]
 
     def _run(self, max_iterations, resume, pool, fd_sims):
         model, st = self.model, self.settings
@@ -98,7 +103,9 @@ class Optimiser:
         change = history[-1]["next_change"] if history else np.nan
         while True:
             t0 = time.perf_counter()
-            ev = self.engine.evaluate(chi)
+            # weight-0 simulations do not enter J: not run (a design they cannot carry, e.g. a
+            # disconnected one, must not stop the optimisation)
+            ev = self.engine.evaluate(chi, self._weighted)
             gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd_sims}
             J, dJ, values = combine(model, ev, gradients)
             recent = np.vstack([recent, chi[None]])[-2 * st.window:]

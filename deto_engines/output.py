@@ -108,7 +108,7 @@ class RunWriter:
         self.dir.mkdir(parents=True, exist_ok=True)
         (self.dir / "dumps").mkdir(exist_ok=True)
         self.model, self.engine_name, self.dump_every = model, engine_name, dump_every
-        self.sim_names = [s.name for s in model.simulations]
+        self.sim_names = [s.name for s in model.simulations if s.weight > 0]
 
     def _row(self, r):
         return [r["iteration"], f"{r['objective']:.12g}", f"{r['volume_fraction']:.12g}",

@@ -129,6 +129,7 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None):
                "iterations": res.iterations, "stopped_by": res.stopped_by,
                "volume_fraction": float(res.chi[model.design_mask].mean()),
                "seconds": round(res.wall_seconds, 2)}
+        row.update({f"C[{k}]": v for k, v in res.history[-1]["simulations"].items()})
         if data.get("fit") == "exponential" and len(history) >= 4:
             row.update(zip(("k1", "k2", "k3"), fit_exponential(history)))
         rows.append(row)

@@ -173,3 +173,34 @@ def test_engines_without_breakable_bonds_refuse_them():
         data["interaction"]["break_strain"] = 0.1
         with pytest.raises(Exception, match="breakable bonds"):
             engine_class(e)().setup(model_of(data))
+
+
+@pytest.mark.skipif(not any(engine_class(e).capabilities.contacts for e in DYNAMIC),
+                    reason="no installed engine declares contacts")
+def test_hertz_contact_conserves_energy(tmp_path):
+    """A free particle hits a bonded pair head on: the Hertz contact stores and returns the
+    energy (total kinetic + bond + contact conserved), and the contact energy the engine's
+    forces imply matches the one formed from the trajectory."""
+    engine = next(e for e in DYNAMIC if engine_class(e).capabilities.contacts)
+    (tmp_path / "three.csv").write_text(f"x,y\n0,0\n{D},0\n{2.3 * D},0\n")
+    m_p = RHO * np.pi / 6 * D ** 3
+    data = {"name": "hit", "geometry": {"lattice": "file", "file": str(tmp_path / "three.csv"),
+                                        "diameter": D},
+            "interaction": {"potential": "harmonic", "k0": K0, "density": RHO,
+                            "contact": {"young": 1e9, "poisson": 0.3}},
+            "design": {"volume_fraction": 0.5, "chi_map": {"levels": 11}},
+            "filter": {"radius": 1.5 * D},
+            "supports": [{"select": {"ids": [1]}, "fix": ["x", "y"]},
+                         {"select": {"ids": [2, 3]}, "fix": ["y"]}],
+            "simulations": [{"name": "hit", "type": "dynamic", "timestep": 5e-8, "steps": 12000,
+                             "record_every": 10,
+                             "loads": [{"select": {"ids": [3]}, "velocity": [-2.0, 0.0]}]}]}
+    model = model_of(data)
+    with engine_class(engine)() as eng:
+        eng.setup(model)
+        res = eng.evaluate(np.ones(3)).results["hit"]
+    s = res.series
+    K0_kin = 0.5 * m_p * 4.0
+    assert s["contact"].max() > 0.2 * K0_kin                       # they really collide
+    assert np.abs(s["total"] - s["total"][0]).max() < 2e-3 * K0_kin
+    assert s["contact"][-1] == 0 and res.displacement[2, 0] > -0.3 * D   # and part again

@@ -20,7 +20,7 @@ from deto_engines.dynamics import Trajectory, bonds_to_break, dynamic_result, in
 from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
-from deto_engines.mechanics import bond_geometry
+from deto_engines.mechanics import bond_geometry, hertz_scale
 from deto_engines.potentials import POTENTIALS
 from deto_engines.scaling import InternalUnits, jacobi_masses, row_groups
 
@@ -39,7 +39,7 @@ class LammpsEngine(Engine):
                                 potentials=frozenset(POTENTIALS),
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}),
-                                breakable_bonds=True)
+                                breakable_bonds=True, contacts=True)
     default_options = {
         "min_style": "fire",         # damped dynamics with Jacobi masses (see _apply_design)
         "fire_timestep": 0.07,       # internal units; measured best of 0.03..0.14 (docs)
@@ -98,6 +98,8 @@ class LammpsEngine(Engine):
         self._cmd("fix masses all property/atom rmass")
         self._bond_slots(model)
         self._set_coefficients(model)
+        if model.contact is not None:
+            self._define_contacts()
         self._cmd(*self.options["commands"])
         self._warm, self._applied = {}, None
 
@@ -113,6 +115,11 @@ class LammpsEngine(Engine):
                 "type (bond_style table), so it needs a chi map with levels and equal rest "
                 "lengths; set design.chi_map: {levels: 20} (lepton, the alternative, re-parses "
                 "every expression every step: ~0.5 ms per bond type per step, measured)")
+        if model.contact is not None and levels is None:
+            raise UnsupportedCase(
+                "engine 'lammps': Hertz contacts are tabulated per pair of particle types "
+                "(pair_style table), so they need a chi map with levels; set design.chi_map: "
+                "{levels: 20}")
         n_types = 1 if levels is None else len(levels)
         n_btypes = model.chi_map.n_pairs if self.pair_table else m
         x = np.zeros((n, 3))
@@ -307,6 +314,8 @@ class LammpsEngine(Engine):
         self.lmp.numpy.extract_atom("x")[:, :model.dim] = (self.x0 + u0 / self.L0)[order]
         self.lmp.numpy.extract_atom("v")[:, :model.dim] = (v0 * T0 / self.L0)[order]
         fixes = self._simulation_fixes(sim)
+        if model.contact is not None:
+            self._cmd("neigh_modify exclude none")
         self._cmd("fix integrate all nve", "timestep 1.0", "reset_timestep 0")
         back = np.argsort(order)
         breakable = model.break_strain is not None
@@ -341,13 +350,44 @@ class LammpsEngine(Engine):
                 done, fresh = done + n, False
         finally:
             self._btype[self._slot_of_bond] = slot_types
+            if model.contact is not None:
+                self._cmd("neigh_modify exclude group all all")
             self._cmd("unfix integrate", *[f"unfix {f}" for f in fixes],
                       *[f"group {f} delete" for f in fixes], "reset_timestep 0")
         return dynamic_result(model, sim, chi,
                               Trajectory(np.array(steps), np.array(us), np.array(vs),
                                          np.array(alive) if breakable else None),
                               {"steps": sim.steps, "broken": int((~intact).sum()),
+                               "broken_bonds": np.flatnonzero(~intact).tolist(),
                                "seconds": time.perf_counter() - t0})
+
+    def _define_contacts(self):
+        """Hertz contacts between all particles closer than D (bonded or not), one table per
+        pair of chi levels with the modulus penalised like the bonds (Eq. 3.18). Defined once;
+        neighbour exclusion switches them off outside dynamic runs."""
+        model, n = self.model, 1000
+        D = model.length_scale / self.L0
+        k = model.chi_map.pair_intensities(model.penalty)
+        scale = hertz_scale(model, 1.0, 1.0) * k * self.L0 ** 1.5 / self.F0   # internal units
+        # deep overlaps stay in the table; the cutoff sits just inside D so that pairs at their
+        # rest distance D (zero force) never land on the table's last interval
+        r = np.linspace(1e-4 * D, D, n)
+        overlap = np.maximum(D - r, 0.0)
+        path = self.workdir / "contacts.table"
+        with open(path, "w") as fh:
+            fh.write("# deto-engines Hertz contacts, internal units\n")
+            for t, c in enumerate(scale):
+                fh.write(f"\nH{t + 1}\nN {n} R {r[0]:.17g} {r[-1]:.17g}\n\n")
+                np.savetxt(fh, np.column_stack([np.arange(1, n + 1), r, 0.4 * c * overlap ** 2.5,
+                                                c * overlap ** 1.5]),
+                           fmt=["%d", "%.17g", "%.17g", "%.17g"])
+        L = len(model.chi_map.levels)
+        ti, tj = np.triu_indices(L)
+        self._cmd(f"pair_style table linear {n}",
+                  *[f"pair_coeff {a + 1} {b + 1} {path} H{model.chi_map.pair_index(a, b) + 1} "
+                    f"{(1 - 1e-9) * D:.17g}" for a, b in zip(ti, tj)],
+                  f"neighbor {0.2 * D:.6g} bin", "neigh_modify every 1 delay 0 check yes",
+                  "neigh_modify exclude group all all")
 
     def _place(self, sim, u0):
         """Positions at the start of a minimisation: u0 (internal units) or rest, plus the
