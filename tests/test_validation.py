@@ -111,3 +111,18 @@ def test_two_load_cantilever_is_symmetric():
     assert dist.max() < 1e-9
     assert np.abs(chi - chi[partner]).max() < 1e-6
     assert np.ptp(chi) > 0.9                                   # a real 0-1 design
+
+
+@pytest.mark.skipif(not engine_class("lammps").availability()[0], reason="LAMMPS is not installed")
+def test_impact_fracture_case_runs_end_to_end():
+    """Ch. 5.5 on LAMMPS: breakable bonds, Hertz contact, finite differences for the impact and
+    direct sensitivities for the static load, two OC iterations."""
+    case = load_case(ROOT / "cases/impact_fracture.yaml")
+    model = Model.from_case(case)
+    with engine_class("lammps")(**case.engine_options) as eng:
+        eng.setup(model)
+        res = Optimiser(model, eng, case.optimiser).run(2)
+        impact = res.evaluation.results["impact"]
+    assert len(res.history) == 3
+    assert impact.info["broken"] > 0 and impact.series["fracture"][-1] > 0
+    assert res.history[-1]["objective"] < res.history[0]["objective"]
