@@ -1,6 +1,7 @@
 """One finite-difference sensitivity step on 1 worker and on K workers, measured in one run.
 
     python bench/fd_parallel.py [--engines reference,lammps] [--workers 2]
+    mpirun -n 2 python bench/fd_parallel.py          # the same over MPI ranks (mpi4py)
 
 Prints the pool start-up (engine set-up per worker), the seconds of one forward-difference step
 (one run per design particle plus the base design), the speed-up and the largest difference
@@ -12,6 +13,7 @@ import time
 
 import numpy as np
 
+from deto_engines import mpi
 from deto_engines.case import parse_case
 from deto_engines.finite_difference import PerturbationPool, fd_gradient
 from deto_engines.model import Model
@@ -32,9 +34,9 @@ def beam(nelx, nely):
                 {"select": {"nearest": [w / 2, h]}, "force": [0.0, -1.0]}]}]}
 
 
-def step(engine, model, chi, workers):
+def step(engine, model, chi, workers, use_mpi=False):
     t0 = time.perf_counter()
-    with PerturbationPool(engine, {}, model, workers) as pool:
+    with PerturbationPool(engine, {}, model, workers, use_mpi) as pool:
         pool.values(model.simulations[0], [chi])            # every worker's engine is ready
         t1 = time.perf_counter()
         grad, runs = fd_gradient(pool, model, model.simulations[0], chi)
@@ -47,6 +49,20 @@ def main():
     ap.add_argument("--engines", default="reference,lammps")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
+    comm = mpi.world()
+    if comm is not None:
+        if comm.rank > 0:
+            return mpi.serve(comm)
+        args.workers = comm.size
+    try:
+        run(args, comm is not None)
+    finally:
+        if comm is not None:
+            mpi.stop_workers(comm)
+
+
+def run(args, over_mpi):
+    print(f"parallel runs on {'MPI ranks' if over_mpi else 'local processes'}")
     print(f"{'engine':<10} {'lattice':<8} {'runs':>5} {'workers':>7} {'start-up s':>10} "
           f"{'step s':>8} {'speed-up':>8} {'max |diff|':>10}")
     for engine in args.engines.split(","):
@@ -56,7 +72,7 @@ def main():
         _, serial_s, serial, runs = step(engine, model, chi, 1)
         print(f"{engine:<10} {nelx}x{nely:<5} {runs:>5} {1:>7} {'':>10} {serial_s:>8.2f}",
               flush=True)
-        start, par_s, par, _ = step(engine, model, chi, args.workers)
+        start, par_s, par, _ = step(engine, model, chi, args.workers, over_mpi)
         diff = float(np.abs(par - serial).max())
         print(f"{engine:<10} {nelx}x{nely:<5} {runs:>5} {args.workers:>7} {start:>10.2f} "
               f"{par_s:>8.2f} {serial_s / par_s:>8.2f} {diff:>10.1e}", flush=True)

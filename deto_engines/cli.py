@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from . import mpi
 from .case import load_case
 from .errors import DetoError
 from .model import Model
@@ -200,12 +201,24 @@ def build_parser():
 
 
 def main(argv=None):
+    """Under `mpirun -n K`, rank 0 runs the command and the other ranks serve its
+    finite-difference runs (deto_engines.mpi)."""
     args = build_parser().parse_args(argv)
+    try:
+        comm = mpi.world()
+    except RuntimeError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if comm is not None and comm.rank > 0:
+        return mpi.serve(comm)
     try:
         return args.func(args)
     except DetoError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    finally:
+        if comm is not None:
+            mpi.stop_workers(comm)
 
 
 if __name__ == "__main__":

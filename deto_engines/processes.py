@@ -14,6 +14,7 @@ import weakref
 from pathlib import Path
 
 from .errors import EngineError, EngineUnavailable
+from .mpi import child_environment
 
 
 def _kill_group(proc):
@@ -41,7 +42,8 @@ def run_process(engine, argv, cwd, timeout, log, env=None, hint=None, program=No
     with open(log, "wb") as out:
         try:
             proc = subprocess.Popen(argv, cwd=cwd, stdout=out, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+                                    stdin=subprocess.DEVNULL, env=child_environment(env),
+                                    start_new_session=True)
         except OSError as e:
             raise EngineUnavailable(f"engine '{engine}': cannot start {argv[0]}: {e}") from None
         guard = weakref.finalize(proc, _kill_group, proc)
@@ -70,7 +72,8 @@ class JsonLineWorker:
         self._err = open(self.log, "wb")
         try:
             self.proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                         stderr=self._err, env=env, start_new_session=True)
+                                         stderr=self._err, env=child_environment(env),
+                                         start_new_session=True)
         except OSError as e:
             self._err.close()
             raise EngineUnavailable(f"engine '{engine}': cannot start {argv[0]}: {e}") from None

@@ -104,3 +104,46 @@ def test_mixed_methods_add_weighted_sensitivities():
     a, b = runs
     assert np.abs(a.chi - b.chi).max() < 1e-3
     assert abs(a.final_objective - b.final_objective) < 1e-6 * abs(a.final_objective)
+
+
+def _mpirun():
+    """mpirun of the MPI library the mpi4py and lammps wheels use, or a skip saying what is
+    missing."""
+    import importlib.util
+    import shutil
+    import sys
+    from pathlib import Path
+    if importlib.util.find_spec("mpi4py") is None:
+        pytest.skip("mpi4py is not installed: pip install 'deto-engines[mpi]'")
+    exe = Path(sys.executable).parent / "mpirun"
+    exe = str(exe) if exe.is_file() else shutil.which("mpirun")
+    if exe is None:
+        pytest.skip("no mpirun next to this Python or on PATH (the mpich wheel brings one)")
+    return exe
+
+
+@pytest.mark.parametrize("engine", ["reference", "lammps"])
+def test_mpirun_ranks_give_the_serial_optimisation(engine, tmp_path):
+    """`mpirun -n 2 deto run` (rank 0 optimises, both ranks run perturbed designs) writes the
+    same history and design bits as the serial run."""
+    import subprocess
+    import sys
+    import yaml
+    if not engine_class(engine).availability()[0]:
+        pytest.skip(f"engine '{engine}' is not available here")
+    mpirun = _mpirun()
+    data = fd_beam()
+    data.update(engine=engine, optimiser={"max_iterations": 2})
+    case = tmp_path / "case.yaml"
+    case.write_text(yaml.safe_dump(data))
+    deto = [sys.executable, "-m", "deto_engines"]
+    for out, launch in (("serial", []), ("mpi", [mpirun, "-n", "2"])):
+        proc = subprocess.run(launch + deto + ["run", str(case), "--out", str(tmp_path / out),
+                                               "--quiet"], capture_output=True, text=True,
+                              timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    serial, par = (np.load(tmp_path / o / "chi.npy") for o in ("serial", "mpi"))
+    assert np.ptp(serial) > 0.1 and np.array_equal(serial, par)
+    history = [(tmp_path / o / "history.csv").read_text().splitlines() for o in ("serial", "mpi")]
+    objective = [[ln.split(",")[1] for ln in h] for h in history]
+    assert len(history[0]) == 4 and objective[0] == objective[1]

@@ -21,6 +21,7 @@ from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
 from deto_engines.mechanics import bond_geometry, hertz_scale
+from deto_engines.mpi import self_communicator
 from deto_engines.potentials import POTENTIALS
 from deto_engines.scaling import InternalUnits, jacobi_masses, row_groups
 
@@ -77,7 +78,7 @@ class LammpsEngine(Engine):
             raise EngineUnavailable(f"engine 'lammps': {e}") from None
         self.workdir = self._make_workdir("deto-lammps-")
         self.lmp = lammps(cmdargs=["-log", str(self.workdir / "log.lammps"), "-screen", "none",
-                                   "-nocite"])
+                                   "-nocite"], comm=self_communicator())
         self.units = InternalUnits.of(model)
         self.F0, self.L0, self.x0 = self.units.F0, self.units.L0, self.units.x0
         self.force_floor = self.units.force_floor

@@ -8,6 +8,8 @@ import glob
 import os
 import sys
 
+from deto_engines.mpi import self_communicator
+
 REQUIRED_PACKAGES = ("MOLECULE",)   # bond styles harmonic and table
 _MPI_NAMES = ("libmpi.so.12", "libmpi.so.40", "libmpi.so")
 
@@ -42,7 +44,8 @@ def probe():
     """(available, version, reason, installed packages) without keeping an instance."""
     try:
         lammps = load_lammps()
-        lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"],
+                     comm=self_communicator())
     except Exception as e:   # any failure to start is a reason, not a crash of the listing
         return False, None, str(e), []
     try:
