@@ -16,7 +16,11 @@ from .potentials import POTENTIALS
 REQUIRED = object()
 LATTICES = ("hex2d", "hcp3d", "file")
 SIMULATION_TYPES = ("static", "dynamic")
-OBJECTIVES = ("compliance", "strain_energy", "kinetic_energy", "fracture_energy")
+OBJECTIVES = ("compliance", "strain_energy", "kinetic_energy", "fracture_energy", "expression")
+# engine quantities: the dimension says how to turn engine (internal) units into the case's
+QUANTITY_DIMENSIONS = {"static": ("none", "energy", "force", "length"),
+                       "dynamic": ("none", "energy", "force", "length", "time", "velocity",
+                                   "mass")}
 STATISTICS = ("final", "max", "mean")
 SENSITIVITIES = ("direct", "finite_difference")
 LOAD_KINDS = ("force", "displacement", "velocity")
@@ -84,6 +88,9 @@ class Simulation:
     fd_scheme: str = "forward"          # forward (Eq. 2.7) | central
     record_every: int | None = None     # dynamic: steps between recorded states
     statistic: str = "final"            # dynamic: final | max | mean of the objective's energy
+    expression: str | None = None       # objective: expression — the formula (expression.py)
+    maximise: bool = False              # objective: expression — maximise instead of minimise
+    quantities: dict = field(default_factory=dict)   # name -> (engine expression, dimension)
 
 
 @dataclass
@@ -233,6 +240,41 @@ def _merge(base, over):
     return out
 
 
+def _expression_objective(r, s, key, sim):
+    """objective: expression — its formula, sense and the engine quantities it may use."""
+    from .expression import DYNAMIC_NAMES, STATIC_NAMES, check
+    quantities = s.get("quantities") or {}
+    if not isinstance(quantities, dict):
+        r.fail(key + ".quantities", "a mapping name -> {expression: ..., dimension: ...}",
+               quantities)
+    builtin = DYNAMIC_NAMES if sim.type == "dynamic" else STATIC_NAMES
+    for name, q in quantities.items():
+        qkey = f"{key}.quantities.{name}"
+        if not str(name).isidentifier() or name in builtin:
+            r.fail(qkey, f"a Python identifier other than the built-in names {list(builtin)}",
+                   name)
+        r.section(q, qkey, ("expression", "dimension"), required=("expression", "dimension"))
+        dims = QUANTITY_DIMENSIONS[sim.type]
+        sim.quantities[name] = (str(q["expression"]), r.choice(q, "dimension", qkey, dims, None))
+    if sim.objective != "expression":
+        for k in ("expression", "maximise"):
+            if k in s:
+                r.fail(f"{key}.{k}", "objective: expression to go with it", sim.objective)
+        return
+    if "expression" not in s:
+        r.fail(key + ".expression", "the objective's formula, e.g. 'max(kinetic)'")
+    sim.expression = str(s["expression"])
+    why = check(sim.expression, set(builtin) | set(sim.quantities))
+    if why:
+        r.fail(key + ".expression", why, sim.expression)
+    sim.maximise = s.get("maximise", False)
+    if not isinstance(sim.maximise, bool):
+        r.fail(key + ".maximise", "true or false", sim.maximise)
+    if sim.sensitivity == "direct":
+        r.fail(key + ".sensitivity", "finite_difference: an expression has no direct "
+               "sensitivity", "direct")
+
+
 def parse_case(data, path=None, overrides=None):
     r = _Reader(path)
     data = _merge(data if isinstance(data, dict) else r.fail("(top level)", "a mapping", data),
@@ -354,12 +396,14 @@ def parse_case(data, path=None, overrides=None):
         key = f"simulations[{i}]"
         r.section(s, key, ("name", "type", "loads", "objective", "weight", "sensitivity",
                            "timestep", "steps", "fd_step", "fd_scheme", "record_every",
-                           "statistic"), required=("name",))
+                           "statistic", "expression", "maximise", "quantities"),
+                  required=("name",))
         sim = Simulation(str(s["name"]), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
                          objective=r.choice(s, "objective", key, OBJECTIVES, "compliance"),
                          weight=r.number(s, "weight", key, 1.0, lo=0.0),
                          sensitivity=r.choice(s, "sensitivity", key, SENSITIVITIES,
                                               "finite_difference" if s.get("type") == "dynamic"
+                                              or s.get("objective") == "expression"
                                               else "direct"),
                          fd_step=r.number(s, "fd_step", key, None, positive=True, hi=0.5),
                          fd_scheme=r.choice(s, "fd_scheme", key, ("forward", "central"),
@@ -382,6 +426,7 @@ def parse_case(data, path=None, overrides=None):
         if sim.objective in ("kinetic_energy", "fracture_energy") and sim.type != "dynamic":
             r.fail(key + ".objective", "compliance or strain_energy for a static simulation",
                    sim.objective)
+        _expression_objective(r, s, key, sim)
         loads = s.get("loads") or []
         if not isinstance(loads, list):
             r.fail(key + ".loads", "a list of loads", loads)

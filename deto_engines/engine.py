@@ -25,6 +25,7 @@ class Capabilities:
     chi_maps: frozenset = frozenset({"continuous", "levels"})
     breakable_bonds: bool = False
     contacts: bool = False
+    quantities: str | None = None        # the language of engine quantities, e.g. "LAMMPS variable"
 
     def problems(self, model):
         """Human-readable list of what `model` needs and these capabilities lack."""
@@ -43,6 +44,9 @@ class Capabilities:
                 any(s.type == "dynamic" for s in model.simulations):
             out.append("contacts (interaction.contact)")
         for s in model.simulations:
+            if s.quantities and self.quantities is None:
+                out.append(f"engine quantities (simulation '{s.name}' quantities: "
+                           f"{sorted(s.quantities)})")
             if s.type not in self.simulation_types:
                 out.append(f"{s.type} simulation '{s.name}' (supports {sorted(self.simulation_types)})")
             used = {"force": s.force.any(), "displacement": s.imposed.any(),
@@ -71,6 +75,7 @@ class SimulationResult:
     reaction: np.ndarray | None = None
     series: dict | None = None           # dynamic runs: energies over time (dynamics.py)
     info: dict = field(default_factory=dict)
+    quantities: dict | None = None       # engine quantities a simulation declared, case units
 
 
 @dataclass

@@ -14,7 +14,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from . import mpi
-from .objectives import OBJECTIVES
+from .objectives import objective_of
 from .registry import create_engine, engine_class
 
 DEFAULT_STEP = 0.01
@@ -54,7 +54,7 @@ class _Worker:
     @classmethod
     def value(cls, task):
         sim_name, objective, statistic, chi = task
-        return OBJECTIVES[objective].value(cls.engine.simulate(sim_name, chi), statistic)
+        return objective.value(cls.engine.simulate(sim_name, chi), statistic)
 
     @classmethod
     def stop(cls):
@@ -114,7 +114,7 @@ class PerturbationPool:
     def values(self, sim, designs):
         """Objective values of `designs`, with a progress bar on a terminal."""
         from tqdm import tqdm
-        tasks = [(sim.name, sim.objective, sim.statistic, d) for d in designs]
+        tasks = [(sim.name, objective_of(sim), sim.statistic, d) for d in designs]
         return np.array(list(tqdm(self._backend.map(tasks), total=len(tasks), disable=None,
                                   leave=False, desc=f"finite differences '{sim.name}'",
                                   unit="run")))

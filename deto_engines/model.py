@@ -32,6 +32,9 @@ class SimulationModel:
     fd_scheme: str = "forward"
     record_every: int | None = None
     statistic: str = "final"
+    expression: str | None = None
+    maximise: bool = False
+    quantities: dict = field(default_factory=dict)   # name -> (engine expression, dimension)
 
     @property
     def load_scale(self):
@@ -174,7 +177,8 @@ class Model:
                 raise CaseError(path, f"simulations[{i}].loads", "a non-zero force or displacement")
             sims.append(SimulationModel(s.name, s.type, s.objective, s.weight, s.sensitivity,
                                         force, imposed, disp, vel, s.timestep, s.steps,
-                                        s.fd_step, s.fd_scheme, s.record_every, s.statistic))
+                                        s.fd_step, s.fd_scheme, s.record_every, s.statistic,
+                                        s.expression, s.maximise, dict(s.quantities)))
         return cls(case.name, dim, pos, diam, bonds, r0,
                    make_potential(case.interaction.potential, case.interaction.a),
                    case.interaction.k0, design.penalty, design.chi_min, chi_map, design_mask,

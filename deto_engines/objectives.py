@@ -8,11 +8,16 @@ quantities to minimise and -1 for those to maximise.
   potential and with geometric nonlinearity.
 - strain_energy: U_tot, maximised (imposed-displacement cases, Ch. 4.4). Its direct sensitivity
   dU_tot/dchi at fixed positions is exact when only displacements are imposed.
+- expression: a user formula over a run's quantities (`expression.py`), e.g.
+  `max(kinetic) + 0.1 * broken` or a LAMMPS variable declared in `quantities`; finite
+  differences only.
 Partial derivative (Eq. 3.9 / 3.13): dU_tot/dchi_i = (p / chi_i) sum over i's bonds of U_ij.
 """
 from dataclasses import dataclass
 
 import numpy as np
+
+from .expression import evaluate, run_quantities
 
 from .errors import UnsupportedCase
 
@@ -37,6 +42,30 @@ class Objective:
         series = {"compliance": s["work"] - s["strain"], "strain_energy": s["strain"],
                   "kinetic_energy": s["kinetic"], "fracture_energy": s["fracture"]}[self.name]
         return float(series.max() if statistic == "max" else series.mean())
+
+
+@dataclass(frozen=True)
+class ExpressionObjective:
+    """C = a formula over the run's quantities; arrays over time reduce by the statistic."""
+    expression: str
+    sense: int = +1
+    name: str = "expression"
+
+    def value(self, result, statistic="final"):
+        v = np.asarray(evaluate(self.expression, run_quantities(result)), dtype=float)
+        if v.ndim == 0:
+            return float(v)
+        if v.ndim != 1 or result.series is None or len(v) != len(result.series["step"]):
+            raise ValueError(f"objective expression '{self.expression}' gives an array of shape "
+                             f"{v.shape}, not a scalar or one value per recorded step")
+        return float({"final": v[-1], "max": v.max(), "mean": v.mean()}[statistic])
+
+
+def objective_of(sim):
+    """The objective of a simulation (built-in, or its expression)."""
+    if sim.objective == "expression":
+        return ExpressionObjective(sim.expression, -1 if sim.maximise else +1)
+    return OBJECTIVES[sim.objective]
 
 
 OBJECTIVES = {
@@ -66,7 +95,7 @@ def combine(model, evaluation, gradients=None, sensitivities=True):
     for sim in model.simulations:
         if sim.name not in evaluation.results:      # not run: a weight-0 simulation
             continue
-        obj = OBJECTIVES[sim.objective]
+        obj = objective_of(sim)
         res = evaluation.results[sim.name]
         values[sim.name] = obj.value(res, sim.statistic)
         total += sim.weight * obj.sense * values[sim.name]

@@ -37,6 +37,13 @@ class InternalUnits:
         T0 = sim.timestep
         return T0, self.F0 * T0 ** 2 / self.L0
 
+    def unit_of(self, dimension, sim):
+        """The case-unit value of one internal unit of `dimension` (engine quantities)."""
+        T0, M0 = self.time_and_mass(sim) if sim.type == "dynamic" else (None, None)
+        return {"none": 1.0, "energy": self.F0 * self.L0, "force": self.F0, "length": self.L0,
+                "time": T0, "velocity": None if T0 is None else self.L0 / T0,
+                "mass": M0}[dimension]
+
     def load_scale(self, sim):
         """Force scale of one simulation in internal units (1 when it is displacement-driven)."""
         return sim.load_scale / self.F0 if sim.force.any() else 1.0

@@ -15,7 +15,7 @@ from .case import parse_case
 from .errors import DetoError
 from .finite_difference import PerturbationPool, fd_gradient
 from .model import Model
-from .objectives import OBJECTIVES, energy_sensitivity
+from .objectives import energy_sensitivity, objective_of
 from .optimiser import Optimiser
 from .output import draw_design
 from .registry import create_engine
@@ -69,7 +69,7 @@ def _compare(model, c, engine_name, options, workers, factor, iterations, out, p
                 model.initial_design()
             ev = eng.evaluate(chi)
             for sim in model.simulations:
-                obj = OBJECTIVES[sim.objective]
+                obj = objective_of(sim)
                 partial = -obj.sense * energy_sensitivity(model, ev.chi,
                                                           ev.results[sim.name].bond_energy)
                 full, runs = fd_gradient(pool, model, sim, chi)

@@ -147,3 +147,23 @@ def test_mpirun_ranks_give_the_serial_optimisation(engine, tmp_path):
     history = [(tmp_path / o / "history.csv").read_text().splitlines() for o in ("serial", "mpi")]
     objective = [[ln.split(",")[1] for ln in h] for h in history]
     assert len(history[0]) == 4 and objective[0] == objective[1]
+
+
+def test_expression_objective_by_finite_differences():
+    """objective: expression is differenced like any other: '2 * compliance' has twice the
+    direct sensitivity of the compliance, on any engine (here the reference engine)."""
+    data = fd_beam()
+    data["simulations"][0].update(objective="expression", expression="2 * compliance")
+    m = model_of(data)
+    chi = random_design(m, 4, 0.2, 0.9)
+    with PerturbationPool("reference", {}, m) as pool:
+        grad, _ = fd_gradient(pool, m, m.simulations[0], chi)
+    d = m.design_mask
+    assert rel(grad[d], 2 * direct_gradient(model_of(fd_beam()), chi)[d]) < 1e-3
+    with engine_class("reference")() as eng:
+        eng.setup(m)
+        ev = eng.evaluate(chi)
+    J, dJ, _ = combine(m, ev, {"load": grad})
+    res = ev.results["load"]
+    assert J == pytest.approx(2 * (res.external_work - res.strain_energy), rel=1e-12)
+    assert np.array_equal(dJ, grad)

@@ -130,3 +130,40 @@ def test_lammps_errors_become_exceptions():
 def test_full_optimisation_matches_reference():
     same, dJ = optimisation_agreement(LammpsEngine, 60, 20)
     assert same >= 0.95 and dJ < 0.02
+
+
+def test_objective_from_lammps_variables():
+    """`quantities` are LAMMPS equal-style formulas (computes from engine option `commands`),
+    read back in the case's units: the bond energy of a static solve gives the compliance, the
+    kinetic energy of a dynamic run equals the one formed from the trajectory."""
+    D = 1e-3
+    data = beam_dict(nelx=12, nely=4, force=-2.0, k0=3e4)
+    data["interaction"]["density"] = 7800.0
+    data["simulations"][0].update(objective="expression", expression="work - ebond",
+                                  quantities={"ebond": {"expression": "c_eb",
+                                                        "dimension": "energy"}})
+    data["simulations"].append({
+        "name": "shake", "type": "dynamic", "timestep": 2e-7, "steps": 300, "record_every": 30,
+        "objective": "expression", "expression": "max(ke)",
+        "quantities": {"ke": {"expression": "c_ke", "dimension": "energy"}},
+        "loads": [{"select": {"nearest": [6 * D, 0.0]}, "velocity": [0.0, -0.5]}]})
+    model = model_of(data)
+    options = {"commands": ["compute eb all pe bond", "compute ke all ke"]}
+    with LammpsEngine(**options) as eng:
+        eng.setup(model)
+        ev = eng.evaluate(model.initial_design())
+    static, shake = ev.results["load"], ev.results["shake"]
+    assert rel(static.quantities["ebond"], static.strain_energy) < 1e-9
+    assert rel(shake.quantities["ke"], shake.series["kinetic"]) < 1e-9
+    assert shake.series["kinetic"].max() > 0
+    _, _, values = combine(model, ev, sensitivities=False)
+    assert rel(values["load"], static.external_work - static.strain_energy) < 1e-9
+    assert values["shake"] == pytest.approx(shake.series["kinetic"].max(), rel=1e-9)
+
+
+def test_engine_quantities_are_refused_by_engines_without_them():
+    data = beam_dict(nelx=8, nely=4)
+    data["simulations"][0].update(objective="expression", expression="e",
+                                  quantities={"e": {"expression": "c_x", "dimension": "energy"}})
+    with ReferenceEngine() as eng, pytest.raises(UnsupportedCase, match="engine quantities"):
+        eng.setup(model_of(data))

@@ -40,7 +40,8 @@ class LammpsEngine(Engine):
                                 potentials=frozenset(POTENTIALS),
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}),
-                                breakable_bonds=True, contacts=True)
+                                breakable_bonds=True, contacts=True,
+                                quantities="LAMMPS equal-style variable formula")
     default_options = {
         "min_style": "fire",         # damped dynamics with Jacobi masses (see _apply_design)
         "fire_timestep": 0.07,       # internal units; measured best of 0.03..0.14 (docs)
@@ -272,6 +273,7 @@ class LammpsEngine(Engine):
                 free = ~(model.supported | sim.imposed)
                 residual = float(np.linalg.norm(f[free])) / scale
                 if residual <= opt["force_tolerance"]:
+                    quantities = self._quantities(sim)
                     break
             else:
                 raise ConvergenceError(
@@ -300,7 +302,7 @@ class LammpsEngine(Engine):
             bond_energy=energy, displacement=disp,
             external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
             info={"iterations": iters, "residual": residual, "warm_start": u0 is not None,
-                  "seconds": time.perf_counter() - t0})
+                  "seconds": time.perf_counter() - t0}, quantities=quantities or None)
 
     def _run_dynamic(self, sim, chi):
         """Velocity Verlet (fix nve) with physical masses, constant loads and held DOFs."""
@@ -322,7 +324,7 @@ class LammpsEngine(Engine):
         breakable = model.break_strain is not None
         intact = np.ones(len(model.bonds), dtype=bool)
         slot_types = self._btype[self._slot_of_bond].copy()
-        steps, us, vs, alive = [], [], [], []
+        steps, us, vs, alive, records = [], [], [], [], []
         try:
             done, fresh = 0, True
             while True:
@@ -342,6 +344,9 @@ class LammpsEngine(Engine):
                     vs.append(self.lmp.numpy.extract_atom("v")[:, :model.dim][back]
                               * self.L0 / T0)
                     alive.append(intact.copy())
+                    if sim.quantities:      # a new thermo style: the next run needs set-up
+                        records.append(self._quantities(sim))
+                        fresh = True
                 if done >= sim.steps:
                     break
                 to_record = sim.record_every - done % sim.record_every
@@ -355,12 +360,30 @@ class LammpsEngine(Engine):
                 self._cmd("neigh_modify exclude group all all")
             self._cmd("unfix integrate", *[f"unfix {f}" for f in fixes],
                       *[f"group {f} delete" for f in fixes], "reset_timestep 0")
-        return dynamic_result(model, sim, chi,
-                              Trajectory(np.array(steps), np.array(us), np.array(vs),
-                                         np.array(alive) if breakable else None),
-                              {"steps": sim.steps, "broken": int((~intact).sum()),
-                               "broken_bonds": np.flatnonzero(~intact).tolist(),
-                               "seconds": time.perf_counter() - t0})
+        result = dynamic_result(model, sim, chi,
+                                Trajectory(np.array(steps), np.array(us), np.array(vs),
+                                           np.array(alive) if breakable else None),
+                                {"steps": sim.steps, "broken": int((~intact).sum()),
+                                 "broken_bonds": np.flatnonzero(~intact).tolist(),
+                                 "seconds": time.perf_counter() - t0})
+        if sim.quantities:
+            result.quantities = {k: np.array([r[k] for r in records]) for k in sim.quantities}
+        return result
+
+    def _quantities(self, sim):
+        """The simulation's engine quantities now, in case units: {name: value}. Each is an
+        equal-style variable printed by thermo, so the computes it uses are current; a `run 0`
+        first brings them up to date where no run has ended at this state yet."""
+        if not sim.quantities:
+            return {}
+        names = {k: f"deto_q_{k}" for k in sim.quantities}
+        self._cmd(*[f"variable {names[k]} equal {expr}" for k, (expr, _) in sim.quantities.items()],
+                  "thermo_style custom step pe " + " ".join(f"v_{v}" for v in names.values()),
+                  "thermo_modify norm no", "run 0 post no")
+        last = self.lmp.last_thermo()
+        self._cmd("thermo_style custom step pe ebond fnorm", "thermo_modify norm no")
+        return {k: float(last[f"v_{names[k]}"]) * self.units.unit_of(dim, sim)
+                for k, (_, dim) in sim.quantities.items()}
 
     def _define_contacts(self):
         """Hertz contacts between all particles closer than D (bonded or not), one table per

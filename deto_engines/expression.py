@@ -1,0 +1,62 @@
+"""User formulas over a run's quantities, for `objective: expression`.
+
+A formula is a Python arithmetic expression over names and a few numpy reductions, checked
+when the case is read (unknown names and constructs fail there, not in the middle of a run)
+and evaluated without builtins. Names: the run's quantities below, plus the engine quantities
+a simulation declares (e.g. LAMMPS variables, already converted to the case's units).
+
+static runs:  work (F.u), strain (U), compliance (F.u - U), max_displacement, displacement
+dynamic runs: the energies over time (dynamics.py): kinetic, strain, contact, work, total,
+              fracture, broken, time, step, compliance (= work - strain); arrays per record,
+              reduced by the simulation's statistic unless the formula reduces them itself
+"""
+import ast
+
+import numpy as np
+
+FUNCTIONS = {"max": np.max, "min": np.min, "mean": np.mean, "sum": np.sum, "abs": np.abs,
+             "sqrt": np.sqrt, "exp": np.exp, "log": np.log, "final": lambda a: np.asarray(a)[-1],
+             "norm": np.linalg.norm}
+STATIC_NAMES = ("work", "strain", "compliance", "max_displacement", "displacement")
+DYNAMIC_NAMES = ("kinetic", "strain", "contact", "work", "total", "fracture", "broken", "time",
+                 "step", "compliance", "max_displacement", "displacement")
+_NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Call, ast.Name, ast.Constant, ast.Load,
+          ast.Subscript, ast.Slice, ast.operator, ast.unaryop)
+
+
+def check(formula, names):
+    """None if `formula` is a valid expression over `names` and FUNCTIONS, else why not."""
+    try:
+        tree = ast.parse(str(formula), mode="eval")
+    except SyntaxError as e:
+        return f"not a valid expression ({e.msg})"
+    for node in ast.walk(tree):
+        if not isinstance(node, _NODES):
+            return f"'{type(node).__name__}' is not allowed in an objective expression"
+        if isinstance(node, ast.Constant) and not isinstance(node.value, (int, float)):
+            return f"constant {node.value!r} is not a number"
+        if isinstance(node, ast.Call) and not (isinstance(node.func, ast.Name)
+                                               and node.func.id in FUNCTIONS and not node.keywords):
+            return f"only the functions {sorted(FUNCTIONS)} can be called"
+        if isinstance(node, ast.Name) and node.id not in names and node.id not in FUNCTIONS:
+            return f"unknown name '{node.id}' (known: {sorted(names)})"
+    return None
+
+
+def evaluate(formula, quantities):
+    code = compile(ast.parse(formula, mode="eval"), "<objective expression>", "eval")
+    return eval(code, {"__builtins__": {}}, {**FUNCTIONS, **quantities})
+
+
+def run_quantities(result):
+    """The names a formula can use for one SimulationResult."""
+    u = result.displacement
+    q = {"displacement": u, "max_displacement": float(np.linalg.norm(u, axis=1).max())}
+    if result.series is None:
+        q.update(work=result.external_work, strain=result.strain_energy,
+                 compliance=result.external_work - result.strain_energy)
+    else:
+        q.update({k: np.asarray(v, dtype=float) for k, v in result.series.items()})
+        q["compliance"] = q["work"] - q["strain"]
+    q.update(result.quantities or {})
+    return q
