@@ -16,10 +16,14 @@ validate: validate-fast
 	$(DETO) study studies/volume_fraction.yaml --quiet
 	$(DETO) study studies/mesh.yaml --quiet
 	$(DETO) study studies/material_nonlinearity.yaml --quiet
-	$(PYTHON) validation/cross_material.py runs/studies/material-nonlinearity
+	$(PYTHON) validation/cross_material.py studies/material_nonlinearity.yaml
 	$(DETO) study studies/geometric_nonlinearity.yaml --quiet --engine linear --out runs/studies/geometric-nonlinearity-linear
 	$(DETO) study studies/impact_fracture.yaml --quiet
 	$(PYTHON) validation/impact_pictures.py runs/studies/impact-fracture docs/img/validation
 	$(DETO) sensitivity-check cases/beam_45x15.yaml --out runs/beam-45x15/sensitivity-check
 	$(DETO) sensitivity-check cases/beam_45x15.yaml --scheme central --load-factors 0.2,2 --out runs/beam-45x15/sensitivity-check-central
 	$(DETO) run cases/two_load_cantilever.yaml --quiet
+	$(DETO) run cases/simply_supported_beam.yaml --quiet --engine lammps --out runs/simply-supported-beam-lammps
+	$(DETO) study studies/penalty.yaml --quiet --engine lammps --out runs/studies/penalty-lammps
+	$(DETO) study studies/material_nonlinearity_lammps.yaml --quiet
+	$(PYTHON) validation/cross_material.py studies/material_nonlinearity_lammps.yaml

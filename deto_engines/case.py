@@ -91,6 +91,7 @@ class Simulation:
     expression: str | None = None       # objective: expression — the formula (expression.py)
     maximise: bool = False              # objective: expression — maximise instead of minimise
     quantities: dict = field(default_factory=dict)   # name -> (engine expression, dimension)
+    damping: float = 0.0                # dynamic: viscous damping F = -damping m v (1/time)
 
 
 @dataclass
@@ -396,7 +397,7 @@ def parse_case(data, path=None, overrides=None):
         key = f"simulations[{i}]"
         r.section(s, key, ("name", "type", "loads", "objective", "weight", "sensitivity",
                            "timestep", "steps", "fd_step", "fd_scheme", "record_every",
-                           "statistic", "expression", "maximise", "quantities"),
+                           "statistic", "expression", "maximise", "quantities", "damping"),
                   required=("name",))
         sim = Simulation(str(s["name"]), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
                          objective=r.choice(s, "objective", key, OBJECTIVES, "compliance"),
@@ -414,15 +415,18 @@ def parse_case(data, path=None, overrides=None):
             sim.record_every = r.number(s, "record_every", key, max(1, sim.steps // 200),
                                         integer=True, lo=1)
             sim.statistic = r.choice(s, "statistic", key, STATISTICS, "final")
+            sim.damping = r.number(s, "damping", key, 0.0, lo=0.0)
             if interaction.density is None:
                 r.fail("interaction.density", "a particle density (mass per volume) for the "
                        f"dynamic simulation '{sim.name}'")
             if sim.sensitivity == "direct":
                 r.fail(key + ".sensitivity", "finite_difference: a dynamic simulation has no "
                        "direct sensitivity", "direct")
-        elif "statistic" in s or "record_every" in s:
-            r.fail(key + ".statistic", "no statistic or record_every on a static simulation",
-                   s.get("statistic", s.get("record_every")))
+        else:
+            for k in ("statistic", "record_every", "damping", "timestep", "steps"):
+                if k in s:
+                    r.fail(f"{key}.{k}", "type: dynamic to go with it (a static simulation "
+                           "has no time)", s[k])
         if sim.objective in ("kinetic_energy", "fracture_energy") and sim.type != "dynamic":
             r.fail(key + ".objective", "compliance or strain_energy for a static simulation",
                    sim.objective)

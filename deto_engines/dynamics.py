@@ -4,8 +4,10 @@ Engines integrate undamped explicit dynamics (constant loads, held DOFs, initial
 and record displacements and velocities every `record_every` steps. The energies are formed
 here, the same way for every engine, so engines are compared on their trajectories:
 kinetic sum m v^2 / 2, strain U(t) = sum k g(s), Hertz contact energy where the case has
-contacts, work W(t) = F . u(t) of the constant loads, and total = kinetic + strain + contact -
-work, which is conserved without damping or fracture; with
+contacts, work W(t) = F . u(t) of the constant loads, with viscous damping (F = -c m v) the
+energy it dissipated, int c m v^2 dt by the trapezoidal rule over the records (exact as
+record_every -> 1), and total = kinetic + strain + contact - work + damped, which is conserved
+without fracture; with
 breakable bonds, broken bonds hold no energy and fracture = total(0) - total(t) is the energy
 the breaks took out (U_frac = E_in - E_final, Ch. 5.5).
 """
@@ -38,10 +40,13 @@ def energy_series(model, sim, chi, trajectory):
         work.append(float(np.sum(sim.force * u)))
         contact.append(contact_energy(model, chi, u) if model.contact else 0.0)
     strain, kinetic, work, contact = map(np.array, (strain, kinetic, work, contact))
-    total = kinetic + strain + contact - work
-    return {"step": trajectory.steps, "time": trajectory.steps * sim.timestep,
+    time = trajectory.steps * sim.timestep
+    power = 2.0 * sim.damping * kinetic                      # c sum m v^2
+    damped = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(time))])
+    total = kinetic + strain + contact - work + damped
+    return {"step": trajectory.steps, "time": time,
             "kinetic": kinetic, "strain": strain, "contact": contact, "work": work,
-            "total": total,
+            "damped": damped, "total": total,
             "fracture": total[0] - total, "broken": (~intact).sum(1)}
 
 

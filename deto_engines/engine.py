@@ -26,6 +26,7 @@ class Capabilities:
     breakable_bonds: bool = False
     contacts: bool = False
     quantities: str | None = None        # the language of engine quantities, e.g. "LAMMPS variable"
+    damping: bool = False                # viscous damping in dynamic runs (simulation.damping)
 
     def problems(self, model):
         """Human-readable list of what `model` needs and these capabilities lack."""
@@ -47,6 +48,8 @@ class Capabilities:
             if s.quantities and self.quantities is None:
                 out.append(f"engine quantities (simulation '{s.name}' quantities: "
                            f"{sorted(s.quantities)})")
+            if s.damping and not self.damping:
+                out.append(f"viscous damping (simulation '{s.name}' damping)")
             if s.type not in self.simulation_types:
                 out.append(f"{s.type} simulation '{s.name}' (supports {sorted(self.simulation_types)})")
             used = {"force": s.force.any(), "displacement": s.imposed.any(),

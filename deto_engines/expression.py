@@ -6,7 +6,7 @@ and evaluated without builtins. Names: the run's quantities below, plus the engi
 a simulation declares (e.g. LAMMPS variables, already converted to the case's units).
 
 static runs:  work (F.u), strain (U), compliance (F.u - U), max_displacement, displacement
-dynamic runs: the energies over time (dynamics.py): kinetic, strain, contact, work, total,
+dynamic runs: the energies over time (dynamics.py): kinetic, strain, contact, work, damped, total,
               fracture, broken, time, step, compliance (= work - strain); arrays per record,
               reduced by the simulation's statistic unless the formula reduces them itself
 """
@@ -18,8 +18,8 @@ FUNCTIONS = {"max": np.max, "min": np.min, "mean": np.mean, "sum": np.sum, "abs"
              "sqrt": np.sqrt, "exp": np.exp, "log": np.log, "final": lambda a: np.asarray(a)[-1],
              "norm": np.linalg.norm}
 STATIC_NAMES = ("work", "strain", "compliance", "max_displacement", "displacement")
-DYNAMIC_NAMES = ("kinetic", "strain", "contact", "work", "total", "fracture", "broken", "time",
-                 "step", "compliance", "max_displacement", "displacement")
+DYNAMIC_NAMES = ("kinetic", "strain", "contact", "work", "damped", "total", "fracture", "broken",
+                 "time", "step", "compliance", "max_displacement", "displacement")
 _NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Call, ast.Name, ast.Constant, ast.Load,
           ast.Subscript, ast.Slice, ast.operator, ast.unaryop)
 

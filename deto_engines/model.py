@@ -35,6 +35,7 @@ class SimulationModel:
     expression: str | None = None
     maximise: bool = False
     quantities: dict = field(default_factory=dict)   # name -> (engine expression, dimension)
+    damping: float = 0.0                              # dynamic: F = -damping m v
 
     @property
     def load_scale(self):
@@ -178,7 +179,8 @@ class Model:
             sims.append(SimulationModel(s.name, s.type, s.objective, s.weight, s.sensitivity,
                                         force, imposed, disp, vel, s.timestep, s.steps,
                                         s.fd_step, s.fd_scheme, s.record_every, s.statistic,
-                                        s.expression, s.maximise, dict(s.quantities)))
+                                        s.expression, s.maximise, dict(s.quantities),
+                                        s.damping))
         return cls(case.name, dim, pos, diam, bonds, r0,
                    make_potential(case.interaction.potential, case.interaction.a),
                    case.interaction.k0, design.penalty, design.chi_min, chi_map, design_mask,

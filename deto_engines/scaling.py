@@ -44,6 +44,16 @@ class InternalUnits:
                 "time": T0, "velocity": None if T0 is None else self.L0 / T0,
                 "mass": M0}[dimension]
 
+    def viscous_coefficient(self, model, sim):
+        """gamma of `fix viscous` (F = -gamma v, internal units) for damping F = -c m v; one
+        gamma for all particles, so it needs equal masses."""
+        from .errors import UnsupportedCase
+        if np.ptp(model.masses) > 1e-12 * model.masses.mean():
+            raise UnsupportedCase(f"simulation '{sim.name}': viscous damping here needs equal "
+                                  "particle masses (one fix viscous coefficient)")
+        T0, M0 = self.time_and_mass(sim)
+        return sim.damping * T0 * model.masses[0] / M0
+
     def load_scale(self, sim):
         """Force scale of one simulation in internal units (1 when it is displacement-driven)."""
         return sim.load_scale / self.F0 if sim.force.any() else 1.0

@@ -204,3 +204,60 @@ def test_hertz_contact_conserves_energy(tmp_path):
     assert s["contact"].max() > 0.2 * K0_kin                       # they really collide
     assert np.abs(s["total"] - s["total"][0]).max() < 2e-3 * K0_kin
     assert s["contact"][-1] == 0 and res.displacement[2, 0] > -0.3 * D   # and part again
+
+
+DAMPED = [e for e in DYNAMIC if engine_class(e).capabilities.damping]
+
+
+def oscillator(tmp_path, damping, steps=400):
+    (tmp_path / "pair.csv").write_text(f"x,y\n0,0\n{D},0\n")
+    m_p = RHO * np.pi / 6 * D ** 3
+    dt = 2 * np.pi / np.sqrt(K0 / m_p) / 400
+    return {"name": "oscillator", "geometry": {"lattice": "file",
+                                               "file": str(tmp_path / "pair.csv"), "diameter": D},
+            "interaction": {"potential": "harmonic", "k0": K0, "density": RHO},
+            "design": {"volume_fraction": 0.5}, "filter": {"radius": 1.5 * D},
+            "supports": [{"select": {"ids": [1]}, "fix": ["x", "y"]},
+                         {"select": {"ids": [2]}, "fix": ["y"]}],
+            "simulations": [{"name": "swing", "type": "dynamic", "timestep": dt, "steps": steps,
+                             "record_every": 1, "damping": damping,
+                             "loads": [{"select": {"ids": [2]}, "velocity": [1e-3, 0.0]}]}]}, dt
+
+
+@pytest.mark.skipif(not DAMPED, reason="no engine with viscous damping is installed")
+@pytest.mark.parametrize("engine", DAMPED)
+def test_damped_oscillator(tmp_path, engine):
+    """F = -c m v: u(t) = v0 / omega_d exp(-c t / 2) sin(omega_d t), and the energy the
+    damping took closes the balance (total conserved)."""
+    m_p = RHO * np.pi / 6 * D ** 3
+    omega = np.sqrt(K0 / m_p)
+    c = 0.2 * omega
+    data, dt = oscillator(tmp_path, c)
+    _, res = run(engine, data, np.ones(2))
+    s = res.series
+    wd = np.sqrt(omega ** 2 - c ** 2 / 4)
+    u = 1e-3 / wd * np.exp(-c * s["time"] / 2) * np.sin(wd * s["time"])
+    assert abs(res.displacement[1, 0] - u[-1]) < 1e-2 * 1e-3 / omega
+    # one period at c = 0.2 omega leaves exp(-0.4 pi) = 28 % of the energy
+    assert 0.6 < s["damped"][-1] / s["kinetic"][0] < 0.8
+    # the dissipation is integrated from the recorded velocities (trapezoidal rule, every
+    # step here); velocity Verlet applies the drag with half-step velocities: 1.5e-3 measured
+    assert np.abs(s["total"] - s["total"][0]).max() < 5e-3 * s["total"][0]
+    assert np.abs(s["total"] - s["total"][0]).max() < 0.01 * s["damped"][-1]
+
+
+def test_engines_without_damping_refuse_it(tmp_path):
+    from deto_engines.errors import UnsupportedCase
+    undamped = [e for e in DYNAMIC if e not in DAMPED]
+    if not undamped:
+        pytest.skip("every installed dynamic engine has viscous damping")
+    data, _ = oscillator(tmp_path, 100.0)
+    with engine_class(undamped[0])() as eng, pytest.raises(UnsupportedCase, match="damping"):
+        eng.setup(model_of(data))
+
+
+def test_damping_belongs_to_dynamic_simulations():
+    data = beam_dict()
+    data["simulations"][0]["damping"] = 10.0
+    with pytest.raises(CaseError, match="type: dynamic"):
+        parse_case(data)

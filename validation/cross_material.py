@@ -1,8 +1,9 @@
 """Cross-evaluation of the material-nonlinearity designs (thesis Fig. 4.21).
 
-    python validation/cross_material.py [runs/studies/material-nonlinearity]
+    python validation/cross_material.py [STUDY.yaml]   (default studies/material_nonlinearity.yaml)
 
-Each design of studies/material_nonlinearity.yaml is evaluated under the other materials at the
+Each design of a material study (variants of interaction.potential on cases/three_supports.yaml,
+run by any engine) is evaluated on the reference engine under the other materials at the
 same imposed displacement. Reported: the strain energy U and the plate force F = 2U/u (secant)
 and, for the linear material, the stiffness 2U/u^2. "Lin from Weak" = the Weak design under the
 linear material, "Weak from Lin" = the linear design under the Weak material.
@@ -18,8 +19,8 @@ import yaml
 from deto_engines.case import _Loader, parse_case
 from deto_engines.model import Model
 from deto_engines.registry import create_engine
+from deto_engines.study import _slug, load_study
 
-ROOT = Path(__file__).resolve().parents[1]
 MATERIALS = {"harmonic": "Lin", "weak": "Weak", "weak-t": "Weak-T", "weak-c": "Weak-C"}
 
 
@@ -34,11 +35,15 @@ def evaluate(base, potential, chi):
     return res.strain_energy, u
 
 
-def main(folder="runs/studies/material-nonlinearity"):
-    folder = Path(folder)
-    base = yaml.load((ROOT / "cases/three_supports.yaml").read_text(), Loader=_Loader)
-    designs = {p: np.load(folder / f"interaction.potential={p}" / "chi.npy") for p in MATERIALS
-               if (folder / f"interaction.potential={p}" / "chi.npy").is_file()}
+def main(study="studies/material_nonlinearity.yaml"):
+    data, _, base, variants = load_study(study)
+    folder = Path(data["output"])
+    designs = {}
+    for v in variants:
+        potential = v["set"].get("interaction.potential", base["interaction"]["potential"])
+        path = folder / _slug(v["label"]) / "chi.npy"
+        if path.is_file():
+            designs[potential] = np.load(path)
     table = {}
     for design, chi in designs.items():
         for material in MATERIALS:

@@ -41,7 +41,7 @@ class LammpsEngine(Engine):
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}),
                                 breakable_bonds=True, contacts=True,
-                                quantities="LAMMPS equal-style variable formula")
+                                quantities="LAMMPS equal-style variable formula", damping=True)
     default_options = {
         "min_style": "fire",         # damped dynamics with Jacobi masses (see _apply_design)
         "fire_timestep": 0.07,       # internal units; measured best of 0.03..0.14 (docs)
@@ -320,6 +320,8 @@ class LammpsEngine(Engine):
         if model.contact is not None:
             self._cmd("neigh_modify exclude none")
         self._cmd("fix integrate all nve", "timestep 1.0", "reset_timestep 0")
+        if sim.damping:
+            self._cmd(f"fix damp all viscous {units.viscous_coefficient(model, sim):.17g}")
         back = np.argsort(order)
         breakable = model.break_strain is not None
         intact = np.ones(len(model.bonds), dtype=bool)
@@ -358,7 +360,8 @@ class LammpsEngine(Engine):
             self._btype[self._slot_of_bond] = slot_types
             if model.contact is not None:
                 self._cmd("neigh_modify exclude group all all")
-            self._cmd("unfix integrate", *[f"unfix {f}" for f in fixes],
+            self._cmd("unfix integrate", *(["unfix damp"] if sim.damping else []),
+                      *[f"unfix {f}" for f in fixes],
                       *[f"group {f} delete" for f in fixes], "reset_timestep 0")
         result = dynamic_result(model, sim, chi,
                                 Trajectory(np.array(steps), np.array(us), np.array(vs),

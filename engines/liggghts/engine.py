@@ -52,7 +52,7 @@ class LiggghtsEngine(Engine):
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset({"harmonic"}),
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
-                                chi_maps=frozenset({"continuous", "levels"}))
+                                chi_maps=frozenset({"continuous", "levels"}), damping=True)
     default_options = {
         "executable": "liggghts",     # on PATH, or a full path
         "force_tolerance": 2e-5,      # |residual|_2 on free DOFs relative to the load; CG
@@ -141,6 +141,8 @@ class LiggghtsEngine(Engine):
                       f"fix load{v} load{v} addforce {comps}", f"fix_modify load{v} energy yes"]
         if model.dim == 2:
             lines.append("fix plane all enforce2d")
+        if sim.type == "dynamic" and sim.damping:
+            lines.append(f"fix damp all viscous {self.units.viscous_coefficient(model, sim):.17g}")
         lines += list(self.options["commands"])
         (self.workdir / "fixes.in").write_text("\n".join(lines) + "\n")
 
@@ -206,7 +208,8 @@ class LiggghtsEngine(Engine):
         return text, out
 
     def _run_dynamic(self, sim, chi):
-        """Undamped velocity Verlet (fix nve) with the true stiffness (no chi floor)."""
+        """Velocity Verlet (fix nve, fix viscous where damped) with the true stiffness (no chi
+        floor)."""
         model, units, t0 = self.model, self.units, time.perf_counter()
         if np.ptp(model.masses) > 1e-12 * model.masses.mean():
             raise UnsupportedCase(f"engine 'liggghts': dynamic simulation '{sim.name}' needs equal "
