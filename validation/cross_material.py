@@ -14,9 +14,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from deto_engines.case import _Loader, parse_case
+from deto_engines.case import parse_case
 from deto_engines.model import Model
 from deto_engines.registry import create_engine
 from deto_engines.study import _slug, load_study

@@ -53,6 +53,9 @@ class LammpsEngine(Engine):
         "min_modify": "",            # extra min_modify keywords (e.g. FIRE's tmax, abcfire)
         "warm_start": False,         # FIRE from the previous equilibrium often crawls (>50k
                                      # steps) where from rest it needs ~3k (measured, docs)
+        "stiffness_floor": 1e-12,    # least k / k0 solved with (chi_min^(2p) at p = 3 is 1e-18,
+                                     # where FIRE stalled at 7e-4, measured); energies use the
+                                     # true stiffness
         "break_every": 10,           # dynamic runs: steps between checks for broken bonds
         "commands": [],              # raw LAMMPS commands run after the model is built
         "keep_directory": None,      # where to keep the data file and log (default: temporary)
@@ -93,8 +96,7 @@ class LammpsEngine(Engine):
                   "bond_style harmonic" if pot.name == "harmonic" else
                   f"bond_style table spline {TABLE_POINTS}",
                   f"read_data {self.workdir / 'model.data'}",
-                  "thermo 0", "thermo_style custom step pe ebond fnorm", "thermo_modify norm no",
-                  "compute bl all bond/local engpot", "compute bp all property/local batom1 batom2")
+                  "thermo 0", "thermo_style custom step pe ebond fnorm", "thermo_modify norm no")
         if dim == 2:
             self._cmd("fix plane all enforce2d")
         self._cmd("fix masses all property/atom rmass")
@@ -189,7 +191,9 @@ class LammpsEngine(Engine):
 
     def _set_coefficients(self, model):
         if self.pair_table:
-            k = model.chi_map.pair_intensities(model.penalty)   # k / k0 of pair type 1, 2, ...
+            # k / k0 of pair type 1, 2, ... (floored: see option stiffness_floor)
+            k = np.maximum(model.chi_map.pair_intensities(model.penalty),
+                           self.options["stiffness_floor"])
             if model.potential.name == "harmonic":
                 self._cmd(*[self._coeff(t + 1, kt, self.r0[0]) for t, kt in enumerate(k)])
             else:
@@ -202,7 +206,7 @@ class LammpsEngine(Engine):
         if self._applied is not None and np.array_equal(self._applied, chi):
             return
         model = self.model
-        k = model.bond_stiffness(chi) / model.k0
+        k = np.maximum(model.bond_stiffness(chi) / model.k0, self.options["stiffness_floor"])
         if model.chi_map.levels is not None:
             level = model.chi_map.level_index(chi)
             self._type_array[:] = (level + 1)[self._ids - 1]
@@ -290,14 +294,11 @@ class LammpsEngine(Engine):
         u_scaled = xs - self.x0
         self._warm[sim.name] = u_scaled.copy()
         disp = u_scaled * self.L0
-        if model.potential.name == "harmonic":
-            energy = self._bond_energies() * self.F0 * self.L0
-        else:
-            # tabulated energies carry a spline offset ~ k (h a)^4 / (384 a^2) per bond (7e-12 J
-            # measured at 2 um imposed displacement); the analytic law at LAMMPS's equilibrium
-            # positions does not
-            _, _, _, stretch = bond_geometry(model, disp)
-            energy = model.bond_stiffness(chi) * model.potential.energy(stretch)
+        # every bond's energy with its true stiffness at LAMMPS's equilibrium positions: floored
+        # bonds count with what they really hold, and tabulated laws lose the table's spline
+        # offset ~ k (h a)^4 / (384 a^2) per bond (7e-12 J measured at 2 um imposed displacement)
+        _, _, _, stretch = bond_geometry(model, disp)
+        energy = model.bond_stiffness(chi) * model.potential.energy(stretch)
         return SimulationResult(
             bond_energy=energy, displacement=disp,
             external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
@@ -427,15 +428,6 @@ class LammpsEngine(Engine):
         x = self.lmp.numpy.extract_atom("x")
         x[:, :dim] = self.x0[order] + u[order]
         self.lmp.numpy.extract_atom("v")[:] = 0.0
-
-    def _bond_energies(self):
-        from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY, LMP_TYPE_VECTOR
-        eng = np.array(self.lmp.numpy.extract_compute("bl", LMP_STYLE_LOCAL, LMP_TYPE_VECTOR))
-        pairs = np.array(self.lmp.numpy.extract_compute("bp", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY),
-                         dtype=np.int64) - 1
-        out = np.zeros(len(self.model.bonds))
-        out[self._model_bond_index(pairs[:, 0], pairs[:, 1])] = eng
-        return out
 
     def _stop_reason(self):
         try:

@@ -194,7 +194,8 @@ class ReferenceEngine(Engine):
             for _ in range(30):
                 trial = u.copy()
                 trial.ravel()[free] += alpha * du
-                R1, scale1, Pi1 = residual(trial)
+                with np.errstate(over="ignore", invalid="ignore"):   # a too-long trial step
+                    R1, scale1, Pi1 = residual(trial)                # is rejected below
                 norm1 = np.abs(R1).max()
                 if np.isfinite(norm1) and (norm1 < norm0 or Pi1 < Pi - 1e-4 * alpha * abs(R @ du)):
                     break
@@ -210,4 +211,7 @@ class ReferenceEngine(Engine):
                 return True, it, res_rel
             if alpha < 1.0 or contraction > 0.1:
                 lu = None      # the old tangent no longer contracts fast: refactor
-        return False, opt["max_iterations"], res_rel
+        # the step criterion guards against stopping early; where round-off keeps the
+        # corrections above it (exponentially stiffening bonds: Weak-T, Weak-C) for every
+        # iteration, the force criterion alone decides
+        return res_rel <= opt["force_tolerance"], opt["max_iterations"], res_rel
