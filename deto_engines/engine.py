@@ -81,6 +81,19 @@ class SimulationResult:
     quantities: dict | None = None       # engine quantities a simulation declared, case units
 
 
+def static_result(model, sim, chi, displacement, info, quantities=None):
+    """The SimulationResult of an equilibrium an engine found, with every bond's energy from
+    the case's law and true stiffness k0 chi_i^p chi_j^p at those positions: an engine that
+    solved with floored stiffness or tabulated laws reports what the design really holds."""
+    from .mechanics import bond_geometry
+    _, _, _, stretch = bond_geometry(model, displacement)
+    energy = model.bond_stiffness(chi) * model.potential.energy(stretch)
+    return SimulationResult(bond_energy=energy, displacement=displacement,
+                            external_work=float(np.sum(sim.force * displacement)),
+                            strain_energy=float(energy.sum()), info=info,
+                            quantities=quantities or None)
+
+
 @dataclass
 class Evaluation:
     chi: np.ndarray                      # chi the engine used (after the chi map)

@@ -29,7 +29,7 @@ def evaluate(base, potential, chi):
     model = Model.from_case(parse_case(data))
     with create_engine("reference") as eng:
         eng.setup(model)
-        res = eng.evaluate(chi).results["press"]
+        res = eng.evaluate(chi).results[model.simulations[0].name]
     u = float(np.abs(model.simulations[0].displacement).max())
     return res.strain_energy, u
 

@@ -17,10 +17,10 @@ import time
 import numpy as np
 
 from deto_engines.dynamics import Trajectory, bonds_to_break, dynamic_result, initial_state
-from deto_engines.engine import Capabilities, Engine, SimulationResult
+from deto_engines.engine import Capabilities, Engine, static_result
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
-from deto_engines.mechanics import bond_geometry, hertz_scale
+from deto_engines.mechanics import hertz_scale
 from deto_engines.mpi import self_communicator
 from deto_engines.potentials import POTENTIALS
 from deto_engines.scaling import InternalUnits, jacobi_masses, row_groups
@@ -293,17 +293,13 @@ class LammpsEngine(Engine):
         xs = self.lmp.numpy.extract_atom("x")[:, :dim][np.argsort(order)]
         u_scaled = xs - self.x0
         self._warm[sim.name] = u_scaled.copy()
-        disp = u_scaled * self.L0
-        # every bond's energy with its true stiffness at LAMMPS's equilibrium positions: floored
-        # bonds count with what they really hold, and tabulated laws lose the table's spline
-        # offset ~ k (h a)^4 / (384 a^2) per bond (7e-12 J measured at 2 um imposed displacement)
-        _, _, _, stretch = bond_geometry(model, disp)
-        energy = model.bond_stiffness(chi) * model.potential.energy(stretch)
-        return SimulationResult(
-            bond_energy=energy, displacement=disp,
-            external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
-            info={"iterations": iters, "residual": residual, "warm_start": u0 is not None,
-                  "seconds": time.perf_counter() - t0}, quantities=quantities or None)
+        # energies from the analytic law at LAMMPS's positions: floored bonds count with what
+        # they really hold, and tabulated laws lose the table's spline offset ~ k (h a)^4 /
+        # (384 a^2) per bond (7e-12 J measured at 2 um imposed displacement)
+        return static_result(model, sim, chi, u_scaled * self.L0,
+                             {"iterations": iters, "residual": residual,
+                              "warm_start": u0 is not None, "seconds": time.perf_counter() - t0},
+                             quantities)
 
     def _run_dynamic(self, sim, chi):
         """Velocity Verlet (fix nve) with physical masses, constant loads and held DOFs."""

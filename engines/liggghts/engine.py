@@ -21,10 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
-from deto_engines.engine import Capabilities, Engine, SimulationResult
+from deto_engines.engine import Capabilities, Engine, static_result
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
-from deto_engines.mechanics import bond_geometry
 from deto_engines.processes import run_process, tail
 from deto_engines.scaling import InternalUnits, row_groups
 
@@ -181,14 +180,9 @@ class LiggghtsEngine(Engine):
                 f"force_tolerance (round-off floors it near {units.force_floor / scale:.1e})")
         u = x - x0
         self._warm[sim.name] = u
-        disp = u * units.L0
-        _, _, _, stretch = bond_geometry(model, disp)
-        energy = model.bond_stiffness(chi) * model.potential.energy(stretch)
-        return SimulationResult(
-            bond_energy=energy, displacement=disp,
-            external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
-            info={"residual": residual, "minimize_runs": iters,
-                  "seconds": time.perf_counter() - t0})
+        return static_result(model, sim, chi, u * units.L0,
+                             {"residual": residual, "minimize_runs": iters,
+                              "seconds": time.perf_counter() - t0})
 
     def _liggghts(self, sim, template, variables):
         """Run one input template; (output text, path of its dump) or a clear error."""
