@@ -7,8 +7,8 @@ variants:
   - {label: "compliance-only", set: {"simulations[0].weight": 0.0, "simulations[1].weight": 5.18e6}}
   - {label: "combined", set: {}}
   # fracture only, run 60 iterations: its degeneration (a disconnected design) takes longer
-  # than 20; the other two stop at the case's 20 (continuing the combined run, FIRE no longer
-  # finds the static equilibrium after ~25 iterations: its design nears a mechanism)
+  # than 20; the other two stop at the case's 20 (continuing the combined run to 60, FIRE
+  # stops finding the static equilibrium on the way: its design nears a mechanism)
   - {label: "fracture-only", set: {"simulations[0].weight": 3.98e5, "simulations[1].weight": 0.0,
                                    "optimiser.max_iterations": 60}}
 output: runs/studies/impact-fracture
