@@ -1,6 +1,6 @@
 # Fracture under impact with a static stiffness objective, thesis Ch. 5.5 (Figs. 5.5-5.8), on a
 # 15 x 5 version of the thesis's 45 x 15 beam so that finite differences over every particle
-# run here in minutes (the 45 x 15 version: nelx 45, nely 15, patch 6 x 2 mm).
+# run here in minutes (the 45 x 15 version: cases/impact_fracture_45x15.yaml).
 # C = alpha U_frac + beta U*: sim 1 a soft impact (the top-centre patch starts at 2 m/s
 # downwards, bonds break at 10 % strain, Hertz contact between particles), sim 2 a static point
 # load; studies/impact_fracture.yaml runs (alpha, beta) = (0, 1), (0.5, 0.5), (1, 0).

@@ -144,3 +144,21 @@ def test_impact_fracture_case_runs_end_to_end():
     assert res.evaluation.results["static"].external_work > 0
     assert abs(res.history[-1]["volume_fraction"] - case.design.volume_fraction) < 1e-6
     assert np.ptp(res.chi) > 0.1
+
+
+@pytest.mark.skipif(not engine_class("lammps").availability()[0], reason="LAMMPS is not installed")
+def test_impact_fracture_45x15_weights_normalise_the_uniform_design():
+    """The thesis-scale impact case (too long for a test to optimise: ~670 impact runs per
+    iteration) runs both simulations, breaks bonds, and its weights are 0.5 / C_s of the
+    uniform design, as its comments say."""
+    case = load_case(ROOT / "cases/impact_fracture_45x15.yaml")
+    model = Model.from_case(case)
+    with engine_class("lammps")(**case.engine_options) as eng:
+        eng.setup(model)
+        ev = eng.evaluate(model.initial_design())
+    from deto_engines.objectives import combine
+    J, _, values = combine(model, ev, sensitivities=False)
+    assert ev.results["impact"].info["broken"] > 0
+    for sim in model.simulations:
+        assert sim.weight * values[sim.name] == pytest.approx(0.5, rel=1e-2)
+    assert J == pytest.approx(1.0, rel=1e-2)
