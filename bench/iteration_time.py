@@ -4,7 +4,9 @@
 
 Each row runs a few OC iterations of a simply supported beam (or a 3D HCP cantilever block)
 from the uniform start and reports the engine set-up (for YADE: the session start-up and scene
-build), the first and the mean of the later iterations. For LAMMPS it also compares continuous
+build), the first and the mean of the later iterations, and for engines that report the time
+inside their solver loop (LIGGGHTS, YADE) the mean time outside it per iteration: process
+start-up, input and output files, protocol. For LAMMPS it also compares continuous
 chi with a 20-level chi map; for LAMMPS, YADE and LIGGGHTS solves from rest (cold) with solves
 from the previous equilibrium (warm).
 """
@@ -48,11 +50,16 @@ def case_dict(nelx, nely, nelz, chi_map):
 
 
 class Timer:
+    """Seconds per iteration, and the part spent outside the engine's own solver loop
+    (process start-up, files, protocol) where the engine reports its loop time."""
     def __init__(self):
-        self.t = []
+        self.t, self.outside = [], []
 
     def on_iteration(self, it, chi, ev, row):
         self.t.append(row["seconds"])
+        infos = [r.info for r in ev.results.values()]
+        if all("engine_seconds" in i for i in infos):
+            self.outside.append(sum(i["seconds"] - i["engine_seconds"] for i in infos))
 
 
 def measure(engine_name, data, iterations, options):
@@ -65,7 +72,8 @@ def measure(engine_name, data, iterations, options):
         eng.setup(model)
         setup = time.perf_counter() - t0
         Optimiser(model, eng, case.optimiser, observers=[timer]).run()
-    return model.n, setup, timer.t[0], float(np.mean(timer.t[1:]))
+    outside = float(np.mean(timer.outside)) if timer.outside else float("nan")
+    return model.n, setup, timer.t[0], float(np.mean(timer.t[1:])), outside
 
 
 def main():
@@ -75,17 +83,17 @@ def main():
     ap.add_argument("--iterations", type=int, default=5)
     args = ap.parse_args()
     print(f"{'engine':<10} {'chi map':<11} {'start':<8} {'lattice':<9} {'particles':>9} "
-          f"{'setup s':>8} {'first s/it':>10} {'later s/it':>10}")
+          f"{'setup s':>8} {'first s/it':>10} {'later s/it':>10} {'outside s/it':>12}")
     for size in args.sizes.split(","):
         nelx, nely, nelz = SIZES[size]
         for engine in args.engines.split(","):
             for chi_map, warm_start in VARIANTS.get(engine, [("continuous", True)]):
-                n, setup, first, later = measure(engine, case_dict(nelx, nely, nelz, chi_map),
+                n, setup, first, later, outside = measure(engine, case_dict(nelx, nely, nelz, chi_map),
                                                  args.iterations, {"warm_start": warm_start})
                 label = chi_map if isinstance(chi_map, str) else f"{chi_map['levels']} levels"
                 start = "warm" if warm_start else "cold"
                 print(f"{engine:<10} {label:<11} {start:<8} {size:<9} {n:>9} {setup:>8.2f} "
-                      f"{first:>10.3f} {later:>10.3f}", flush=True)
+                      f"{first:>10.3f} {later:>10.3f} {outside:>12.3f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ beam (chi_min 1e-3) that gives compliance 3e-9 and sensitivity 2e-5 relative to 
 engine (floor 0.05: 7e-8 / 1e-4 but 2.4x faster; docs/validation.md has the table).
 """
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -180,9 +181,12 @@ class LiggghtsEngine(Engine):
                 f"force_tolerance (round-off floors it near {units.force_floor / scale:.1e})")
         u = x - x0
         self._warm[sim.name] = u
+        # the time LIGGGHTS spent in its minimiser loops; the rest of "seconds" is process
+        # start-up, input and output
+        loops = sum(float(t) for t in re.findall(r"Loop time of ([0-9.eE+-]+)", text))
         return static_result(model, sim, chi, u * units.L0,
                              {"residual": residual, "minimize_runs": iters,
-                              "seconds": time.perf_counter() - t0})
+                              "seconds": time.perf_counter() - t0, "engine_seconds": loops})
 
     def _liggghts(self, sim, template, variables):
         """Run one input template; (output text, path of its dump) or a clear error."""
