@@ -16,6 +16,9 @@ class CaseError(DetoError):
             msg += f", got {got!r}"
         super().__init__(msg)
 
+    def __reduce__(self):            # rebuilt from its parts in worker processes / MPI ranks
+        return self.__class__, (self.path, self.key, self.expected, self.got)
+
 
 class EngineUnavailable(DetoError):
     """The engine is not installed or cannot start."""
@@ -29,11 +32,14 @@ class EngineError(DetoError):
     """An engine crashed, timed out or returned something unusable."""
 
     def __init__(self, engine, message, hint=None):
-        self.engine, self.hint = engine, hint
+        self.engine, self.message, self.hint = engine, message, hint
         text = f"[{engine}] {message}"
         if hint:
             text += f"\n  how to fix: {hint}"
         super().__init__(text)
+
+    def __reduce__(self):
+        return self.__class__, (self.engine, self.message, self.hint)
 
 
 class ConvergenceError(EngineError):

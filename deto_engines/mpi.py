@@ -73,7 +73,11 @@ def serve(comm):
         if kind == "setup":
             _Worker.start(*payload)
         elif kind == "values":
-            comm.send([_Worker.value(t) for t in payload[0]], dest=0, tag=_TAG)
+            try:
+                reply = ("ok", [_Worker.value(t) for t in payload[0]])
+            except Exception as e:          # rank 0 raises it: no rank waits forever
+                reply = ("error", e)
+            comm.send(reply, dest=0, tag=_TAG)
         else:                                   # "close" the engine, or "stop": rank 0 is done
             _Worker.stop()
             if kind == "stop":
@@ -95,7 +99,8 @@ class MPIPool:
 
     def map(self, tasks):
         """Objective values of `tasks` in order. Load-balanced: each idle rank gets the next
-        chunk of designs, rank 0 runs single designs in between and checks for idle ranks."""
+        chunk of designs, rank 0 runs single designs in between and checks for idle ranks.
+        A failure on any rank is raised here once every rank has answered."""
         comm, values = self.comm, [None] * len(tasks)
         queue = list(range(len(tasks)))[::-1]          # popped from the end: in order
         chunk = max(1, len(tasks) // (8 * comm.size))
@@ -107,19 +112,29 @@ class MPIPool:
                 comm.send(("values", [tasks[i] for i in busy[rank]]), dest=rank, tag=_TAG)
 
         def collect(rank):
-            for i, v in zip(busy.pop(rank), comm.recv(source=rank, tag=_TAG)):
+            indices = busy.pop(rank)
+            status, reply = comm.recv(source=rank, tag=_TAG)
+            if status == "error":
+                raise reply
+            for i, v in zip(indices, reply):
                 values[i] = v
 
-        for rank in range(1, comm.size):
-            hand_out(rank)
-        while queue:
-            i = queue.pop()
-            values[i] = self._local.value(tasks[i])
-            for rank in [r for r in busy if comm.iprobe(source=r, tag=_TAG)]:
-                collect(rank)
+        try:
+            for rank in range(1, comm.size):
                 hand_out(rank)
-        for rank in list(busy):
-            collect(rank)
+            while queue:
+                i = queue.pop()
+                values[i] = self._local.value(tasks[i])
+                for rank in [r for r in busy if comm.iprobe(source=r, tag=_TAG)]:
+                    collect(rank)
+                    hand_out(rank)
+            for rank in list(busy):
+                collect(rank)
+        except BaseException:
+            for rank in list(busy):                     # every rank back to waiting
+                busy.pop(rank)
+                comm.recv(source=rank, tag=_TAG)
+            raise
         return values
 
     def close(self):

@@ -167,3 +167,72 @@ def test_expression_objective_by_finite_differences():
     res = ev.results["load"]
     assert J == pytest.approx(2 * (res.external_work - res.strain_energy), rel=1e-12)
     assert np.array_equal(dJ, grad)
+
+
+def test_mpirun_reports_an_engine_failure_on_any_rank(tmp_path):
+    """A perturbed run that fails (here: every one, the engine may not iterate) ends the whole
+    mpirun with the engine's message on rank 0, instead of leaving ranks waiting."""
+    import subprocess
+    import sys
+    import yaml
+    mpirun = _mpirun()
+    data = fd_beam()
+    data["engine"] = {"name": "reference", "options": {"max_load_steps": 1, "max_iterations": 1}}
+    case = tmp_path / "case.yaml"
+    case.write_text(yaml.safe_dump(data))
+    proc = subprocess.run([mpirun, "-n", "2", sys.executable, "-m", "deto_engines", "evaluate",
+                           str(case)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0
+    assert "Newton-Raphson did not reach equilibrium" in proc.stderr
+
+
+MPI_POOL_SCRIPT = """
+import sys, numpy as np, yaml
+from deto_engines import mpi
+from deto_engines.case import parse_case
+from deto_engines.errors import EngineError
+from deto_engines.finite_difference import PerturbationPool
+from deto_engines.model import Model
+comm = mpi.world()
+if comm.rank > 0:
+    sys.exit(mpi.serve(comm))
+model = Model.from_case(parse_case(yaml.safe_load(open(sys.argv[1]))))
+good = model.initial_design()
+bad = good.copy()
+bad[3] = np.nan                               # the first chunk, which rank 1 runs
+try:
+    with PerturbationPool("reference", {}, model) as pool:
+        try:
+            pool.values(model.simulations[0], [bad] + [good] * 7)
+        except EngineError as e:
+            print("raised on rank 0:", str(e).splitlines()[0])
+        print("then", pool.values(model.simulations[0], [good] * 4).tolist())
+finally:
+    mpi.stop_workers(comm)
+"""
+
+
+def test_mpi_pool_raises_a_failure_of_another_rank_and_goes_on(tmp_path):
+    import subprocess
+    import sys
+    import yaml
+    mpirun = _mpirun()
+    (tmp_path / "case.yaml").write_text(yaml.safe_dump(fd_beam()))
+    (tmp_path / "pool.py").write_text(MPI_POOL_SCRIPT)
+    proc = subprocess.run([mpirun, "-n", "2", sys.executable, str(tmp_path / "pool.py"),
+                           str(tmp_path / "case.yaml")], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "raised on rank 0: [reference]" in proc.stdout
+    assert "then [" in proc.stdout
+
+
+def test_process_pool_raises_the_engine_error_of_a_worker():
+    """Engine errors cross process boundaries whole (they pickle by their parts)."""
+    from deto_engines.errors import EngineError
+    m = model_of(fd_beam())
+    bad = m.initial_design()
+    bad[3] = np.nan
+    with PerturbationPool("reference", {}, m, workers=2) as pool, \
+            pytest.raises(EngineError, match=r"\[reference\].*mechanism"):
+        pool.values(m.simulations[0], [bad, m.initial_design()])
