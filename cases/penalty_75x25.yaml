@@ -14,6 +14,6 @@ supports:
 simulations:
   - name: load
     loads: [{select: {nearest: [0.0375, 0.0208]}, force: [0.0, -100.0]}]
-optimiser: {move_limit: 0.2, max_iterations: 150, tolerance: 4.0e-3,
+optimiser: {move_limit: 0.2, max_iterations: 300, tolerance: 4.0e-3,
             stop: [change, window, objective], window: 10, objective_tolerance: 1.0e-4}
 output: {directory: runs/penalty-75x25, dump_every: 0}
