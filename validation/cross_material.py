@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from deto_engines.case import parse_case
+from deto_engines.errors import DetoError
 from deto_engines.model import Model
 from deto_engines.registry import create_engine
 from deto_engines.study import _slug, load_study
@@ -46,15 +47,23 @@ def main(study="studies/material_nonlinearity.yaml"):
     table = {}
     for design, chi in designs.items():
         for material in MATERIALS:
-            U, u = evaluate(base, material, chi)
-            table[f"{MATERIALS[material]} from {MATERIALS[design]}"] = {
-                "strain_energy_J": U, "secant_force_N": 2 * U / u,
-                "stiffness_N_per_m": 2 * U / u ** 2}
+            key = f"{MATERIALS[material]} from {MATERIALS[design]}"
+            try:
+                U, u = evaluate(base, material, chi)
+            except DetoError as e:            # e.g. no equilibrium the solver can reach
+                table[key] = {"error": str(e).splitlines()[0]}
+                continue
+            table[key] = {"strain_energy_J": U, "secant_force_N": 2 * U / u,
+                          "stiffness_N_per_m": 2 * U / u ** 2}
     lines = ["| material from design | U (J) | 2U/u (N) | 2U/u^2 (kN/mm) |", "|---|---|---|---|"]
     for k, v in table.items():
+        if "error" in v:
+            lines.append(f"| {k} | {v['error']} | | |")
+            continue
         lines.append(f"| {k} | {v['strain_energy_J']:.5g} | {v['secant_force_N']:.5g} | "
                      f"{v['stiffness_N_per_m'] * 1e-6:.4g} |")
-    if "harmonic" in designs and "weak" in designs:
+    needed = ("Lin from Lin", "Lin from Weak", "Weak from Weak", "Weak from Lin")
+    if all(k in table and "error" not in table[k] for k in needed):
         lin, lin_w = table["Lin from Lin"], table["Lin from Weak"]
         weak, weak_l = table["Weak from Weak"], table["Weak from Lin"]
         summary = {"lin_from_weak_stiffness_loss": 1 - lin_w["stiffness_N_per_m"] / lin["stiffness_N_per_m"],
