@@ -74,7 +74,8 @@ class Weak(Potential):
         return np.tanh(self.a * s) / self.a
 
     def stiffness(self, s):
-        return 1.0 / np.cosh(np.minimum(np.abs(self.a * s), 700.0)) ** 2
+        # sech^2 without overflow: cosh(350)^2 ~ 1e304 is still finite, sech^2(350) ~ 0
+        return 1.0 / np.cosh(np.minimum(np.abs(self.a * s), 350.0)) ** 2
 
 
 class WeakT(Potential):
