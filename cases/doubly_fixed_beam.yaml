@@ -6,6 +6,8 @@
 # (D = 1 mm; H = 38 mm, which matches the thesis's 2.1 % strain estimate u / (sqrt(2) H / 2)),
 # the middle third of each end column held in x and y, the settlement imposed vertically on
 # the 3 particles at the centre of the middle row (solid, x free).
+# Caution: at 0.6 mm on 3 particles the geometrically exact lattice is bistable and the
+# optimisation climbs a low-energy equilibrium branch (docs/validation.md).
 name: doubly-fixed-beam
 engine: {name: reference, options: {force_tolerance: 1.0e-7}}
 geometry: {lattice: hex2d, nelx: 135, nely: 45, diameter: 1.0e-3}
