@@ -52,6 +52,11 @@ def self_communicator():
     return None if world() is None else __import__("mpi4py.MPI").MPI.COMM_SELF
 
 
+def _wait_all(requests):
+    for request in requests:
+        request.wait()
+
+
 def _send_all(comm, message):
     for rank in range(1, comm.size):
         comm.send(message, dest=rank, tag=_TAG)
@@ -98,21 +103,25 @@ class MPIPool:
         _Worker.start(engine_name, options, model)
 
     def map(self, tasks):
-        """Objective values of `tasks` in order. Load-balanced: each idle rank gets the next
-        chunk of designs, rank 0 runs single designs in between and checks for idle ranks.
+        """Objective values of `tasks` in order. Load-balanced: every other rank holds up to
+        two chunks of designs (the next one queued while it runs the first, so it never waits
+        for rank 0), and rank 0 runs single designs in between, collecting finished chunks.
         A failure on any rank is raised here once every rank has answered."""
         comm, values = self.comm, [None] * len(tasks)
         queue = list(range(len(tasks)))[::-1]          # popped from the end: in order
         chunk = max(1, len(tasks) // (8 * comm.size))
-        busy = {}
+        pending = {rank: [] for rank in range(1, comm.size)}   # chunks sent, not yet answered
+        sends = []            # non-blocking: a large chunk for a busy rank must not block rank 0
 
         def hand_out(rank):
             if queue:
-                busy[rank] = [queue.pop() for _ in range(min(chunk, len(queue)))]
-                comm.send(("values", [tasks[i] for i in busy[rank]]), dest=rank, tag=_TAG)
+                indices = [queue.pop() for _ in range(min(chunk, len(queue)))]
+                pending[rank].append(indices)
+                sends.append(comm.isend(("values", [tasks[i] for i in indices]), dest=rank,
+                                        tag=_TAG))
 
         def collect(rank):
-            indices = busy.pop(rank)
+            indices = pending[rank].pop(0)
             status, reply = comm.recv(source=rank, tag=_TAG)
             if status == "error":
                 raise reply
@@ -120,20 +129,25 @@ class MPIPool:
                 values[i] = v
 
         try:
-            for rank in range(1, comm.size):
-                hand_out(rank)
+            for _ in range(2):
+                for rank in pending:
+                    hand_out(rank)
             while queue:
                 i = queue.pop()
                 values[i] = self._local.value(tasks[i])
-                for rank in [r for r in busy if comm.iprobe(source=r, tag=_TAG)]:
+                for rank in [r for r in pending if pending[r] and comm.iprobe(source=r, tag=_TAG)]:
                     collect(rank)
                     hand_out(rank)
-            for rank in list(busy):
-                collect(rank)
+            for rank in pending:
+                while pending[rank]:
+                    collect(rank)
+            _wait_all(sends)
         except BaseException:
-            for rank in list(busy):                     # every rank back to waiting
-                busy.pop(rank)
-                comm.recv(source=rank, tag=_TAG)
+            for rank in pending:                       # every rank back to waiting
+                while pending[rank]:
+                    pending[rank].pop(0)
+                    comm.recv(source=rank, tag=_TAG)
+            _wait_all(sends)
             raise
         return values
 
