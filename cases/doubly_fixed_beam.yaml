@@ -6,10 +6,12 @@
 # (D = 1 mm; H = 38 mm, which matches the thesis's 2.1 % strain estimate u / (sqrt(2) H / 2)),
 # the middle third of each end column held in x and y, the settlement imposed vertically on
 # the 3 particles at the centre of the middle row (solid, x free).
-# Caution: at 0.6 mm on 3 particles the geometrically exact lattice is bistable and the
-# optimisation climbs a low-energy equilibrium branch (docs/validation.md).
+# Every design is solved along the loading path, 8 load steps from the undeformed state (no
+# warm start): at 0.6 mm on 3 particles a single Newton step from rest lands on a spurious
+# equilibrium of the geometrically exact lattice (8.56 J instead of 0.049 J for the uniform
+# design, measured), and a warm start carries it from design to design.
 name: doubly-fixed-beam
-engine: {name: reference, options: {force_tolerance: 1.0e-7}}
+engine: {name: reference, options: {force_tolerance: 1.0e-7, warm_start: false, min_load_steps: 8}}
 geometry: {lattice: hex2d, nelx: 135, nely: 45, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8, a: 4.0e5}
 design:

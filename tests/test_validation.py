@@ -162,3 +162,19 @@ def test_impact_fracture_45x15_weights_normalise_the_uniform_design():
     for sim in model.simulations:
         assert sim.weight * values[sim.name] == pytest.approx(0.5, rel=1e-2)
     assert J == pytest.approx(1.0, rel=1e-2)
+
+
+def test_doubly_fixed_beam_follows_its_loading_path():
+    """The case solves each design in 8 load steps from rest: the equilibrium it reaches is
+    the one of a finer path (32 steps), not one of the spurious states a single Newton step
+    from rest can land on at this settlement."""
+    case = load_case(ROOT / "cases/doubly_fixed_beam.yaml")
+    model = Model.from_case(case)
+    energies = []
+    for steps in (8, 32):
+        options = {**case.engine_options, "min_load_steps": steps}
+        with engine_class("reference")(**options) as eng:
+            eng.setup(model)
+            energies.append(eng.evaluate(model.initial_design()).results["settle"].strain_energy)
+    assert energies[0] == pytest.approx(energies[1], rel=1e-8)
+    assert energies[0] < 0.1                 # J; the single-step state holds 8.56 J

@@ -29,6 +29,8 @@ class ReferenceEngine(Engine):
         "step_tolerance": 1e-10,      # |du|_inf / |u|_inf of the last Newton correction
         "max_iterations": 60,         # Newton iterations per load step
         "max_load_steps": 256,
+        "min_load_steps": 1,          # load steps from the undeformed state when not warm
+                                      # starting: > 1 follows the loading path (bistable cases)
         "warm_start": True,
         "linear_solver": "auto",      # auto (PARDISO above 30k DOFs when installed) | superlu | pardiso
     }
@@ -137,7 +139,9 @@ class ReferenceEngine(Engine):
 
         start = self._warm.get(sim.name) if opt["warm_start"] else None
         attempts = [(start, 1)] if start is not None else []
-        attempts += [(None, n) for n in dict.fromkeys((1, 4, 16, 64, opt["max_load_steps"]))
+        first = opt["min_load_steps"]
+        attempts += [(None, n) for n in dict.fromkeys((first, 4 * first, 16 * first, 64 * first,
+                                                       opt["max_load_steps"]))
                      if n <= opt["max_load_steps"]]
         last_error = None
         for u0, n_steps in attempts:
