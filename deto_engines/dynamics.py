@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .engine import SimulationResult
-from .mechanics import bond_geometry, contact_energy
+from .mechanics import bond_energy, bond_geometry, contact_energy
 
 
 @dataclass
@@ -34,8 +34,7 @@ def energy_series(model, sim, chi, trajectory):
     if intact is None:
         intact = np.ones((len(trajectory.steps), len(model.bonds)), dtype=bool)
     for u, v, alive in zip(trajectory.displacement, trajectory.velocity, intact):
-        _, _, _, s = bond_geometry(model, u)
-        strain.append(float(np.sum((k * model.potential.energy(s))[alive])))
+        strain.append(float(np.sum(bond_energy(model, k, u)[alive])))
         kinetic.append(float(0.5 * np.sum(model.masses[:, None] * v * v)))
         work.append(float(np.sum(sim.force * u)))
         contact.append(contact_energy(model, chi, u) if model.contact else 0.0)
@@ -53,8 +52,7 @@ def energy_series(model, sim, chi, trajectory):
 def dynamic_result(model, sim, chi, trajectory, info):
     """The SimulationResult of a dynamic run: final state plus the energies over time."""
     u = trajectory.displacement[-1]
-    _, _, _, s = bond_geometry(model, u)
-    energy = model.bond_stiffness(chi) * model.potential.energy(s)
+    energy = bond_energy(model, model.bond_stiffness(chi), u)
     if trajectory.intact is not None:
         energy = np.where(trajectory.intact[-1], energy, 0.0)
     return SimulationResult(bond_energy=energy, displacement=u,

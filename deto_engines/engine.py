@@ -85,9 +85,8 @@ def static_result(model, sim, chi, displacement, info, quantities=None):
     """The SimulationResult of an equilibrium an engine found, with every bond's energy from
     the case's law and true stiffness k0 chi_i^p chi_j^p at those positions: an engine that
     solved with floored stiffness or tabulated laws reports what the design really holds."""
-    from .mechanics import bond_geometry
-    _, _, _, stretch = bond_geometry(model, displacement)
-    energy = model.bond_stiffness(chi) * model.potential.energy(stretch)
+    from .mechanics import bond_energy
+    energy = bond_energy(model, model.bond_stiffness(chi), displacement)
     return SimulationResult(bond_energy=energy, displacement=displacement,
                             external_work=float(np.sum(sim.force * displacement)),
                             strain_energy=float(energy.sum()), info=info,

@@ -20,6 +20,12 @@ def bond_geometry(model, u):
     return d, r, d / r[:, None], s
 
 
+def bond_energy(model, k, u):
+    """Energy of each bond, k g(s), at displacements u."""
+    _, _, _, s = bond_geometry(model, u)
+    return k * model.potential.energy(s)
+
+
 def bond_tension(model, k, u):
     """Tension (positive) in each bond: k g'(s)."""
     _, _, _, s = bond_geometry(model, u)
