@@ -88,8 +88,9 @@ def main():
         nelx, nely, nelz = SIZES[size]
         for engine in args.engines.split(","):
             for chi_map, warm_start in VARIANTS.get(engine, [("continuous", True)]):
-                n, setup, first, later, outside = measure(engine, case_dict(nelx, nely, nelz, chi_map),
-                                                 args.iterations, {"warm_start": warm_start})
+                n, setup, first, later, outside = measure(
+                    engine, case_dict(nelx, nely, nelz, chi_map), args.iterations,
+                    {"warm_start": warm_start})
                 label = chi_map if isinstance(chi_map, str) else f"{chi_map['levels']} levels"
                 start = "warm" if warm_start else "cold"
                 print(f"{engine:<10} {label:<11} {start:<8} {size:<9} {n:>9} {setup:>8.2f} "

@@ -2,9 +2,10 @@
 
 `mpirun -n K deto run CASE` starts K copies of the command. Rank 0 runs it as usual; ranks
 1..K-1 wait in `serve` for work. A perturbation pool on rank 0 sends each rank its share of the
-designs, every rank (rank 0 included) runs them on its own engine instance, and rank 0 puts the
-objective values back in order, so the gradient has the same bits as a serial run. Each engine owns
-one rank (an in-process engine is handed MPI_COMM_SELF, so it never spans the world).
+designs, every rank (rank 0 included) runs them on its own engine instance, and rank 0 puts
+the objective values back in order, so the gradient has the same bits as a serial run. Each
+engine owns one rank (an in-process engine is handed MPI_COMM_SELF, so it never spans the
+world).
 """
 import os
 import time
@@ -49,7 +50,10 @@ def world():
 def self_communicator():
     """MPI_COMM_SELF for an in-process engine when running under mpirun, else None (the
     engine then initialises MPI on its own, as a single process)."""
-    return None if world() is None else __import__("mpi4py.MPI").MPI.COMM_SELF
+    if world() is None:
+        return None
+    from mpi4py import MPI
+    return MPI.COMM_SELF
 
 
 def _wait_all(requests):
@@ -98,7 +102,7 @@ class MPIPool:
 
     def __init__(self, comm, engine_name, options, model):
         from .finite_difference import _Worker
-        self.comm, self.workers, self._local = comm, comm.size, _Worker
+        self.comm, self.workers, self._local = comm, comm.size, _Worker   # rank 0's engine
         _send_all(comm, ("setup", engine_name, options, model))
         _Worker.start(engine_name, options, model)
 

@@ -17,9 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .expression import evaluate, run_quantities
-
 from .errors import UnsupportedCase
+from .expression import evaluate, run_quantities
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import UnsupportedCase
+
 
 @dataclass(frozen=True)
 class InternalUnits:
@@ -47,7 +49,6 @@ class InternalUnits:
     def viscous_coefficient(self, model, sim):
         """gamma of `fix viscous` (F = -gamma v, internal units) for damping F = -c m v; one
         gamma for all particles, so it needs equal masses."""
-        from .errors import UnsupportedCase
         if np.ptp(model.masses) > 1e-12 * model.masses.mean():
             raise UnsupportedCase(f"simulation '{sim.name}': viscous damping here needs equal "
                                   "particle masses (one fix viscous coefficient)")
