@@ -30,6 +30,7 @@ from . import library
 TABLE_POINTS = 10000      # per tabulated bond law: force law to ~1e-8 (measured, a D = 400)
 EXP_SIDE = 30.0           # on an exponentially stiffening side the table ends at 30 / a
 SATURATING = {"weak": (True, True), "weak-t": (False, True), "weak-c": (True, False)}
+THERMO_STYLE = "thermo_style custom step pe ebond fnorm"   # restored after engine quantities
 FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS log is kept in " \
            "engine option keep_directory"
 
@@ -96,7 +97,7 @@ class LammpsEngine(Engine):
                   "bond_style harmonic" if pot.name == "harmonic" else
                   f"bond_style table spline {TABLE_POINTS}",
                   f"read_data {self.workdir / 'model.data'}",
-                  "thermo 0", "thermo_style custom step pe ebond fnorm", "thermo_modify norm no")
+                  "thermo 0", THERMO_STYLE, "thermo_modify norm no")
         if dim == 2:
             self._cmd("fix plane all enforce2d")
         self._cmd("fix masses all property/atom rmass")
@@ -381,7 +382,7 @@ class LammpsEngine(Engine):
                   "thermo_style custom step pe " + " ".join(f"v_{v}" for v in names.values()),
                   "thermo_modify norm no", "run 0 post no")
         last = self.lmp.last_thermo()
-        self._cmd("thermo_style custom step pe ebond fnorm", "thermo_modify norm no")
+        self._cmd(THERMO_STYLE, "thermo_modify norm no")
         return {k: float(last[f"v_{names[k]}"]) * self.units.unit_of(dim, sim)
                 for k, (_, dim) in sim.quantities.items()}
 
