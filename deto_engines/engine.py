@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UnsupportedCase
+from .supports import check_supported
 
 
 @dataclass(frozen=True)
@@ -123,11 +124,13 @@ class Engine(ABC):
 
     # --- lifecycle ------------------------------------------------------------------------
     def setup(self, model):
-        """Build the engine's model once; fails early if the case needs what it lacks."""
+        """Build the engine's model once; fails early if the case needs what it lacks or a static
+        simulation leaves a part free to move as a rigid body (the same check on every engine)."""
         problems = self.capabilities.problems(model)
         if problems:
             raise UnsupportedCase(f"engine '{self.name}' cannot run case '{model.name}': it does "
                                   "not support " + "; ".join(problems))
+        check_supported(model, self.name)
         self.model = model
         self._cache = None
         self._build(model)

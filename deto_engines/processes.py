@@ -121,3 +121,77 @@ class JsonLineWorker:
         self._guard()
         for stream in (self.proc.stdin, self.proc.stdout, self._err):
             stream.close()
+
+
+class CommandWorker:
+    """A long-lived LAMMPS-family interpreter fed input commands on stdin.
+
+    Each `run(commands)` ends with `print <sentinel>`; the screen output up to that line is
+    returned, and an ERROR line or the interpreter's exit becomes an EngineError quoting it.
+    Saves a process start-up, a data file read and the set-up per force evaluation.
+    """
+
+    SENTINEL = "DETO-COMMANDS-DONE"
+
+    def __init__(self, engine, argv, cwd, log, env=None, hint=None, program=None):
+        self.engine, self.hint = engine, hint
+        self.program = program or Path(argv[0]).name
+        self.log = Path(log)
+        try:
+            self.proc = subprocess.Popen(argv, cwd=cwd, stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                         env=child_environment(env), start_new_session=True)
+        except OSError as e:
+            raise EngineUnavailable(f"engine '{engine}': cannot start {argv[0]}: {e}") from None
+        self._guard = weakref.finalize(self, _kill_group, self.proc)
+        self._buffer, self._count = b"", 0
+
+    def run(self, commands, timeout):
+        if self.proc.poll() is not None:
+            raise EngineError(self.engine, f"{self.program} has exited (status "
+                              f"{self.proc.returncode})", self.hint)
+        self._count += 1
+        mark = f"{self.SENTINEL}-{self._count}"
+        text = "\n".join(list(commands) + [f"print {mark}"]) + "\n"
+        try:
+            self.proc.stdin.write(text.encode())
+            self.proc.stdin.flush()
+        except OSError:
+            pass                       # it died: the read below reports what it said
+        lines, t_end, fd = [], time.monotonic() + timeout, self.proc.stdout.fileno()
+        while True:
+            while b"\n" in self._buffer:
+                line, self._buffer = self._buffer.split(b"\n", 1)
+                line = line.decode("utf-8", errors="replace")
+                if line.strip() == mark:
+                    return lines
+                lines.append(line)
+                if line.startswith("ERROR"):
+                    self.close()
+                    raise EngineError(self.engine, f"{self.program} reported an error:\n" +
+                                      "\n".join(lines[-15:]), self.hint)
+            ready, _, _ = select.select([fd], [], [], max(t_end - time.monotonic(), 0))
+            if not ready:
+                self.close()
+                raise EngineError(self.engine, f"{self.program} did not answer within "
+                                  f"{timeout:.0f} s and was killed", self.hint)
+            chunk = os.read(fd, 1 << 16)
+            if not chunk:
+                self.proc.wait()
+                raise EngineError(self.engine, f"{self.program} exited (status "
+                                  f"{self.proc.returncode}); last output:\n" +
+                                  "\n".join(lines[-15:] + [self._buffer.decode(errors='replace')]),
+                                  self.hint)
+            self._buffer += chunk
+
+    def close(self):
+        """End of input ends the interpreter; then make sure it and its group are gone."""
+        if self.proc.poll() is None:
+            try:
+                self.proc.stdin.close()
+                self.proc.wait(timeout=5)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+        self._guard()
+        for stream in (self.proc.stdin, self.proc.stdout):
+            stream.close()

@@ -8,8 +8,9 @@ chi maps: with levels, atom type = level + 1 and bond type = index of the level 
 L(L+1)/2 pair table (Eq. 3.19), coefficients set once; each design only rewrites the bond types
 in place. Continuous chi uses one bond type per bond and rewrites the changed coefficients.
 Harmonic bonds use bond_style harmonic; the Weak laws are tabulated (bond_style table), one
-table per level pair. Static equilibrium: FIRE with Jacobi masses, judged by the force residual
-on free DOFs relative to the load, never by LAMMPS's stop message.
+table per level pair. Static equilibrium: LAMMPS's forces (`run 0`) driven to zero by the core's
+Newton corrector (equilibrium.py), or LAMMPS's own minimiser (FIRE with Jacobi masses) judged
+by the force residual on free DOFs relative to the load, never by LAMMPS's stop message.
 """
 import ctypes
 import time
@@ -18,6 +19,7 @@ import numpy as np
 
 from deto_engines.dynamics import Trajectory, bonds_to_break, dynamic_result, initial_state
 from deto_engines.engine import Capabilities, Engine, static_result
+from deto_engines.equilibrium import NewtonCorrector, NewtonOptions
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
 from deto_engines.mechanics import hertz_scale
@@ -44,16 +46,21 @@ class LammpsEngine(Engine):
                                 breakable_bonds=True, contacts=True,
                                 quantities="LAMMPS equal-style variable formula", damping=True)
     default_options = {
+        "static_solver": "newton",   # newton: LAMMPS's forces (run 0) driven to zero by the
+                                     # core's Newton corrector; minimize: LAMMPS's minimiser
+        "accuracy": 1e-10,           # newton: relative displacement error to stop at
+        "linear_solver": "auto",     # newton: the tangent's factorisation (reference engine's)
         "min_style": "fire",         # damped dynamics with Jacobi masses (see _apply_design)
         "fire_timestep": 0.07,       # internal units; measured best of 0.03..0.14 (docs)
         "line_search": "forcezero",  # for min_style cg: energy-based searches stall (measured)
-        "force_tolerance": 1e-8,     # |residual|_2 on free DOFs relative to the load
-        "max_iterations": 50_000,    # per minimisation; FIRE needs ~3,000 at 60 x 20 (measured)
-        "restarts": 4,               # further tries from rest, with other timesteps
+        "force_tolerance": 1e-8,     # minimize: |residual|_2 on free DOFs relative to the load
+        "max_iterations": 50_000,    # minimize: per minimisation; FIRE needs ~3,000 at 60 x 20
+        "restarts": 4,               # minimize: further tries from rest, other timesteps
         "dmax": 10.0,                # max move per step, in particle diameters
         "min_modify": "",            # extra min_modify keywords (e.g. FIRE's tmax, abcfire)
-        "warm_start": False,         # FIRE from the previous equilibrium often crawls (>50k
-                                     # steps) where from rest it needs ~3k (measured, docs)
+        "warm_start": True,          # from the previous design's equilibrium (FIRE from there
+                                     # often crawls, >50k steps, where from rest it needs ~3k:
+                                     # minimize then retries from rest)
         "stiffness_floor": 1e-12,    # least k / k0 solved with (chi_min^(2p) at p = 3 is 1e-18,
                                      # where FIRE stalled at 7e-4, measured); energies use the
                                      # true stiffness
@@ -107,6 +114,8 @@ class LammpsEngine(Engine):
             self._define_contacts()
         self._cmd(*self.options["commands"])
         self._warm, self._applied = {}, None
+        self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
+            accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
 
     def _write_data(self, model):
         n, m, dim = model.n, len(model.bonds), model.dim
@@ -208,6 +217,7 @@ class LammpsEngine(Engine):
             return
         model = self.model
         k = np.maximum(model.bond_stiffness(chi) / model.k0, self.options["stiffness_floor"])
+        self._k_solve = k
         if model.chi_map.levels is not None:
             level = model.chi_map.level_index(chi)
             self._type_array[:] = (level + 1)[self._ids - 1]
@@ -249,58 +259,77 @@ class LammpsEngine(Engine):
         model, opt = self.model, self.options
         t0 = time.perf_counter()
         self._apply_design(chi)
-        dim, order = model.dim, self._ids - 1
         start = self._warm.get(sim.name) if opt["warm_start"] else None
         fixes = self._simulation_fixes(sim)
-        scale = self.units.load_scale(sim)
-        tol = opt["force_tolerance"] * scale
-        iters, residual = 0, np.inf
         try:
-            dmax = opt["dmax"] * model.length_scale / self.L0
-            # FIRE occasionally crawls from one start and converges in a few thousand steps from
-            # another (measured): after the warm start, retry from rest with other timesteps.
-            tries = ([(start, 1.0)] if start is not None else []) + \
-                [(None, f) for f in (1.0, 0.8, 1.25, 0.6, 1.5, 0.5, 0.4, 2.0)]
-            for u0, factor in tries[: 1 + opt["restarts"]]:
-                self._place(sim, u0)
-                style = opt["min_style"]
-                dt = opt["fire_timestep"] * factor
-                self._cmd(f"min_style {style}",
-                          f"min_modify dmax {dmax:.6g}" +
-                          (f" line {opt['line_search']}" if style == "cg" else "") +
-                          (f" {opt['min_modify']}" if opt["min_modify"] else ""),
-                          f"timestep {dt:.6g}",
-                          f"minimize 0.0 {tol:.6g} {opt['max_iterations']} "
-                          f"{10 * opt['max_iterations']}")
-                iters += int(self.lmp.extract_global("ntimestep") or 0)
-                self._cmd("reset_timestep 0")
-                f = self.lmp.numpy.extract_atom("f")[:, :dim][np.argsort(order)]
-                free = ~(model.supported | sim.imposed)
-                residual = float(np.linalg.norm(f[free])) / scale
-                if residual <= opt["force_tolerance"]:
-                    quantities = self._quantities(sim)
-                    break
+            if opt["static_solver"] == "newton":
+                u, info = self.corrector.solve(
+                    sim, self._k_solve * model.k0, lambda uu: self._net_force(sim, uu),
+                    None if start is None else start * self.L0,
+                    float(np.abs(self.x0).max()) * self.L0)
             else:
-                raise ConvergenceError(
-                    self.name, f"simulation '{sim.name}' of case '{model.name}': {style} "
-                    f"minimisation stopped at relative force residual {residual:.2e} > "
-                    f"{opt['force_tolerance']:.1e} after {iters} iterations "
-                    f"({1 + opt['restarts']} tries; LAMMPS: {self._stop_reason()})",
-                    "raise engine option restarts or max_iterations, or relax force_tolerance "
-                    f"(LAMMPS's absolute positions floor the relative force residual near "
-                    f"{self.force_floor / scale:.1e} for this load)")
+                u, info = self._minimise(sim, start)
+            quantities = self._quantities(sim)
         finally:
             self._cmd(*[f"unfix {f}" for f in fixes], *[f"group {f} delete" for f in fixes])
-        xs = self.lmp.numpy.extract_atom("x")[:, :dim][np.argsort(order)]
-        u_scaled = xs - self.x0
-        self._warm[sim.name] = u_scaled.copy()
+        self._warm[sim.name] = u / self.L0
+        info["seconds"] = time.perf_counter() - t0
         # energies from the analytic law at LAMMPS's positions: floored bonds count with what
         # they really hold, and tabulated laws lose the table's spline offset ~ k (h a)^4 /
         # (384 a^2) per bond (7e-12 J measured at 2 um imposed displacement)
-        return static_result(model, sim, chi, u_scaled * self.L0,
-                             {"iterations": iters, "residual": residual,
-                              "warm_start": u0 is not None, "seconds": time.perf_counter() - t0},
-                             quantities)
+        return static_result(model, sim, chi, u, info, quantities)
+
+    def _net_force(self, sim, u):
+        """The net force LAMMPS computes (bonds, addforce; held DOFs zeroed by setforce) at
+        displacements u (case units), in case units."""
+        dim, order = self.model.dim, self._ids - 1
+        self.lmp.numpy.extract_atom("x")[:, :dim] = (self.x0 + u / self.L0)[order]
+        self._cmd("run 0 post no")
+        return self.lmp.numpy.extract_atom("f")[:, :dim][np.argsort(order)] * self.F0
+
+    def _minimise(self, sim, start):
+        """LAMMPS's own minimiser (min_style), judged by the force residual on free DOFs
+        relative to the load, never below what round-off of the positions allows."""
+        model, opt = self.model, self.options
+        dim, order = model.dim, self._ids - 1
+        scale = self.units.load_scale(sim)
+        floor = 10 * self.force_floor / scale
+        target = max(opt["force_tolerance"], floor)
+        iters, residual = 0, np.inf
+        dmax = opt["dmax"] * model.length_scale / self.L0
+        # FIRE occasionally crawls from one start and converges in a few thousand steps from
+        # another (measured): after the warm start, retry from rest with other timesteps.
+        tries = ([(start, 1.0)] if start is not None else []) + \
+            [(None, f) for f in (1.0, 0.8, 1.25, 0.6, 1.5, 0.5, 0.4, 2.0)]
+        style = opt["min_style"]
+        for u0, factor in tries[: 1 + opt["restarts"]]:
+            self._place(sim, u0)
+            self._cmd(f"min_style {style}",
+                      f"min_modify dmax {dmax:.6g}" +
+                      (f" line {opt['line_search']}" if style == "cg" else "") +
+                      (f" {opt['min_modify']}" if opt["min_modify"] else ""),
+                      f"timestep {opt['fire_timestep'] * factor:.6g}",
+                      f"minimize 0.0 {target * scale:.6g} {opt['max_iterations']} "
+                      f"{10 * opt['max_iterations']}")
+            iters += int(self.lmp.extract_global("ntimestep") or 0)
+            self._cmd("reset_timestep 0")
+            f = self.lmp.numpy.extract_atom("f")[:, :dim][np.argsort(order)]
+            free = ~(model.supported | sim.imposed)
+            residual = float(np.linalg.norm(f[free])) / scale
+            if residual <= target:
+                break
+        else:
+            raise ConvergenceError(
+                self.name, f"simulation '{sim.name}' of case '{model.name}': {style} "
+                f"minimisation stopped at relative force residual {residual:.2e} > "
+                f"{target:.1e} after {iters} iterations ({1 + opt['restarts']} tries; LAMMPS: "
+                f"{self._stop_reason()})",
+                "use engine option static_solver: newton, raise restarts or max_iterations, or "
+                "relax force_tolerance")
+        xs = self.lmp.numpy.extract_atom("x")[:, :dim][np.argsort(order)]
+        return (xs - self.x0) * self.L0, {"solver": style, "iterations": iters,
+                                          "residual": residual, "floor": floor,
+                                          "warm_start": u0 is not None}
 
     def _run_dynamic(self, sim, chi):
         """Velocity Verlet (fix nve) with physical masses, constant loads and held DOFs."""

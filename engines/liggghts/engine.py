@@ -1,4 +1,8 @@
-"""LIGGGHTS adapter: one LIGGGHTS process per evaluation, fed a data file and an input script.
+"""LIGGGHTS adapter: LIGGGHTS processes fed a data file and input commands.
+
+Static equilibrium (default): one LIGGGHTS process kept for the engine's life reads each design
+once and evaluates its forces at positions the core's Newton corrector sends (read_dump, run 0).
+Otherwise (static_solver: minimize, and dynamic runs) one process per evaluation runs a template.
 
 The input scripts are templates in `templates/`, parameterised with `-var` on the command line;
 the adapter writes the data file (atoms typed by chi-map level, bonds typed by the L(L+1)/2 pair
@@ -23,9 +27,10 @@ import numpy as np
 
 from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
 from deto_engines.engine import Capabilities, Engine, static_result
+from deto_engines.equilibrium import NewtonCorrector, NewtonOptions
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
-from deto_engines.processes import run_process, tail
+from deto_engines.processes import CommandWorker, run_process, tail
 from deto_engines.scaling import InternalUnits, row_groups
 
 TEMPLATES = Path(__file__).with_name("templates")
@@ -54,10 +59,15 @@ class LiggghtsEngine(Engine):
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}), damping=True)
     default_options = {
+        "static_solver": "newton",    # newton: LIGGGHTS's forces (one long-lived process, run 0)
+                                      # driven to zero by the core's Newton corrector;
+                                      # minimize: LIGGGHTS's CG, one process per solve
+        "accuracy": 1e-10,            # newton: relative displacement error to stop at
+        "linear_solver": "auto",      # newton: the tangent's factorisation
         "executable": "liggghts",     # on PATH, or a full path
-        "force_tolerance": 2e-5,      # |residual|_2 on free DOFs relative to the load; CG
-                                  # stalls ("linesearch alpha is zero") near 1e-5 (measured)
-        "chi_floor": 0.02,            # least chi solved with (energies use the true chi)
+        "force_tolerance": 2e-5,      # minimize: |residual|_2 on free DOFs relative to the
+                                      # load; CG stalls ("linesearch alpha is zero") near 1e-5
+        "chi_floor": 0.02,            # minimize: least chi solved with (energies: true chi)
         "max_iterations": 100_000,    # CG iterations per minimize
         "tries": 5,                   # minimize restarts after 'linesearch alpha is zero'
         "dmax": 0.1,                  # max move per CG step, in particle diameters
@@ -84,7 +94,9 @@ class LiggghtsEngine(Engine):
         self.workdir = self._make_workdir("deto-liggghts-")
         self.units = InternalUnits.of(model)
         self.env = {**os.environ, **MPI_ENV}
-        self._warm = {}
+        self._warm, self._interpreter = {}, None
+        self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
+            accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
 
     # --- input files ----------------------------------------------------------------------
     def _origin(self, sim):
@@ -152,17 +164,73 @@ class LiggghtsEngine(Engine):
             return self._run_dynamic(sim, chi)
         model, opt, units = self.model, self.options, self.units
         t0 = time.perf_counter()
-        u = self._warm.get(sim.name) if opt["warm_start"] else None
-        u = np.zeros((model.n, model.dim)) if u is None else u.copy()
+        start = self._warm.get(sim.name) if opt["warm_start"] else None
+        if opt["static_solver"] == "newton":
+            u, info = self._newton(sim, chi, start)
+        else:
+            u, info = self._minimise(sim, chi, start)
+        self._warm[sim.name] = u / units.L0
+        info["seconds"] = time.perf_counter() - t0
+        return static_result(model, sim, chi, u, info)
+
+    def _newton(self, sim, chi, start):
+        """The core's Newton corrector on the forces of one LIGGGHTS process kept for the
+        engine's life: the design and the simulation's fixes are read once (read_data), each
+        force evaluation is set + run 0 + write_dump."""
+        model, units = self.model, self.units
+        if self._interpreter is None:
+            self._interpreter = CommandWorker(
+                self.name, self.argv + ["-log", "log.liggghts", "-nocite"], self.workdir,
+                self.workdir / "liggghts.out", self.env, HINT, program="LIGGGHTS")
+        x0 = units.x0
+        self._write_model(chi, x0, np.zeros_like(x0), 0.0)
+        self._write_fixes(sim)
+        dim = model.dim
+        self._interpreter.run(["clear", "units lj", f"dimension {dim}",
+                               f"boundary f f {'p' if dim == 2 else 'f'}",
+                               "atom_style molecular", "atom_modify map array sort 0 0.0",
+                               "neighbor 0.3 nsq", "bond_style harmonic",
+                               "read_data model.data", "pair_style none", "include fixes.in",
+                               "compute thermo_pe all pe", "thermo_style custom step",
+                               "thermo_modify norm no", "thermo 0"], self.options["timeout"])
+        ids = np.arange(1, model.n + 1)
+        axes = "xyz"[:dim]
+        # positions go in as atom-style variables read from files (LIGGGHTS's read_dump needs
+        # sphere atoms): `set` then moves every atom at once
+        moves = [c for a in axes for c in (f"variable p{a} delete",
+                                            f"variable p{a} atomfile p{a}.txt",
+                                            f"set group all {a} v_p{a}")]
+
+        def net_force(u):
+            x = x0 + u / units.L0
+            for a, axis in enumerate(axes):
+                np.savetxt(self.workdir / f"p{axis}.txt", np.column_stack([ids, x[:, a]]),
+                           fmt=["%d", "%.17g"], header=str(model.n), comments="")
+            self._interpreter.run(moves + [
+                "run 0", "write_dump all custom forces.dump id fx fy fz modify sort id format "
+                '"%d %.17g %.17g %.17g"'], self.options["timeout"])
+            return np.loadtxt(self.workdir / "forces.dump", skiprows=9,
+                              ndmin=2)[:, 1:1 + dim] * units.F0
+
+        return self.corrector.solve(sim, model.bond_stiffness(chi), net_force,
+                                    None if start is None else start * units.L0,
+                                    float(np.abs(x0).max()) * units.L0)
+
+    def _minimise(self, sim, chi, start):
+        """LIGGGHTS's conjugate gradients in one process, to the force tolerance or the
+        round-off floor, whichever is higher."""
+        model, opt, units = self.model, self.options, self.units
+        u = np.zeros((model.n, model.dim)) if start is None else start.copy()
         u[sim.imposed] = sim.displacement[sim.imposed] / units.L0
         u[model.supported & ~sim.imposed] = 0.0
         x0 = self._origin(sim)
         self._write_model(chi, x0, u, opt["chi_floor"])
         self._write_fixes(sim)
         scale = units.load_scale(sim)
-        tol = opt["force_tolerance"] * scale
+        floor = 10 * float(np.finfo(float).eps * np.abs(x0).max()) / scale
+        target = max(opt["force_tolerance"], floor)
         text, out = self._liggghts(sim, "static.in", {
-            "ftol": f"{tol:.6g}", "maxiter": opt["max_iterations"],
+            "ftol": f"{target * scale:.6g}", "maxiter": opt["max_iterations"],
             "maxeval": 10 * opt["max_iterations"], "tries": opt["tries"],
             "dmax": f"{opt['dmax'] * model.length_scale / units.L0:.6g}"})
         dump = np.loadtxt(out, skiprows=9, ndmin=2)
@@ -170,23 +238,20 @@ class LiggghtsEngine(Engine):
         free = ~(model.supported | sim.imposed)
         residual = float(np.linalg.norm(f[free])) / scale
         iters = text.count("Minimization stats")
-        if residual > opt["force_tolerance"]:
+        if residual > target:
             reasons = [ln.strip() for ln in text.splitlines() if "Stopping criterion" in ln]
             raise ConvergenceError(
                 self.name, f"simulation '{sim.name}' of case '{model.name}': conjugate gradients "
-                f"stopped at relative force residual {residual:.2e} > "
-                f"{opt['force_tolerance']:.1e} after {iters} minimize run(s) (LIGGGHTS: "
+                f"stopped at relative force residual {residual:.2e} > {target:.1e} after "
+                f"{iters} minimize run(s) (LIGGGHTS: "
                 f"{reasons[-1] if reasons else 'no stopping criterion in the output'})",
-                "raise engine options max_iterations or tries, raise chi_floor, or relax "
-                f"force_tolerance (round-off floors it near {units.force_floor / scale:.1e})")
-        u = x - x0
-        self._warm[sim.name] = u
+                "use engine option static_solver: newton, raise max_iterations or tries, raise "
+                "chi_floor, or relax force_tolerance")
         # the time LIGGGHTS spent in its minimiser loops; the rest of "seconds" is process
         # start-up, input and output
         loops = sum(float(t) for t in re.findall(r"Loop time of ([0-9.eE+-]+)", text))
-        return static_result(model, sim, chi, u * units.L0,
-                             {"residual": residual, "minimize_runs": iters,
-                              "seconds": time.perf_counter() - t0, "engine_seconds": loops})
+        return (x - x0) * units.L0, {"solver": "cg", "residual": residual, "floor": floor,
+                                     "minimize_runs": iters, "engine_seconds": loops}
 
     def _liggghts(self, sim, template, variables):
         """Run one input template; (output text, path of its dump) or a clear error."""
@@ -229,3 +294,10 @@ class LiggghtsEngine(Engine):
         return dynamic_result(model, sim, chi,
                               Trajectory(steps[keep], (x - x0) * units.L0, v * units.L0 / T0),
                               {"steps": sim.steps, "seconds": time.perf_counter() - t0})
+
+    def close(self):
+        interpreter = getattr(self, "_interpreter", None)
+        if interpreter is not None:
+            interpreter.close()
+            self._interpreter = None
+        self._remove_workdir()

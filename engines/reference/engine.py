@@ -8,14 +8,12 @@ stepping when a full step fails, and warm starts from the previous design's equi
 import time
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import splu
 
 from deto_engines.engine import Capabilities, Engine, SimulationResult
-from deto_engines.errors import ConvergenceError, MechanismError
-from deto_engines.mechanics import bond_geometry, internal_force
+from deto_engines.errors import ConvergenceError
+from deto_engines.mechanics import internal_force
 from deto_engines.potentials import POTENTIALS
+from deto_engines.tangent import Tangent, factorise
 
 
 class ReferenceEngine(Engine):
@@ -32,7 +30,8 @@ class ReferenceEngine(Engine):
         "min_load_steps": 1,          # load steps from the undeformed state when not warm
                                       # starting: > 1 follows the loading path (bistable cases)
         "warm_start": True,
-        "linear_solver": "auto",      # auto (PARDISO above 30k DOFs when installed) | superlu | pardiso
+        "linear_solver": "auto",      # auto (PARDISO from 30k free DOFs when installed) |
+                                      # superlu | pardiso
     }
 
     @classmethod
@@ -41,100 +40,15 @@ class ReferenceEngine(Engine):
         return True, f"scipy {scipy.__version__}", ""
 
     def _build(self, model):
-        dim, b = model.dim, model.bonds
-        # DOF pattern of the 2dim x 2dim bond blocks, built once.
-        dofs = (b[:, :, None] * dim + np.arange(dim)).reshape(len(b), 2 * dim)
-        self._rows = np.repeat(dofs, 2 * dim, axis=1).ravel()
-        self._cols = np.tile(dofs, (1, 2 * dim)).ravel()
+        self._tangent = Tangent(model)
         self._warm = {}
-        self._check_supported(model)
-
-    def _check_supported(self, model):
-        """Each bonded cluster needs supports against every rigid-body motion."""
-        adj = sp.coo_matrix((np.ones(len(model.bonds)), (model.bonds[:, 0], model.bonds[:, 1])),
-                            shape=(model.n, model.n))
-        ncomp, labels = connected_components(adj, directed=False)
-        need = model.dim * (model.dim + 1) // 2
-        for s in model.simulations:
-            held = model.supported | s.imposed
-            bad = []
-            for c in range(ncomp):
-                members = np.flatnonzero(labels == c)
-                h = held[members]
-                if h.sum() < need or not h.any(axis=0).all():
-                    free_axes = [a for a, ok in zip("xyz", h.any(axis=0)) if not ok]
-                    bad.append(f"{'floating' if not h.any() else 'under-supported'} cluster of "
-                               f"{len(members)} particle(s) (ids {(members[:10] + 1).tolist()}"
-                               f"{'...' if len(members) > 10 else ''}): {h.sum()} held DOFs, "
-                               f"need {need}" + (f", nothing holds it along {free_axes}"
-                                                 if free_axes else ""))
-            if bad:
-                raise MechanismError(self.name, f"simulation '{s.name}': parts can move as rigid "
-                                     "bodies: " + "; ".join(sorted(bad)),
-                                     "connect them (bond_cutoff, geometry) or add supports")
-
-    # ---------------------------------------------------------------------------------------
-    def _tangent(self, k, u, free_map, n_free):
-        model, dim = self.model, self.model.dim
-        _, r, n, s = bond_geometry(model, u)
-        pot = model.potential
-        kn = k * pot.stiffness(s)
-        kt = k * pot.force(s) / r
-        nn = n[:, :, None] * n[:, None, :]
-        kb = kn[:, None, None] * nn + kt[:, None, None] * (np.eye(dim) - nn)
-        block = np.concatenate([np.concatenate([kb, -kb], axis=2),
-                                np.concatenate([-kb, kb], axis=2)], axis=1)
-        rows, cols = free_map[self._rows], free_map[self._cols]
-        keep = (rows >= 0) & (cols >= 0)
-        return sp.csc_matrix((block.ravel()[keep], (rows[keep], cols[keep])),
-                             shape=(n_free, n_free))
-
-    def _factor(self, K, sim):
-        try:
-            return self._pardiso(K) if self._use_pardiso(K) else splu(K, permc_spec="MMD_AT_PLUS_A")
-        except RuntimeError as e:
-            weak = np.flatnonzero(np.bincount(self.model.bonds.ravel(), minlength=self.model.n)
-                                  < self.model.dim) + 1
-            raise MechanismError(
-                self.name, f"simulation '{sim.name}': the stiffness matrix is singular ({e}); the "
-                "structure is a mechanism" + (f" (particles with fewer than {self.model.dim} "
-                                              f"bonds: ids {weak[:10].tolist()})" if len(weak) else ""),
-                "add supports against rigid-body motion or remove loosely bonded particles") from None
-
-    def _use_pardiso(self, K):
-        choice = self.options["linear_solver"]
-        if choice == "superlu":
-            return False
-        try:
-            import pypardiso  # noqa: F401  (optional: MKL PARDISO, nested-dissection ordering)
-        except ImportError:
-            if choice == "pardiso":
-                raise ConvergenceError(self.name, "linear_solver 'pardiso' asked for but pypardiso "
-                                       "is not installed", "pip install 'deto-engines[fast]'")
-            return False
-        return choice == "pardiso" or K.shape[0] >= 30_000
-
-    @staticmethod
-    def _pardiso(K):
-        """A factorisation with .solve(b): SuperLU's fill explodes on 3D lattices, PARDISO's not."""
-        import pypardiso
-        K = K.tocsr()
-        solver = pypardiso.PyPardisoSolver()
-        solver.set_matrix_type(11)
-        solver.factorize(K)
-
-        class Factor:
-            def solve(self, b):
-                return solver.solve(K, b)
-        return Factor()
 
     def _run(self, sim, chi):
         model, opt = self.model, self.options
         t0 = time.perf_counter()
         k = model.bond_stiffness(chi)
         fixed = (model.supported | sim.imposed).ravel()
-        free_map = np.full(fixed.size, -1)
-        free_map[~fixed] = np.arange((~fixed).sum())
+        free_map = Tangent.free_map(fixed)
         target = np.where(sim.imposed, sim.displacement, 0.0)
 
         start = self._warm.get(sim.name) if opt["warm_start"] else None
@@ -178,7 +92,6 @@ class ReferenceEngine(Engine):
         """Solve R(u) = f_int(u) - force = 0 on the free DOFs in place; returns (ok, iters, res)."""
         model, opt = self.model, self.options
         free = ~fixed
-        n_free = int(free.sum())
         tiny = np.finfo(float).tiny
 
         def residual(uu):
@@ -190,7 +103,8 @@ class ReferenceEngine(Engine):
         lu, res_rel, step = None, np.abs(R).max() / scale, np.inf
         for it in range(1, opt["max_iterations"] + 1):
             if lu is None:
-                lu = self._factor(self._tangent(k, u, free_map, n_free), sim)
+                lu = factorise(self._tangent.matrix(k, u, free_map), self.name, sim.name, model,
+                               opt["linear_solver"])
             du = -lu.solve(R)
             if not np.all(np.isfinite(du)):
                 return False, it, np.inf

@@ -4,7 +4,8 @@ The scene is built once per case; each evaluation sends the bond stiffnesses of 
 particle masses, the start positions and the loads. Static equilibrium is damped dynamic
 relaxation (YADE's NewtonIntegrator, local damping) with each particle's mass set to its
 diagonal stiffness sum_j k_ij and dt = 1 in internal units, stopped by the force residual on
-free DOFs relative to the load, never by YADE's unbalancedForce (which counts reactions).
+free DOFs relative to the load, never by YADE's unbalancedForce (which counts reactions); or
+(the default) YADE's forces at given positions driven to zero by the core's Newton corrector.
 """
 import functools
 import glob
@@ -16,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
-from deto_engines.engine import Capabilities, Engine, SimulationResult
+from deto_engines.engine import Capabilities, Engine, static_result
+from deto_engines.equilibrium import NewtonCorrector, NewtonOptions
 from deto_engines.errors import ConvergenceError, EngineUnavailable
 from deto_engines.processes import JsonLineWorker
 from deto_engines.scaling import InternalUnits, jacobi_masses, row_groups
@@ -57,9 +59,13 @@ class YadeEngine(Engine):
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}))
     default_options = {
+        "static_solver": "newton",        # newton: YADE's forces driven to zero by the core's
+                                          # Newton corrector; relaxation: damped dynamics
+        "accuracy": 1e-10,                # newton: relative displacement error to stop at
+        "linear_solver": "auto",          # newton: the tangent's factorisation
         "python": "/usr/bin/python3",     # the interpreter YADE was built for
         "yade_path": None,                # YADE's py folder (default: Debian's yade-double)
-        "force_tolerance": 1e-6,          # |residual|_2 on free DOFs relative to the load
+        "force_tolerance": 1e-6,          # relaxation: |residual|_2 on free DOFs / the load
         "damping": 0.1,                   # NewtonIntegrator local damping (0.1..0.7 measured)
         "timestep": 1.0,                  # internal units with Jacobi masses (stable below ~1.4)
         "check_every": 200,               # steps between residual checks
@@ -91,6 +97,8 @@ class YadeEngine(Engine):
                             radii=(0.5 * model.diameters / self.units.L0).tolist(),
                             bonds=model.bonds.tolist())
         self._warm = {}
+        self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
+            accuracy=opt["accuracy"], linear_solver=opt["linear_solver"]))
 
     def _held_and_forces(self, sim):
         held = self.model.supported | sim.imposed
@@ -104,17 +112,41 @@ class YadeEngine(Engine):
         model, opt, units = self.model, self.options, self.units
         t0 = time.perf_counter()
         k = model.bond_stiffness(chi) / model.k0
+        start = self._warm.get(sim.name) if opt["warm_start"] else None
+        if opt["static_solver"] == "newton":
+            held, forces = self._held_and_forces(sim)
+            self.worker.request("design", 120.0, stiffness=k.tolist(), held=held, forces=forces)
+            u, info = self.corrector.solve(
+                sim, k * model.k0, self._net_force, None if start is None else start * units.L0,
+                float(np.abs(units.x0).max()) * units.L0)
+        else:
+            u, info = self._relax(sim, k, start)
+        self._warm[sim.name] = u / units.L0
+        info["seconds"] = time.perf_counter() - t0
+        return static_result(model, sim, chi, u, info)
+
+    def _net_force(self, u):
+        """YADE's net force on every body at displacements u (case units), in case units."""
+        units = self.units
+        reply = self.worker.request("forces", 120.0, positions=(units.x0 + u / units.L0).tolist())
+        return np.asarray(reply["forces"]) * units.F0
+
+    def _relax(self, sim, k, start):
+        """YADE's damped dynamic relaxation with Jacobi masses, to the force tolerance or the
+        round-off floor, whichever is higher."""
+        model, opt, units = self.model, self.options, self.units
         held, forces = self._held_and_forces(sim)
-        u = self._warm.get(sim.name) if opt["warm_start"] else None
-        u = np.zeros((model.n, model.dim)) if u is None else u.copy()
+        u = np.zeros((model.n, model.dim)) if start is None else start.copy()
         u[sim.imposed] = sim.displacement[sim.imposed] / units.L0
         u[model.supported & ~sim.imposed] = 0.0
         scale = units.load_scale(sim)
+        floor = 10 * units.force_floor / scale
+        target = max(opt["force_tolerance"], floor)
         reply = self.worker.request(
             "static", opt["request_timeout"] or opt["wall_seconds"] + 60.0, stiffness=k.tolist(),
             mass=jacobi_masses(model, k).tolist(), start=(units.x0 + u).tolist(),
             held=held, forces=forces,
-            tolerance=opt["force_tolerance"] * scale, check_every=opt["check_every"],
+            tolerance=target * scale, check_every=opt["check_every"],
             max_steps=opt["max_steps"], stall_steps=opt["stall_steps"],
             wall_seconds=opt["wall_seconds"], damping=opt["damping"], dt=opt["timestep"])
         residual = reply["residual"] / scale
@@ -122,18 +154,12 @@ class YadeEngine(Engine):
             raise ConvergenceError(
                 self.name, f"simulation '{sim.name}' of case '{model.name}': damped relaxation "
                 f"{reply['status']} after {reply['steps']} steps at relative force residual "
-                f"{residual:.2e} > {opt['force_tolerance']:.1e}",
-                "raise max_steps / wall_seconds or relax force_tolerance (double precision floors "
-                f"the residual near {units.force_floor / scale:.1e} for this load)")
-        u = np.asarray(reply["positions"]) - units.x0
-        self._warm[sim.name] = u
-        disp = u * units.L0
-        energy = np.asarray(reply["bond_energy"]) * units.F0 * units.L0
-        return SimulationResult(
-            bond_energy=energy, displacement=disp,
-            external_work=float(np.sum(sim.force * disp)), strain_energy=float(energy.sum()),
-            info={"steps": reply["steps"], "residual": residual, "seconds":
-                  time.perf_counter() - t0, "engine_seconds": reply["seconds"]})
+                f"{residual:.2e} > {target:.1e}",
+                "use engine option static_solver: newton, raise max_steps / wall_seconds or "
+                "relax force_tolerance")
+        u = (np.asarray(reply["positions"]) - units.x0) * units.L0
+        return u, {"solver": "relaxation", "steps": reply["steps"], "residual": residual,
+                   "floor": floor, "engine_seconds": reply["seconds"]}
 
     def _run_dynamic(self, sim, chi):
         model, units, t0 = self.model, self.units, time.perf_counter()

@@ -88,6 +88,24 @@ class Session:
             energy.append(0.5 * fn.dot(fn) / i.phys.kn)
         return pos, energy
 
+    def design(self, stiffness, held, forces):
+        """Set a design's bond stiffnesses and one simulation's supports and loads, for
+        `forces` requests."""
+        self._prepare(stiffness, [1.0] * len(O.bodies),
+                      [list(b.state.pos)[: self.dim] for b in O.bodies],
+                      held, forces, 0.0, 1.0)
+        return {}
+
+    def forces(self, positions):
+        """The net force YADE computes on every body at these positions: one step with every
+        DOF blocked, so nothing moves and the bonds, ForceEngines and reactions are evaluated."""
+        for b, x in zip(O.bodies, positions):
+            b.state.pos = Vector3(*(list(x) + [0.0] * (3 - self.dim)))
+            b.state.vel = Vector3(0, 0, 0)
+            b.state.blockedDOFs = "xyzXYZ"
+        O.step()
+        return {"forces": [list(O.forces.f(b.id, sync=True))[: self.dim] for b in O.bodies]}
+
     def static(self, stiffness, mass, start, held, forces, tolerance, check_every, max_steps,
                stall_steps, wall_seconds, damping, dt):
         """Damped dynamic relaxation until |residual on free DOFs| <= tolerance."""

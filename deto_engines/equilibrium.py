@@ -1,0 +1,185 @@
+"""Static equilibrium on a DEM engine: the engine's own forces, driven to zero by Newton
+corrections with the tangent the core assembles, judged by one rule for every engine.
+
+Why not the engines' minimisers alone: FIRE, CG and damped relaxation converge at a rate set by
+the stiffness contrast of the design (chi_min^(2p) = 1e-12 at chi_min 1e-3) and stall at a force
+residual that double precision sets (forces are differences of coordinates |x| >> |u|). Newton
+with the exact tangent reaches that floor in a few force evaluations at any load, size or unit
+system. The equilibrium is still the engine's: every residual is the net force the engine
+computes (its bond styles, tables, fixes) at positions it holds.
+
+The stopping rule is what the optimiser needs, not a residual: the Newton correction du = K^-1 r
+at the engine's residual r is a first-order estimate of the displacement error, and
+|F.du| + |du.r| over 2 U of the objective's. A solve stops when the displacement error is below
+`accuracy`, or below what the precision of the positions allows (eps |x| / |u|, `floor`). A
+target that the floor rules out fails at once with that explanation.
+"""
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConvergenceError, MechanismError
+from .mechanics import bond_energy, internal_force
+from .tangent import Tangent, factorise
+
+EPS = np.finfo(float).eps
+FLOOR_FACTOR = 10.0     # how far above eps |x| / |u| the displacement error can be pushed
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    accuracy: float = 1e-10       # relative displacement error to stop at
+    max_error: float = 1e-6       # the least accuracy a result may have (else it is refused)
+    max_iterations: int = 40      # Newton corrections per load step
+    max_step: float = 1.0         # largest move of a particle per correction, in diameters
+                                  # (an engine's box and neighbour lists must follow)
+    load_steps: tuple = (1, 4, 16)   # from rest, after a warm start fails
+    linear_solver: str = "auto"
+
+
+class NewtonCorrector:
+    """Drives `net_force(u)` (an engine's net force on every DOF at displacement u, case units)
+    to equilibrium. Built once per engine and model; the tangent's pattern is reused."""
+
+    def __init__(self, engine, model, options=NewtonOptions()):
+        self.engine, self.model, self.options = engine, model, options
+        self.tangent = Tangent(model)
+
+    def solve(self, sim, k, net_force, start=None, extent=None):
+        """(u, info): equilibrium displacements (n, dim) of simulation `sim` with bond stiffness
+        k (what the engine solves with), from `start` (a previous equilibrium) or from rest.
+        `extent` is the largest |coordinate| the engine stores (case units), which sets the
+        round-off floor; default the model's extent about its centre."""
+        model, opt, t0 = self.model, self.options, time.perf_counter()
+        fixed = (model.supported | sim.imposed).ravel()
+        free = ~fixed
+        free_map = Tangent.free_map(fixed)
+        if extent is None:
+            extent = float(np.abs(model.positions - 0.5 * (model.positions.min(0) +
+                                                           model.positions.max(0))).max())
+        attempts = ([(start, 1)] if start is not None else []) + \
+            [(None, n) for n in opt.load_steps]
+        evaluations, history = 0, []
+        for u0, n_steps in attempts:
+            u = np.zeros((model.n, model.dim)) if u0 is None else u0.copy()
+            for step in range(1, n_steps + 1):
+                lam = step / n_steps
+                u[sim.imposed] = lam * sim.displacement[sim.imposed]
+                u[model.supported & ~sim.imposed] = 0.0
+
+                def f_net(uu, lam=lam):
+                    # the engine applies the full load; a load step removes (1 - lam) of it
+                    return net_force(uu).ravel()[free] - (1.0 - lam) * sim.force.ravel()[free]
+
+                ok, state = self._newton(sim, k, u, f_net, lam * sim.force.ravel(), free,
+                                         free_map, extent)
+                evaluations += state["evaluations"]
+                history.append(state)
+                if not ok:
+                    break
+            if ok:
+                break
+        else:
+            last = history[-1]
+            raise ConvergenceError(
+                self.engine, f"simulation '{sim.name}' of case '{model.name}': Newton corrections "
+                f"of the engine's forces did not reach equilibrium ({last['why']}; estimated "
+                f"relative displacement error {last['error']:.2e}, round-off floor "
+                f"{last['floor']:.1e}, relative force residual {last['residual']:.2e}, "
+                f"{evaluations} force evaluations)",
+                "the design may be close to a mechanism or the load beyond what the potential "
+                "carries; engine option static_solver selects the engine's own minimiser")
+        last = history[-1]
+        return u, {"solver": "newton", "iterations": evaluations, "load_steps": n_steps,
+                   "residual": last["residual"], "displacement_error": last["error"],
+                   "objective_error": last["objective_error"], "floor": last["floor"],
+                   "warm_start": u0 is not None, "seconds": time.perf_counter() - t0}
+
+    def _newton(self, sim, k, u, f_net, load, free, free_map, extent):
+        """Newton corrections in place; (converged, state). `load` is the flat external force of
+        this load step."""
+        model, opt = self.model, self.options
+        tiny = np.finfo(float).tiny
+        # position round-off eps |x| in every bond: force noise kdiag eps |x| per DOF
+        kdiag = np.repeat(np.bincount(model.bonds.ravel(), np.repeat(k, 2), model.n), model.dim)
+        noise = EPS * max(extent, tiny) * float(np.linalg.norm(kdiag[free]))
+        state = {"evaluations": 1, "why": "", "error": np.inf, "objective_error": np.inf,
+                 "residual": np.inf, "floor": np.inf}
+        r = f_net(u)
+        lu, previous = None, np.inf
+
+        def load_work(uu):
+            return float(load[free] @ uu.ravel()[free])
+
+        def potential(uu):
+            """The core's total potential of the engine's model: the line search's merit where
+            the residual norm rises along a good Newton step (large rotations)."""
+            with np.errstate(over="ignore", invalid="ignore"):
+                return float(bond_energy(model, k, uu).sum()) - load_work(uu)
+        for _ in range(opt.max_iterations + 1):
+            u_free = u.ravel()[free]
+            u_scale = max(np.abs(u).max(), tiny)
+            floor = FLOOR_FACTOR * EPS * extent / u_scale
+            f_int, energy = internal_force(model, k, u)
+            strain = max(2.0 * float(energy.sum()), tiny)
+            fresh = lu is None
+            if fresh:
+                try:
+                    lu = factorise(self.tangent.matrix(k, u, free_map), self.engine, sim.name,
+                                   model, opt.linear_solver)
+                except MechanismError as e:
+                    state["why"] = e.message
+                    return False, state
+            du = lu.solve(r)
+            if not np.all(np.isfinite(du)):
+                state["why"] = "the tangent solve gave non-finite corrections"
+                return False, state
+            error = min(float(np.abs(du).max()) / u_scale, 1e300)
+            state.update(error=error, floor=floor, residual=float(np.linalg.norm(r)) /
+                         max(float(np.linalg.norm(f_int)), tiny),
+                         objective_error=min((abs(float(sim.force.ravel()[free] @ du)) +
+                                              abs(float(du @ r))) / strain, 1e300))
+            if error <= opt.accuracy:
+                return True, state
+            if error > 0.5 * previous:
+                # no longer contracting with a fresh tangent: round-off is what is left
+                if error <= opt.max_error:
+                    state["why"] = "round-off floor reached"
+                    return True, state
+                if fresh and error <= 100 * floor:
+                    state["why"] = (f"the positions' round-off (eps x {extent:.3g} of extent) "
+                                    f"limits the displacements (largest {u_scale:.3g}) to a "
+                                    f"relative error near {error:.1e} > {opt.max_error:.0e}: "
+                                    "the loads are too small for double precision at this size")
+                    return False, state
+            previous = error
+            best = float(np.linalg.norm(r))
+            pi = float(energy.sum()) - load_work(u)
+            alpha = min(1.0, opt.max_step * model.length_scale / max(np.abs(du).max(), tiny))
+            accepted = False
+            for _ in range(12):
+                trial = u.copy()
+                trial.ravel()[free] = u_free + alpha * du
+                with np.errstate(over="ignore", invalid="ignore"):
+                    r_trial = f_net(trial)
+                state["evaluations"] += 1
+                norm = float(np.linalg.norm(r_trial))
+                if np.isfinite(norm) and (norm < best or norm <= 10 * noise or
+                                          potential(trial) < pi - 1e-4 * alpha * abs(r @ du)):
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                if not fresh:
+                    lu = None      # a stale tangent: try once more with a fresh one
+                    continue
+                state["why"] = "no correction lowers the engine's force residual"
+                return error <= opt.max_error, state
+            contraction = norm / max(best, tiny)
+            u[...] = trial
+            r = r_trial
+            if alpha < 1.0 or contraction > 0.1:
+                lu = None          # the tangent no longer contracts fast: refactor
+        state["why"] = f"{opt.max_iterations} corrections"
+        return False, state
