@@ -140,6 +140,14 @@ class Engine(ABC):
         """Release processes, files and libraries. Safe to call twice."""
         self._remove_workdir()
 
+    def _choice(self, option, choices):
+        """The value of an option that must be one of `choices`, or a clear error."""
+        value = self.options[option]
+        if value not in choices:
+            raise UnsupportedCase(f"engine '{self.name}': option {option} is {value!r}; "
+                                  f"expected one of {sorted(choices)}")
+        return value
+
     def _make_workdir(self, prefix):
         """The folder for an engine's input files and logs: option keep_directory, else a
         temporary one removed on close."""

@@ -120,7 +120,8 @@ class NewtonCorrector:
         for _ in range(opt.max_iterations + 1):
             u_free = u.ravel()[free]
             u_scale = max(np.abs(u).max(), tiny)
-            floor = FLOOR_FACTOR * EPS * extent / u_scale
+            with np.errstate(over="ignore"):
+                floor = FLOOR_FACTOR * EPS * extent / u_scale
             f_int, energy = internal_force(model, k, u)
             strain = max(2.0 * float(energy.sum()), tiny)
             fresh = lu is None
@@ -135,11 +136,12 @@ class NewtonCorrector:
             if not np.all(np.isfinite(du)):
                 state["why"] = "the tangent solve gave non-finite corrections"
                 return False, state
-            error = min(float(np.abs(du).max()) / u_scale, 1e300)
-            state.update(error=error, floor=floor, residual=float(np.linalg.norm(r)) /
-                         max(float(np.linalg.norm(f_int)), tiny),
-                         objective_error=min((abs(float(sim.force.ravel()[free] @ du)) +
-                                              abs(float(du @ r))) / strain, 1e300))
+            with np.errstate(over="ignore"):     # at rest every relative measure is infinite
+                error = float(np.abs(du).max()) / u_scale
+                state.update(error=error, floor=floor, residual=float(np.linalg.norm(r)) /
+                             max(float(np.linalg.norm(f_int)), tiny),
+                             objective_error=(abs(float(sim.force.ravel()[free] @ du)) +
+                                              abs(float(du @ r))) / strain)
             if error <= opt.accuracy:
                 return True, state
             if error > 0.5 * previous:

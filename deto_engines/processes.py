@@ -133,10 +133,9 @@ class CommandWorker:
 
     SENTINEL = "DETO-COMMANDS-DONE"
 
-    def __init__(self, engine, argv, cwd, log, env=None, hint=None, program=None):
+    def __init__(self, engine, argv, cwd, env=None, hint=None, program=None):
         self.engine, self.hint = engine, hint
         self.program = program or Path(argv[0]).name
-        self.log = Path(log)
         try:
             self.proc = subprocess.Popen(argv, cwd=cwd, stdin=subprocess.PIPE,
                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -146,9 +145,11 @@ class CommandWorker:
         self._guard = weakref.finalize(self, _kill_group, self.proc)
         self._buffer, self._count = b"", 0
 
-    def run(self, commands, timeout):
+    def run(self, commands, timeout, what=""):
+        """Run commands; their screen output (lines). `what` names the work in errors."""
+        what = f"{what}: " if what else ""
         if self.proc.poll() is not None:
-            raise EngineError(self.engine, f"{self.program} has exited (status "
+            raise EngineError(self.engine, f"{what}{self.program} has exited (status "
                               f"{self.proc.returncode})", self.hint)
         self._count += 1
         mark = f"{self.SENTINEL}-{self._count}"
@@ -168,17 +169,17 @@ class CommandWorker:
                 lines.append(line)
                 if line.startswith("ERROR"):
                     self.close()
-                    raise EngineError(self.engine, f"{self.program} reported an error:\n" +
+                    raise EngineError(self.engine, f"{what}{self.program} reported an error:\n" +
                                       "\n".join(lines[-15:]), self.hint)
             ready, _, _ = select.select([fd], [], [], max(t_end - time.monotonic(), 0))
             if not ready:
                 self.close()
-                raise EngineError(self.engine, f"{self.program} did not answer within "
-                                  f"{timeout:.0f} s and was killed", self.hint)
+                raise EngineError(self.engine, f"{what}{self.program} ran past its "
+                                  f"{timeout:.0f} s limit and was killed", self.hint)
             chunk = os.read(fd, 1 << 16)
             if not chunk:
                 self.proc.wait()
-                raise EngineError(self.engine, f"{self.program} exited (status "
+                raise EngineError(self.engine, f"{what}{self.program} exited (status "
                                   f"{self.proc.returncode}); last output:\n" +
                                   "\n".join(lines[-15:] + [self._buffer.decode(errors='replace')]),
                                   self.hint)

@@ -37,6 +37,13 @@ def _null_space(a, cols):
     return vt[rank:].T
 
 
+def _vector(v):
+    """A direction in words, normalised with its first non-zero component positive."""
+    v = np.where(np.abs(v) < 1e-9 * np.abs(v).max(), 0.0, v / np.linalg.norm(v))
+    v = v * np.sign(v[np.flatnonzero(v)[0]]) + 0.0                          # no -0
+    return "(" + ", ".join(f"{a:.3g}" for a in v) + ")"
+
+
 def _free_motions(x, modes, held, length):
     """The rigid motions that a cluster's held DOFs leave free (none: it is held), in words; a
     2D rotation with its centre (x in units of `length`, the centre in case units). Combinations that move no point (a 3D line's spin about its own
@@ -56,11 +63,9 @@ def _free_motions(x, modes, held, length):
                 c = (centre + np.array([-t[1], t[0]]) / w[0]) * length
                 out.append(f"rotation about z around ({c[0]:.4g}, {c[1]:.4g})")
             else:
-                axis = w / np.linalg.norm(w)
-                out.append("rotation about axis (" + ", ".join(f"{a:.3g}" for a in axis) + ")")
+                out.append(f"rotation about axis {_vector(w)}")
         else:
-            d = t / np.linalg.norm(t)
-            out.append("translation along (" + ", ".join(f"{a:.3g}" for a in d) + ")")
+            out.append(f"translation along {_vector(t)}")
     return out
 
 

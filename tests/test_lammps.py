@@ -118,7 +118,8 @@ def test_warm_start_and_cache():
 def test_non_convergence_is_an_error():
     m = model_of(beam_dict(nelx=20, nely=6, force=-1.0))
     with pytest.raises(ConvergenceError, match=r"\[lammps\].*residual.*LAMMPS: Stopping criterion"):
-        evaluate(LammpsEngine(max_iterations=5, restarts=1), m, np.ones(m.n))
+        evaluate(LammpsEngine(static_solver="minimize", max_iterations=5, restarts=1), m,
+                 np.ones(m.n))
 
 
 def test_lammps_errors_become_exceptions():

@@ -57,7 +57,8 @@ def test_non_convergence_quotes_liggghts():
     m = model_of(beam_dict(nelx=20, nely=6, force=-100.0))
     with pytest.raises(ConvergenceError, match=r"\[liggghts\].*residual.*LIGGGHTS: Stopping "
                                                r"criterion = max iterations"):
-        evaluate(LiggghtsEngine(max_iterations=10, tries=1), m, np.ones(m.n))
+        evaluate(LiggghtsEngine(static_solver="minimize", max_iterations=10, tries=1), m,
+                 np.ones(m.n))
 
 
 def test_timeout_and_missing_executable():

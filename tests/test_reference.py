@@ -133,7 +133,7 @@ def test_rigid_body_mode_is_reported():
     data = beam_dict(nelx=20, nely=6)
     data["supports"] = [{"select": {"nearest": [0.0, 0.0]}, "fix": ["y"]}]  # free in x
     m = model_of(data)
-    with pytest.raises(MechanismError, match=r"rigid bodies.*along \['x'\]"):
+    with pytest.raises(MechanismError, match=r"rigid bodies.*translation along \(1, 0\)"):
         solve(m, np.ones(m.n))
 
 

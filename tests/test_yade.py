@@ -39,12 +39,12 @@ def test_geometric_nonlinearity_and_imposed_displacement():
 def test_warm_start_saves_steps_and_cache():
     m = model_of(beam_dict(nelx=20, nely=6, force=-1.0))
     chi = random_design(m, 5)
-    with YadeEngine() as eng:
+    with YadeEngine(static_solver="relaxation") as eng:
         eng.setup(m)
         first = eng.evaluate(chi)
         assert eng.evaluate(chi.copy()) is first
         second = eng.evaluate(np.clip(chi * 1.02, 0, 1))
-    with YadeEngine(warm_start=False) as cold:
+    with YadeEngine(static_solver="relaxation", warm_start=False) as cold:
         cold.setup(m)
         third = cold.evaluate(np.clip(chi * 1.02, 0, 1))
     warm, cold = second.results["load"], third.results["load"]
@@ -55,7 +55,7 @@ def test_warm_start_saves_steps_and_cache():
 
 def test_non_convergence_is_an_error():
     m = model_of(beam_dict(nelx=20, nely=6, force=-1.0))
-    with YadeEngine(max_steps=400) as eng:
+    with YadeEngine(static_solver="relaxation", max_steps=400) as eng:
         eng.setup(m)
         with pytest.raises(ConvergenceError, match=r"\[yade\].*max_steps after 400 steps"):
             eng.evaluate(np.ones(m.n))
@@ -72,7 +72,8 @@ def test_dead_session_is_a_clear_error():
 
 def test_request_timeout_kills_the_session():
     m = model_of(beam_dict(nelx=20, nely=6, force=-1.0))
-    with YadeEngine(request_timeout=0.1, stall_steps=10**9) as eng:
+    with YadeEngine(static_solver="relaxation", request_timeout=0.1,
+                     stall_steps=10**9) as eng:
         eng.setup(m)
         with pytest.raises(EngineError, match="no answer within"):
             eng.evaluate(random_design(m, 3))

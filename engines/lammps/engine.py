@@ -114,6 +114,7 @@ class LammpsEngine(Engine):
             self._define_contacts()
         self._cmd(*self.options["commands"])
         self._warm, self._applied = {}, None
+        self._choice("static_solver", {"newton", "minimize"})
         self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
             accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
 

@@ -1,7 +1,7 @@
 """LIGGGHTS adapter: LIGGGHTS processes fed a data file and input commands.
 
-Static equilibrium (default): one LIGGGHTS process kept for the engine's life reads each design
-once and evaluates its forces at positions the core's Newton corrector sends (read_dump, run 0).
+Static equilibrium (default): one LIGGGHTS process per solve reads the design once and evaluates
+its forces at the positions the core's Newton corrector sends (set from files, run 0).
 Otherwise (static_solver: minimize, and dynamic runs) one process per evaluation runs a template.
 
 The input scripts are templates in `templates/`, parameterised with `-var` on the command line;
@@ -95,6 +95,7 @@ class LiggghtsEngine(Engine):
         self.units = InternalUnits.of(model)
         self.env = {**os.environ, **MPI_ENV}
         self._warm, self._interpreter = {}, None
+        self._choice("static_solver", {"newton", "minimize"})
         self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
             accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
 
@@ -174,25 +175,27 @@ class LiggghtsEngine(Engine):
         return static_result(model, sim, chi, u, info)
 
     def _newton(self, sim, chi, start):
-        """The core's Newton corrector on the forces of one LIGGGHTS process kept for the
-        engine's life: the design and the simulation's fixes are read once (read_data), each
-        force evaluation is set + run 0 + write_dump."""
+        """The core's Newton corrector on the forces of one LIGGGHTS process per solve: the
+        design and the simulation's fixes are read once (read_data), each force evaluation is
+        set + run 0 + write_dump."""
         model, units = self.model, self.units
-        if self._interpreter is None:
-            self._interpreter = CommandWorker(
-                self.name, self.argv + ["-log", "log.liggghts", "-nocite"], self.workdir,
-                self.workdir / "liggghts.out", self.env, HINT, program="LIGGGHTS")
+        what = f"simulation '{sim.name}' of case '{model.name}'"
         x0 = units.x0
         self._write_model(chi, x0, np.zeros_like(x0), 0.0)
         self._write_fixes(sim)
         dim = model.dim
-        self._interpreter.run(["clear", "units lj", f"dimension {dim}",
+        if self._interpreter is not None:     # LIGGGHTS's `clear` fails on fixes it deletes:
+            self._interpreter.close()         # a fresh process per solve (~0.04 s)
+        self._interpreter = CommandWorker(
+            self.name, self.argv + ["-log", "log.liggghts", "-nocite"], self.workdir, self.env,
+            HINT, program="LIGGGHTS")
+        self._interpreter.run(["units lj", f"dimension {dim}",
                                f"boundary f f {'p' if dim == 2 else 'f'}",
                                "atom_style molecular", "atom_modify map array sort 0 0.0",
                                "neighbor 0.3 nsq", "bond_style harmonic",
                                "read_data model.data", "pair_style none", "include fixes.in",
                                "compute thermo_pe all pe", "thermo_style custom step",
-                               "thermo_modify norm no", "thermo 0"], self.options["timeout"])
+                               "thermo_modify norm no", "thermo 0"], self.options["timeout"], what)
         ids = np.arange(1, model.n + 1)
         axes = "xyz"[:dim]
         # positions go in as atom-style variables read from files (LIGGGHTS's read_dump needs
@@ -208,7 +211,7 @@ class LiggghtsEngine(Engine):
                            fmt=["%d", "%.17g"], header=str(model.n), comments="")
             self._interpreter.run(moves + [
                 "run 0", "write_dump all custom forces.dump id fx fy fz modify sort id format "
-                '"%d %.17g %.17g %.17g"'], self.options["timeout"])
+                '"%d %.17g %.17g %.17g"'], self.options["timeout"], what)
             return np.loadtxt(self.workdir / "forces.dump", skiprows=9,
                               ndmin=2)[:, 1:1 + dim] * units.F0
 

@@ -97,6 +97,7 @@ class YadeEngine(Engine):
                             radii=(0.5 * model.diameters / self.units.L0).tolist(),
                             bonds=model.bonds.tolist())
         self._warm = {}
+        self._choice("static_solver", {"newton", "relaxation"})
         self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
             accuracy=opt["accuracy"], linear_solver=opt["linear_solver"]))
 

@@ -1,0 +1,179 @@
+"""Static equilibrium on every engine against an independent solution, at loads from 1e-6 D to
+1e-2 D tip displacement, in a non-SI unit system, on a particle file far from the origin; and
+the same mechanism refusals everywhere."""
+import numpy as np
+import pytest
+from scipy.optimize import root
+
+from deto_engines.case import parse_case
+from deto_engines.engine import static_result
+from deto_engines.errors import MechanismError
+from deto_engines.geometry import hex2d
+from deto_engines.model import Model
+from deto_engines.objectives import combine
+from deto_engines.registry import create_engine, engine_class
+
+ENGINES = ["reference", "lammps", "yade", "liggghts"]
+D, K0 = 2.0, 50.0                # plain numbers: a unit system that is not SI
+ORIGIN = np.array([1.0e3, -2.0e3]) * D
+
+
+def available(name):
+    ok, _, reason = engine_class(name).availability()
+    return pytest.param(name, marks=pytest.mark.skipif(not ok, reason=f"{name}: {reason}"))
+
+
+def cantilever(tmp_path, tip_force, nelx=12, nely=5, chi_map="continuous"):
+    """A cantilever read from a particle file whose origin is 1e3 D away, clamped on its left
+    end, loaded at the middle of its right end."""
+    x = hex2d(nelx, nely, D) + ORIGIN
+    path = tmp_path / "particles.csv"
+    np.savetxt(path, x, delimiter=",", header="x,y", comments="")
+    tip = [float(x[:, 0].max()), float(np.median(x[:, 1]))]
+    return {"name": "far-cantilever", "geometry": {"lattice": "file", "file": str(path),
+                                                   "diameter": D},
+            "interaction": {"potential": "harmonic", "k0": K0},
+            "design": {"volume_fraction": 0.5, "chi_map": chi_map, "chi_min": 1e-3},
+            "filter": {"radius": 1.5 * D},
+            "supports": [{"select": {"box": [[None, float(x[:, 0].min()) + 0.6 * D],
+                                             [None, None]]}, "fix": ["x", "y"]}],
+            "simulations": [{"name": "tip", "loads": [{"select": {"nearest": tip},
+                                                        "force": [0.0, -tip_force]}]}]}
+
+
+def independent_equilibrium(model, chi, sim, linear=False):
+    """Equilibrium of the spring network by MINPACK's hybrid method on the force balance,
+    written here from the bond law alone (no engine, no tangent of the package)."""
+    b, x0, k = model.bonds, model.positions, model.bond_stiffness(chi)
+    free = ~(model.supported | sim.imposed).ravel()
+    d0 = x0[b[:, 1]] - x0[b[:, 0]]
+    r0 = np.linalg.norm(d0, axis=1)
+
+    def balance(q):
+        u = np.zeros(x0.size)
+        u[free] = q
+        u = u.reshape(x0.shape)
+        du = u[b[:, 1]] - u[b[:, 0]]
+        d = d0 + du
+        r = np.linalg.norm(d, axis=1)
+        stretch = (2 * np.einsum("ij,ij->i", d0, du) + np.einsum("ij,ij->i", du, du)) / (r + r0)
+        t = (k * stretch / r)[:, None] * d
+        f = np.zeros_like(u)
+        np.add.at(f, b[:, 0], t)
+        np.add.at(f, b[:, 1], -t)
+        return (f + sim.force).ravel()[free] / np.abs(sim.force).max()
+
+    # start from the linear solution of the same network
+    n = d0 / r0[:, None]
+    kb = k[:, None, None] * n[:, :, None] * n[:, None, :]
+    K = np.zeros((x0.size, x0.size))
+    for s, (i, j) in enumerate(b):
+        for p, q, sign in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
+            K[2 * p:2 * p + 2, 2 * q:2 * q + 2] += sign * kb[s]
+    q0 = np.linalg.solve(K[np.ix_(free, free)], sim.force.ravel()[free])
+    if linear:
+        return q0
+    sol = root(balance, q0, method="hybr", options={"xtol": 1e-14, "maxfev": 100000})
+    assert np.abs(balance(sol.x)).max() < 1e-9, sol.message
+    u = np.zeros(x0.size)
+    u[free] = sol.x
+    return u.reshape(x0.shape)
+
+
+@pytest.mark.parametrize("engine", [available(e) for e in ENGINES])
+@pytest.mark.parametrize("tip_over_d, chi_map", [(1e-6, "continuous"), (1e-2, "continuous"),
+                                                (1e-4, {"levels": 11})],
+                         ids=["tip-1e-6D", "tip-1e-2D", "tip-1e-4D-levels"])
+def test_matches_independent_equilibrium(tmp_path, engine, tip_over_d, chi_map):
+    probe = Model.from_case(parse_case(cantilever(tmp_path, 1.0, chi_map=chi_map)))
+    chi = probe.chi_map.quantise(np.random.default_rng(3).uniform(0.05, 1.0, probe.n))
+    unit_tip = np.abs(independent_equilibrium(probe, chi, probe.simulations[0], True)).max()
+    force = tip_over_d * D / unit_tip          # the force that gives this tip displacement
+    model = Model.from_case(parse_case(cantilever(tmp_path, force, chi_map=chi_map)))
+    sim = model.simulations[0]
+    u = independent_equilibrium(model, chi, sim)
+    assert 0.3 * tip_over_d < np.abs(u).max() / D < 3 * tip_over_d
+    from deto_engines.engine import Evaluation
+    J_ref, dJ_ref, _ = combine(model, Evaluation(chi, {"tip": static_result(model, sim, chi, u,
+                                                                               {})}))
+    with create_engine(engine) as eng:
+        eng.setup(model)
+        ev = eng.evaluate(chi)
+        J, dJ, _ = combine(model, ev)
+    info = ev.results["tip"].info
+    assert abs(J - J_ref) <= 1e-6 * abs(J_ref), (J, J_ref, info)
+    assert np.linalg.norm(dJ - dJ_ref) <= 1e-5 * np.linalg.norm(dJ_ref), info
+    if engine != "reference":
+        assert info["displacement_error"] <= 1e-6 and info["objective_error"] <= 1e-6, info
+
+
+def pinned_cases():
+    """(name, supports) of structures that can move as rigid bodies."""
+    w = 11.5 * D
+    return [("single-pin", [{"select": {"nearest": [0.5 * D, 0.0]}, "fix": ["x", "y"]}]),
+            # a roller whose free direction is perpendicular to the line to the pin: rotation
+            ("pin-and-collinear-roller",
+             [{"select": {"nearest": [0.5 * D, 0.0]}, "fix": ["x", "y"]},
+              {"select": {"nearest": [w, 0.0]}, "fix": ["x"]}]),
+            ("rollers-only", [{"select": {"nearest": [0.5 * D, 0.0]}, "fix": ["y"]},
+                              {"select": {"nearest": [w, 0.0]}, "fix": ["y"]}])]
+
+
+def mechanism_case(supports, remove=None):
+    data = {"name": "mechanism", "geometry": {"lattice": "hex2d", "nelx": 12, "nely": 4,
+                                              "diameter": D},
+            "interaction": {"potential": "harmonic", "k0": K0},
+            "design": {"volume_fraction": 0.5}, "filter": {"radius": 1.5 * D},
+            "supports": supports,
+            "simulations": [{"name": "load", "loads": [{"select": {"nearest": [6 * D, 3 * D]},
+                                                         "force": [0.0, -1.0]}]}]}
+    if remove:
+        data["geometry"]["remove"] = remove
+    return data
+
+
+@pytest.mark.parametrize("name, supports", pinned_cases(), ids=[c[0] for c in pinned_cases()])
+def test_mechanisms_refused_alike_by_every_engine(name, supports):
+    model = Model.from_case(parse_case(mechanism_case(supports)))
+    messages = []
+    for engine in ENGINES:
+        if not engine_class(engine).availability()[0]:
+            continue
+        with create_engine(engine) as eng:
+            with pytest.raises(MechanismError) as info:
+                eng.setup(model)
+        messages.append(str(info.value).replace(f"[{engine}]", "[engine]"))
+    assert len(set(messages)) == 1, messages
+    assert "under-supported cluster of 46 particle(s)" in messages[0]
+    assert ("rotation about z" in messages[0]) == (name != "rollers-only")
+    assert ("translation along (1, 0)" in messages[0]) == (name == "rollers-only")
+
+
+def test_floating_part_is_named():
+    """A column cut out of a beam held at its left end leaves the right part floating."""
+    supports = [{"select": {"box": [[None, 1.1 * D], [None, None]]}, "fix": ["x", "y"]}]
+    data = mechanism_case(supports, remove=[{"box": [[3.9 * D, 5.1 * D], [None, None]]}])
+    model = Model.from_case(parse_case(data))
+    with create_engine("reference") as eng:
+        with pytest.raises(MechanismError, match=r"floating cluster of \d+ particle\(s\).*"
+                           r"rotation about z.*translation along"):
+            eng.setup(model)
+
+
+def test_a_pin_and_a_roller_hold_a_beam():
+    supports = [{"select": {"nearest": [0.5 * D, 0.0]}, "fix": ["x", "y"]},
+                {"select": {"nearest": [11.5 * D, 0.0]}, "fix": ["y"]}]
+    model = Model.from_case(parse_case(mechanism_case(supports)))
+    from deto_engines.supports import unheld_clusters
+    assert unheld_clusters(model, model.supported) == []
+
+
+def test_dynamic_runs_are_not_checked():
+    model = Model.from_case(parse_case({
+        **mechanism_case([{"select": {"nearest": [0.5 * D, 0.0]}, "fix": ["x", "y"]}]),
+        "interaction": {"potential": "harmonic", "k0": K0, "density": 1.0},
+        "simulations": [{"name": "swing", "type": "dynamic", "timestep": 0.01, "steps": 10,
+                         "loads": [{"select": {"nearest": [6 * D, 3 * D]},
+                                    "force": [0.0, -1.0]}]}]}))
+    from deto_engines.supports import check_supported
+    check_supported(model, "any")          # a pendulum may swing
