@@ -7,11 +7,15 @@
         engine_options = {}                # optional
 
 The suite checks evaluation against the reference engine (random designs, 2D and, where
-declared, 3D), that capability declarations are honoured (an unsupported case fails before
-any solve), the lifecycle (context manager, no leaked processes), caching and determinism.
+declared, 3D), that it follows a reference optimisation iterate by iterate on generated cases
+(2D and 3D, tip displacements from 1e-6 D to 1e-2 D, a particle file 1e3 diameters from the
+origin in plain units, continuous chi and levels), that capability declarations are honoured
+(an unsupported case fails before any solve), the lifecycle (context manager, no leaked
+processes), caching and determinism.
 """
 import copy
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,12 +23,15 @@ import pytest
 from .case import parse_case
 from .engine import Capabilities, Engine
 from .errors import UnsupportedCase
+from .geometry import hcp3d, hex2d
 from .model import Model
 from .objectives import combine
+from .optimiser import Optimiser
 from .registry import create_engine, engine_class
 
 OBJECTIVE_REL = 1e-4
 SENSITIVITY_REL = 1e-3
+TRAJECTORY_ITERATIONS = 6
 
 
 def small_case(dim=2, potential="harmonic", chi_map="continuous", force=-1.0):
@@ -75,6 +82,38 @@ def scale_case(data, length, force):
                 if kind in ld:
                     ld[kind] = [None if c is None else c * unit for c in ld[kind]]
     return d
+
+
+def trajectory_case(folder, kind, tip_over_d, chi_map):
+    """A generated cantilever of `kind` ('2d', '2d-file-far', '3d') whose tip moves by about
+    tip_over_d diameters under the uniform start design. '2d-file-far' reads its particles from
+    a file in `folder`, 1e3 diameters from the origin, in plain numbers (D 2, k0 50)."""
+    D, k0 = (2.0, 50.0) if kind == "2d-file-far" else (1e-3, 1e8)
+    x = hcp3d(6, 4, 3, D) if kind == "3d" else hex2d(14, 5, D)
+    if kind == "2d-file-far":
+        x = x + np.array([1e3, -1e3]) * D
+    path = Path(folder) / f"{kind}.csv"
+    np.savetxt(path, x, delimiter=",", header=",".join("xyz"[:x.shape[1]]), comments="")
+    dim = x.shape[1]
+    left = [[None, float(x[:, 0].min()) + 0.6 * D]] + [[None, None]] * (dim - 1)
+    tip = [[float(x[:, 0].max()) - 0.1 * D, None]] + [[None, None]] * (dim - 1)
+    data = {"name": f"trajectory-{kind}",
+            "geometry": {"lattice": "file", "file": str(path), "diameter": D},
+            "interaction": {"potential": "harmonic", "k0": k0},
+            "design": {"volume_fraction": 0.5, "chi_min": 1e-3, "chi_map": chi_map},
+            "filter": {"radius": 1.5 * D},
+            "supports": [{"select": {"box": left}, "fix": list("xyz"[:dim])}],
+            "simulations": [{"name": "tip", "loads": [{"select": {"box": tip},
+                                                        "force": [0.0, -1.0, 0.0][:dim]}]}],
+            "optimiser": {"move_limit": 0.2}}
+    # scale the load to the tip displacement asked for (linear estimate on the start design)
+    model = Model.from_case(parse_case(copy.deepcopy(data)))
+    with create_engine("reference") as ref:
+        ref.setup(model)
+        u = ref.evaluate(model.initial_design()).results["tip"].displacement
+    force = -tip_over_d * D / np.abs(u).max()
+    data["simulations"][0]["loads"][0]["force"] = [0.0, force, 0.0][:dim]
+    return data
 
 
 def _children():
@@ -157,6 +196,45 @@ class EngineConformance:
         base = small_case(2, chi_map=self.chi_map(), force=self.load)
         self.check_against_reference(scale_case(base, length, force), seed=2,
                                      energy_unit=length * force, reference_data=base)
+
+    TRAJECTORIES = [("2d-file-far", 1e-6, "continuous"), ("2d", 1e-2, {"levels": 11}),
+                     ("2d-file-far", 1e-4, {"levels": 6}), ("3d", 1e-3, "continuous")]
+    trajectory_tip_limit = None    # largest tip displacement / D to check (linear engines)
+
+    @pytest.mark.parametrize("kind, tip_over_d, chi_map", TRAJECTORIES,
+                             ids=[f"{k}-tip-{t:.0e}D-{'levels' if isinstance(c, dict) else c}"
+                                  for k, t, c in TRAJECTORIES])
+    def test_follows_reference_trajectory(self, tmp_path, kind, tip_over_d, chi_map):
+        """Every iterate of a reference OC run, replayed on this engine: objective and
+        sensitivity within the kit's tolerances at each."""
+        dim = 3 if kind == "3d" else 2
+        if dim not in self.caps.dimensions or "static" not in self.caps.simulation_types:
+            pytest.skip(f"engine '{self.engine_name}' declares no static {dim}D solves")
+        if self.trajectory_tip_limit is not None and tip_over_d > self.trajectory_tip_limit:
+            pytest.skip(f"engine '{self.engine_name}' is checked up to tip displacements of "
+                        f"{self.trajectory_tip_limit:g} D")
+        kind_of_map = "continuous" if chi_map == "continuous" else "levels"
+        if kind_of_map not in self.caps.chi_maps:
+            chi_map = {"levels": 11}
+        case = parse_case(trajectory_case(tmp_path, kind, tip_over_d, chi_map))
+        model = Model.from_case(case)
+
+        class Designs:
+            chi = []
+
+            def on_iteration(self, it, chi, evaluation, row):
+                self.chi.append((chi.copy(), row["objective"]))
+        designs = Designs()
+        with create_engine("reference") as ref:
+            ref.setup(model)
+            Optimiser(model, ref, case.optimiser, observers=[designs]).run(TRAJECTORY_ITERATIONS)
+            expected = [combine(model, ref.evaluate(chi)) for chi, _ in designs.chi]
+        with self.make() as eng:
+            eng.setup(model)
+            for it, ((chi, _), (J_ref, dJ_ref, _)) in enumerate(zip(designs.chi, expected)):
+                J, dJ, _ = combine(model, eng.evaluate(chi))
+                assert abs(J - J_ref) <= OBJECTIVE_REL * abs(J_ref), (it, J, J_ref)
+                assert np.linalg.norm(dJ - dJ_ref) <= SENSITIVITY_REL * np.linalg.norm(dJ_ref), it
 
     def test_unsupported_case_fails_before_solving(self):
         data = small_case(2)

@@ -18,6 +18,7 @@ class TestLammpsConformance(EngineConformance):
 class TestExamplePluginConformance(EngineConformance):
     engine_name = "linear"
     load = -1e-3     # a linear solver: compare where geometric nonlinearity is negligible
+    trajectory_tip_limit = 1e-5
 
 
 class TestYadeConformance(EngineConformance):
@@ -26,6 +27,3 @@ class TestYadeConformance(EngineConformance):
 
 class TestLiggghtsConformance(EngineConformance):
     engine_name = "liggghts"
-    # CG's steps are limited by the round-off of absolute positions (eps |x| ~ 5e-11 in
-    # units of the 1 N displacement): u/D ~ 1e-3 instead of 1e-5, still a small load
-    load = -100.0

@@ -178,3 +178,24 @@ def test_doubly_fixed_beam_follows_its_loading_path():
             energies.append(eng.evaluate(model.initial_design()).results["settle"].strain_energy)
     assert energies[0] == pytest.approx(energies[1], rel=1e-8)
     assert energies[0] < 0.1                 # J; the single-step state holds 8.56 J
+
+
+@pytest.mark.parametrize("engine", ["lammps", "yade", "liggghts"])
+def test_deto_l_shape_runs_to_the_end_on_every_engine(engine):
+    """DETO_3D's documented L-shape (1892 particles from a file, DETO's chi map): the DEM
+    engines follow the reference engine's whole optimisation, iteration for iteration."""
+    ok, _, reason = engine_class(engine).availability()
+    if not ok:
+        pytest.skip(f"{engine}: {reason}")
+    case = load_case(ROOT / "cases/l_shape_deto.yaml")
+    model = Model.from_case(case)
+    assert model.n == 1892
+    results = {}
+    for name in ("reference", engine):
+        with engine_class(name)() as eng:
+            eng.setup(model)
+            results[name] = Optimiser(model, eng, case.optimiser).run()
+    ref, dem = results["reference"], results[engine]
+    assert dem.converged and dem.iterations == ref.iterations
+    assert abs(dem.final_objective - ref.final_objective) <= 1e-6 * ref.final_objective
+    assert np.array_equal(dem.chi > 0.5, ref.chi > 0.5)
