@@ -7,26 +7,31 @@ from the uniform start and reports the engine set-up (for YADE: the session star
 build), the first and the mean of the later iterations, and for engines that report the time
 inside their solver loop (LIGGGHTS, YADE) the mean time outside it per iteration: process
 start-up, input and output files, protocol. For LAMMPS it also compares continuous
-chi with a 20-level chi map; for LAMMPS, YADE and LIGGGHTS solves from rest (cold) with solves
-from the previous equilibrium (warm).
+chi with a 20-level chi map; for LAMMPS, YADE and LIGGGHTS the default static solver (Newton
+corrections of the engine's forces, warm started) with the engine's own minimiser.
+`l-shape-deto` runs cases/l_shape_deto.yaml as shipped.
 """
 import argparse
 import copy
 import time
+from pathlib import Path
 
 import numpy as np
 
-from deto_engines.case import parse_case
+from deto_engines.case import load_case, parse_case
 from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_engines.registry import create_engine
 
 SIZES = {"40x12": (40, 12, None), "60x20": (60, 20, None), "75x25": (75, 25, None),
-         "135x45": (135, 45, None), "hcp-20k": (34, 24, 26)}
-# (chi map, warm start) pairs measured per engine; the first is the engine's default
-VARIANTS = {"lammps": [("continuous", False), ({"levels": 20}, False), ("continuous", True)],
-            "yade": [("continuous", True), ("continuous", False)],
-            "liggghts": [("continuous", True), ("continuous", False)]}
+         "135x45": (135, 45, None), "hcp-20k": (34, 24, 26), "l-shape-deto": "l_shape_deto.yaml"}
+ROOT = Path(__file__).resolve().parents[1]
+# (chi map, engine options) measured per engine; the first is the engine's default (Newton
+# corrections of the engine's forces, warm started), then the engine's own minimiser
+VARIANTS = {"lammps": [("continuous", {}), ({"levels": 20}, {}),
+                       ("continuous", {"static_solver": "minimize", "warm_start": False})],
+            "yade": [("continuous", {}), ("continuous", {"static_solver": "relaxation"})],
+            "liggghts": [("continuous", {}), ("continuous", {"static_solver": "minimize"})]}
 
 
 def case_dict(nelx, nely, nelz, chi_map):
@@ -63,7 +68,8 @@ class Timer:
 
 
 def measure(engine_name, data, iterations, options):
-    case = parse_case(copy.deepcopy(data))
+    case = load_case(ROOT / "cases" / data) if isinstance(data, str) else \
+        parse_case(copy.deepcopy(data))
     case.optimiser.max_iterations = iterations
     model = Model.from_case(case)
     timer = Timer()
@@ -82,18 +88,23 @@ def main():
     ap.add_argument("--sizes", default="75x25,135x45,hcp-20k")
     ap.add_argument("--iterations", type=int, default=5)
     args = ap.parse_args()
-    print(f"{'engine':<10} {'chi map':<11} {'start':<8} {'lattice':<9} {'particles':>9} "
+    print(f"{'engine':<10} {'chi map':<11} {'solver':<18} {'lattice':<12} {'particles':>9} "
           f"{'setup s':>8} {'first s/it':>10} {'later s/it':>10} {'outside s/it':>12}")
     for size in args.sizes.split(","):
-        nelx, nely, nelz = SIZES[size]
         for engine in args.engines.split(","):
-            for chi_map, warm_start in VARIANTS.get(engine, [("continuous", True)]):
-                n, setup, first, later, outside = measure(
-                    engine, case_dict(nelx, nely, nelz, chi_map), args.iterations,
-                    {"warm_start": warm_start})
-                label = chi_map if isinstance(chi_map, str) else f"{chi_map['levels']} levels"
-                start = "warm" if warm_start else "cold"
-                print(f"{engine:<10} {label:<11} {start:<8} {size:<9} {n:>9} {setup:>8.2f} "
+            for chi_map, options in VARIANTS.get(engine, [("continuous", {})]):
+                if isinstance(SIZES[size], str):      # a shipped case, as it is
+                    if chi_map != "continuous":
+                        continue
+                    data, label = SIZES[size], "(case's)"
+                else:
+                    data = case_dict(*SIZES[size], chi_map)
+                    label = chi_map if isinstance(chi_map, str) else f"{chi_map['levels']} levels"
+                n, setup, first, later, outside = measure(engine, data, args.iterations,
+                                                          dict(options))
+                solver = options.get("static_solver", "default") + \
+                    (" cold" if options.get("warm_start") is False else "")
+                print(f"{engine:<10} {label:<11} {solver:<18} {size:<12} {n:>9} {setup:>8.2f} "
                       f"{first:>10.3f} {later:>10.3f} {outside:>12.3f}", flush=True)
 
 

@@ -6,6 +6,7 @@ documents each key; the names are a contract (extend, never rename).
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import math
 import re
 
 import yaml
@@ -15,6 +16,7 @@ from .potentials import POTENTIALS
 
 REQUIRED = object()
 LATTICES = ("hex2d", "hcp3d", "file")
+MAX_PARTICLES = 10_000_000     # a lattice beyond this is a typo, not a model (memory)
 SIMULATION_TYPES = ("static", "dynamic")
 OBJECTIVES = ("compliance", "strain_energy", "kinetic_energy", "fracture_energy", "expression")
 # engine quantities: the dimension says how to turn engine (internal) units into the case's
@@ -174,7 +176,11 @@ class _Reader:
             return default
         v = data[key]
         kind = "an integer" if integer else "a number"
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and int(v) != v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.fail(full, kind, v)
+        if not math.isfinite(v):        # NaN fails every comparison below: refuse it here
+            self.fail(full, f"a finite {kind[3 if integer else 2:]}", v)
+        if integer and int(v) != v:
             self.fail(full, kind, v)
         if positive and not v > 0:
             self.fail(full, f"{kind} > 0", v)
@@ -194,11 +200,12 @@ class _Reader:
 
     def vector(self, value, key, length=None, allow_none=False):
         ok = isinstance(value, (list, tuple)) and all(
-            (x is None and allow_none) or (isinstance(x, (int, float)) and not isinstance(x, bool))
+            (x is None and allow_none) or (isinstance(x, (int, float)) and not isinstance(x, bool)
+                                           and math.isfinite(x))
             for x in value)
         if not ok or (length is not None and len(value) != length):
             what = f"a list of {length} numbers" if length else "a list of numbers"
-            self.fail(key, what + (" (null = free)" if allow_none else ""), value)
+            self.fail(key, what + (" (finite; null = free)" if allow_none else " (finite)"), value)
         return [None if x is None else float(x) for x in value]
 
     def selection(self, value, key, dim):
@@ -215,7 +222,8 @@ class _Reader:
             for d, b in enumerate(v):
                 self.vector(b, f"{key}.box[{d}]", 2, allow_none=True)
         else:
-            if not isinstance(v, list) or not v or not all(isinstance(i, int) and i >= 1 for i in v):
+            if not isinstance(v, list) or not v or not all(
+                    isinstance(i, int) and not isinstance(i, bool) and i >= 1 for i in v):
                 self.fail(f"{key}.ids", "a non-empty list of 1-based particle ids", v)
         return dict(value)
 
@@ -310,6 +318,10 @@ def parse_case(data, path=None, overrides=None):
         geometry.nely = r.number(g, "nely", "geometry", integer=True, lo=1)
         if lattice == "hcp3d":
             geometry.nelz = r.number(g, "nelz", "geometry", integer=True, lo=1)
+        size = geometry.nelx * geometry.nely * max(geometry.nelz, 1)
+        if size > MAX_PARTICLES:
+            r.fail("geometry", f"a lattice of at most {MAX_PARTICLES:,} particles (nelx x nely"
+                   f"{' x nelz' if lattice == 'hcp3d' else ''})", f"{size:,}")
     else:
         if not isinstance(g.get("file"), str):
             r.fail("geometry.file", "a particle file path (CSV x,y[,z][,diameter])", g.get("file"))
@@ -447,7 +459,18 @@ def parse_case(data, path=None, overrides=None):
             r.fail(key + ".loads", "at least one load (force, displacement or velocity)", loads)
         if sim.type == "static" and any(ld.kind == "velocity" for ld in sim.loads):
             r.fail(key + ".loads", "force or displacement loads in a static simulation", "velocity")
+        if sim.type == "static" and sim.objective == "strain_energy" and \
+                sim.sensitivity == "direct" and any(ld.kind == "force" for ld in sim.loads):
+            # J = -U would rise while OC lowers U: its direct sensitivity holds for imposed
+            # displacements only
+            r.fail(key + ".objective", "compliance for a simulation loaded by forces "
+                   "(strain_energy is maximised and meant for imposed displacements; under dead "
+                   "loads in the linear range the complementary energy U* equals the bond "
+                   "energy U that DETO_3D's ebond minimises)", "strain_energy")
         simulations.append(sim)
+    if not any(s.weight > 0 for s in simulations):
+        r.fail("simulations", "at least one simulation with weight > 0 (the objective is their "
+               "weighted sum)", [s.weight for s in simulations])
     names = [s.name for s in simulations]
     if len(set(names)) != len(names):
         r.fail("simulations", "unique simulation names", names)

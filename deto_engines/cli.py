@@ -13,7 +13,7 @@ from .errors import DetoError
 from .model import Model
 from .objectives import combine
 from .optimiser import Optimiser
-from .output import RunWriter
+from .output import RunWriter, result_warnings
 from .registry import create_engine, describe_engines
 
 
@@ -59,6 +59,8 @@ def cmd_run(args):
     print(f"{case.name} on {name}: {result.iterations} iterations, stopped by "
           f"{result.stopped_by}, objective {result.final_objective:.6g}, "
           f"{result.wall_seconds:.1f} s -> {out}")
+    for w in result_warnings(result.evaluation):
+        print(f"warning: {w}", file=sys.stderr)
     return 0
 
 
@@ -89,6 +91,8 @@ def cmd_evaluate(args):
         print(f"{case.name} on {name}: objective {J:.10g}")
         for k, v in values.items():
             print(f"  {k}: {v:.10g}  {ev.results[k].info}")
+        for w in result_warnings(ev):
+            print(f"warning: {w}", file=sys.stderr)
     return 0
 
 

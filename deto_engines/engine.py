@@ -12,8 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UnsupportedCase
+from .errors import EngineError, UnsupportedCase
+from .mechanics import bond_geometry
 from .supports import check_supported
+
+
+MAX_STRAIN = 0.5      # a static result with bond strains beyond this is flagged
 
 
 @dataclass(frozen=True)
@@ -186,7 +190,7 @@ class Engine(ABC):
         if self._cache is not None and np.array_equal(self._cache.chi, used) and \
                 set(self._cache.results) == {s.name for s in sims}:
             return self._cache
-        results = {s.name: self._run(s, used) for s in sims}
+        results = {s.name: self._checked(s, self._run(s, used)) for s in sims}
         self._cache = Evaluation(used, results)
         return self._cache
 
@@ -197,7 +201,40 @@ class Engine(ABC):
         sim = next((s for s in self.model.simulations if s.name == name), None)
         if sim is None:
             raise KeyError(f"case '{self.model.name}' has no simulation '{name}'")
-        return self._run(sim, self.model.chi_map.quantise(np.asarray(chi, dtype=float)))
+        return self._checked(sim, self._run(sim, self.model.chi_map.quantise(
+            np.asarray(chi, dtype=float))))
+
+    def _checked(self, sim, result):
+        """What every static result must satisfy, whatever the engine: finite values, and under
+        dead loads a total potential U - F.u at or below the undeformed state's (a stable
+        equilibrium minimises it; above 0 is a saddle or a spurious state). Bond strains past
+        MAX_STRAIN are kept but flagged in info['warnings']."""
+        if sim.type != "static":
+            return result
+        u = result.displacement
+        if not (np.all(np.isfinite(u)) and np.isfinite(result.strain_energy)
+                and np.isfinite(result.external_work)):
+            raise EngineError(self.name, f"simulation '{sim.name}' of case '{self.model.name}':"
+                              " the engine returned non-finite displacements or energies",
+                              "check the loads and supports; the design may be a mechanism")
+        if not (sim.imposed & (sim.displacement != 0)).any():
+            potential = result.strain_energy - result.external_work
+            if potential > 1e-8 * (result.strain_energy + abs(result.external_work)):
+                raise EngineError(
+                    self.name, f"simulation '{sim.name}' of case '{self.model.name}': total "
+                    f"potential U - F.u = {potential:.3e} is above the undeformed state's 0 "
+                    f"(U = {result.strain_energy:.3e}, F.u = {result.external_work:.3e}): a "
+                    "saddle or spurious equilibrium, not a stable one",
+                    "follow the loading path (reference engine option min_load_steps) or "
+                    "lower the load")
+        _, _, _, stretch = bond_geometry(self.model, u)
+        strain = float(np.abs(stretch / self.model.rest_length).max(initial=0.0))
+        result.info["max_bond_strain"] = strain
+        if strain > MAX_STRAIN:
+            result.info.setdefault("warnings", []).append(
+                f"simulation '{sim.name}': bond strains up to {strain:.0%}, beyond "
+                f"{MAX_STRAIN:.0%}: outside what a bonded-particle model represents")
+        return result
 
     @abstractmethod
     def _build(self, model):

@@ -164,6 +164,11 @@ class Model:
             for j, ld in enumerate(s.loads):
                 idx = pick(ld.select, f"simulations[{i}].loads[{j}].select")
                 vec = ld.vector
+                acting = [d for d in range(dim) if vec[d] is not None and vec[d] != 0]
+                if ld.kind == "force" and acting and supported[np.ix_(idx, acting)].all():
+                    raise CaseError(path, f"simulations[{i}].loads[{j}]", "a force on at least "
+                                    "one DOF that supports do not hold (this one does no work)",
+                                    [AXES[d] for d in acting])
                 for d in range(dim):
                     if vec[d] is None:
                         continue

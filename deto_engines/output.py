@@ -9,6 +9,13 @@ import numpy as np
 from .mechanics import particle_stress
 
 
+def result_warnings(evaluation):
+    """The engines' warnings about an evaluation's results (e.g. bond strains past 50 %)."""
+    if evaluation is None:
+        return []
+    return [w for r in evaluation.results.values() for w in r.info.get("warnings", [])]
+
+
 def atomic_write_text(path, text):
     tmp = Path(str(path) + ".tmp")
     tmp.write_text(text)
@@ -145,7 +152,7 @@ class RunWriter:
                    "final_simulations": result.history[-1]["simulations"],
                    "volume_fraction": float(result.chi[model.design_mask].mean()),
                    "wall_seconds": result.wall_seconds, "n_particles": model.n,
-                   "n_bonds": len(model.bonds)}
+                   "n_bonds": len(model.bonds), "warnings": result_warnings(result.evaluation)}
         atomic_write_text(self.dir / "result.json", json.dumps(summary, indent=2) + "\n")
         plot_design(self.dir / "design.png", model, result.chi,
                     f"{model.name} ({self.engine_name}): J = {result.final_objective:.4g}")
