@@ -8,7 +8,7 @@ import numpy as np
 import yaml
 
 from . import mpi
-from .case import load_case
+from .case import _Loader, load_case
 from .errors import DetoError
 from .model import Model
 from .objectives import combine
@@ -22,7 +22,7 @@ def _engine_for(case, args):
     options = dict(case.engine_options) if name == case.engine else {}
     for kv in args.engine_option or []:
         key, _, value = kv.partition("=")
-        options[key] = yaml.safe_load(value)
+        options[key] = yaml.load(value, Loader=_Loader)    # 1e-6 is a number, as in cases
     return name, create_engine(name, options)
 
 

@@ -5,6 +5,7 @@ SimulationResult per simulation of the case and caches them against the design (
 engine actually uses, i.e. after the chi map), like an ASE calculator caches against atoms.
 Backends implement `_build` and `_run`; everything generic lives here.
 """
+import math
 import tempfile
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -111,11 +112,15 @@ class Engine(ABC):
     capabilities = Capabilities()
     default_options = {}
 
+    option_choices = {}     # option -> the values it may take
+
     def __init__(self, **options):
         unknown = set(options) - set(self.default_options)
         if unknown:
             raise UnsupportedCase(f"engine '{self.name}' has no option(s) {sorted(unknown)}; "
                                   f"known options: {sorted(self.default_options)}")
+        for key, value in options.items():
+            self._check_option(key, value)
         self.options = {**self.default_options, **options}
         self.model = None
         self._cache = None
@@ -144,13 +149,32 @@ class Engine(ABC):
         """Release processes, files and libraries. Safe to call twice."""
         self._remove_workdir()
 
-    def _choice(self, option, choices):
-        """The value of an option that must be one of `choices`, or a clear error."""
-        value = self.options[option]
-        if value not in choices:
-            raise UnsupportedCase(f"engine '{self.name}': option {option} is {value!r}; "
-                                  f"expected one of {sorted(choices)}")
-        return value
+    def _check_option(self, key, value):
+        """An option's value against its declared choices, or the type of its default (a
+        default of None takes anything): a clear error instead of a failure deep in a solve."""
+        default, expected = self.default_options[key], None
+        if key in self.option_choices:
+            if value not in self.option_choices[key]:
+                expected = f"one of {sorted(self.option_choices[key])}"
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                expected = "true or false"
+        elif isinstance(default, (int, float)):
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not number or not math.isfinite(value) or value < 0:
+                expected = "a finite number >= 0"
+            elif isinstance(default, int) and value != int(value):
+                expected = "a whole number"
+        elif isinstance(default, str):
+            if not isinstance(value, str):
+                expected = "a string"
+        elif isinstance(default, list):
+            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                expected = "a list of strings"
+        if expected:
+            raise UnsupportedCase(f"engine '{self.name}': option {key} (engine.options.{key} "
+                                  f"or --engine-option {key}=...): expected {expected}, got "
+                                  f"{value!r}")
 
     def _make_workdir(self, prefix):
         """The folder for an engine's input files and logs: option keep_directory, else a

@@ -69,6 +69,11 @@ class LammpsEngine(Engine):
         "keep_directory": None,      # where to keep the data file and log (default: temporary)
     }
 
+    option_choices = {"static_solver": {"newton", "minimize"},
+                      "linear_solver": {"auto", "superlu", "pardiso"},
+                      "min_style": {"fire", "cg", "quickmin", "sd", "hftn"},
+                      "line_search": {"backtrack", "quadratic", "forcezero"}}
+
     @classmethod
     def availability(cls):
         ok, version, reason, _ = library.probe()
@@ -114,7 +119,6 @@ class LammpsEngine(Engine):
             self._define_contacts()
         self._cmd(*self.options["commands"])
         self._warm, self._applied = {}, None
-        self._choice("static_solver", {"newton", "minimize"})
         self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
             accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
 

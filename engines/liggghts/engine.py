@@ -77,6 +77,9 @@ class LiggghtsEngine(Engine):
         "keep_directory": None,
     }
 
+    option_choices = {"static_solver": {"newton", "minimize"},
+                      "linear_solver": {"auto", "superlu", "pardiso"}}
+
     @classmethod
     def availability(cls):
         exe = shutil.which(cls.default_options["executable"])
@@ -95,7 +98,6 @@ class LiggghtsEngine(Engine):
         self.units = InternalUnits.of(model)
         self.env = {**os.environ, **MPI_ENV}
         self._warm, self._interpreter = {}, None
-        self._choice("static_solver", {"newton", "minimize"})
         self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
             accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
 

@@ -34,6 +34,8 @@ class ReferenceEngine(Engine):
                                       # superlu | pardiso
     }
 
+    option_choices = {"linear_solver": {"auto", "superlu", "pardiso"}}
+
     @classmethod
     def availability(cls):
         import scipy

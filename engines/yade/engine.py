@@ -77,6 +77,9 @@ class YadeEngine(Engine):
         "keep_directory": None,
     }
 
+    option_choices = {"static_solver": {"newton", "relaxation"},
+                      "linear_solver": {"auto", "superlu", "pardiso"}}
+
     @classmethod
     def availability(cls):
         opts = cls.default_options
@@ -97,7 +100,6 @@ class YadeEngine(Engine):
                             radii=(0.5 * model.diameters / self.units.L0).tolist(),
                             bonds=model.bonds.tolist())
         self._warm = {}
-        self._choice("static_solver", {"newton", "relaxation"})
         self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
             accuracy=opt["accuracy"], linear_solver=opt["linear_solver"]))
 
