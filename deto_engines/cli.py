@@ -1,7 +1,11 @@
 """The `deto` command line: run, evaluate, compare, study, engines."""
 import argparse
 import json
+import os
+import signal
 import sys
+import tempfile
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -213,6 +217,7 @@ def main(argv=None):
     except RuntimeError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    signal.signal(signal.SIGTERM, _terminate)     # what `timeout` and schedulers send
     if comm is not None and comm.rank > 0:
         return mpi.serve(comm)
     try:
@@ -220,9 +225,29 @@ def main(argv=None):
     except DetoError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except OSError as e:                           # disk full, an --out that is a file, ...
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
+    except Exception as e:                         # a defect: one line, the traceback in a file
+        fd, log = tempfile.mkstemp(prefix="deto-error-", suffix=".log")
+        with os.fdopen(fd, "w") as fh:
+            traceback.print_exc(file=fh)
+        print(f"internal error: {type(e).__name__}: {str(e)[:300]} (traceback in {log}; "
+              "please report it)", file=sys.stderr)
+        return 1
     finally:
         if comm is not None:
             mpi.stop_workers(comm)
+
+
+def _terminate(signum, frame):
+    """SIGTERM ends a run as Ctrl-C does: the checkpoint stays, engines close their
+    processes and temporary folders on the way out."""
+    raise KeyboardInterrupt
 
 
 if __name__ == "__main__":

@@ -6,6 +6,8 @@ engine actually uses, i.e. after the chi map), like an ASE calculator caches aga
 Backends implement `_build` and `_run`; everything generic lives here.
 """
 import math
+import os
+import shutil
 import tempfile
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -19,6 +21,21 @@ from .supports import check_supported
 
 
 MAX_STRAIN = 0.5      # a static result with bond strains beyond this is flagged
+
+
+def _remove_orphaned_workdirs():
+    """Temporary engine folders (deto-<engine>-<pid>-*) whose process is gone: left by a run
+    that was killed before it could clean up."""
+    for path in Path(tempfile.gettempdir()).glob("deto-*-*-*"):
+        pid = path.name.split("-")[2]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(path, ignore_errors=True)
+        except PermissionError:      # another user's live process
+            pass
 
 
 @dataclass(frozen=True)
@@ -184,7 +201,8 @@ class Engine(ABC):
             path = Path(keep)
             path.mkdir(parents=True, exist_ok=True)
             return path
-        self._tmp = tempfile.TemporaryDirectory(prefix=prefix)
+        _remove_orphaned_workdirs()
+        self._tmp = tempfile.TemporaryDirectory(prefix=f"{prefix}{os.getpid()}-")
         return Path(self._tmp.name)
 
     def _remove_workdir(self):

@@ -8,6 +8,8 @@ change max |chi_k - chi_(k-1)| that produced it. Stop rules (any may be enabled)
               against the previous window (oscillating boundary particles average out),
   objective — (max - min) of J over the last `window` iterations <= objective_tolerance |J|.
 """
+import dataclasses
+import hashlib
 import json
 import os
 import time
@@ -16,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import DetoError
 from .filter import SensitivityFilter
 from .finite_difference import PerturbationPool, fd_gradient
 from .oc import oc_update
@@ -34,6 +37,19 @@ class OptimisationResult:
     evaluation: object = field(repr=False, default=None)
 
 
+def _flatten(data, prefix=""):
+    """{'a.b[0].c': value} of a nested mapping, values as text, for naming what changed."""
+    out = {}
+    items = data.items() if isinstance(data, dict) else enumerate(data)
+    for k, v in items:
+        key = f"{prefix}[{k}]" if isinstance(data, list) else (f"{prefix}.{k}" if prefix else k)
+        if isinstance(v, (dict, list)) and v:
+            out.update(_flatten(v, key))
+        else:
+            out[key] = json.dumps(v)
+    return out
+
+
 class Checkpoint:
     """Atomic checkpoint file: written to a temporary name, then renamed over the old one."""
 
@@ -47,10 +63,16 @@ class Checkpoint:
         os.replace(tmp, self.path)
 
     def load(self):
-        with np.load(self.path) as z:
-            state = {k: z[k] for k in z.files}
-        for k in ("history", "meta"):
-            state[k] = json.loads(str(state[k]))
+        try:
+            with np.load(self.path) as z:
+                state = {k: z[k] for k in z.files}
+            for k in ("history", "meta"):
+                state[k] = json.loads(str(state[k]))
+            for k in ("chi", "iteration", "recent"):
+                state[k]
+        except Exception as e:       # truncated, empty, foreign: zip, pickle or json errors
+            raise DetoError(f"{self.path}: not a readable deto checkpoint ({type(e).__name__}: "
+                            f"{e}); delete it to start afresh") from None
         return state
 
     def exists(self):
@@ -70,7 +92,37 @@ class Optimiser:
             getattr(o, event, lambda *a: None)(*args)
 
     def _meta(self):
-        return {"case": self.model.name, "n": self.model.n}
+        """What a checkpoint belongs to: the case as read (less its output folder and
+        iteration limit, which a resumed run may change), the particles and the engine."""
+        problem = {}
+        case = self.model.case
+        if case is not None:
+            data = dataclasses.asdict(case)
+            for k in ("path", "raw", "output", "engine", "engine_options"):
+                data.pop(k, None)
+            for k in ("max_iterations", "workers"):
+                data["optimiser"].pop(k, None)
+            problem = _flatten(json.loads(json.dumps(data, default=str)))
+        problem["particles"] = hashlib.sha1(np.ascontiguousarray(self.model.positions)).hexdigest()
+        problem["engine"] = self.engine.name
+        problem.update({f"engine.options.{k}": repr(v) for k, v in self.engine.options.items()
+                        if k != "keep_directory"})
+        return {"case": self.model.name, "n": self.model.n, "problem": problem}
+
+    def _check_resumable(self, meta):
+        mine = self._meta()
+        if meta.get("case") != mine["case"] or meta.get("n") != mine["n"]:
+            raise DetoError(f"checkpoint {self.checkpoint.path} belongs to case "
+                            f"'{meta.get('case')}' with {meta.get('n')} particles, not to "
+                            f"'{mine['case']}' with {mine['n']}; use another --out")
+        old, new = meta.get("problem", {}), mine["problem"]
+        changed = [f"{k}: {old.get(k, '(unset)')} -> {new.get(k, '(unset)')}"
+                   for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+        if changed:
+            raise DetoError(f"checkpoint {self.checkpoint.path} was written for a different "
+                            "problem; --resume continues only the same one. Changed: "
+                            + "; ".join(changed[:8]) + (" ..." if len(changed) > 8 else "")
+                            + ". Delete the checkpoint or use another --out")
 
     def run(self, max_iterations=None, resume=False):
         fd_sims = [s for s in self.model.simulations
@@ -92,9 +144,7 @@ class Optimiser:
         chi, it, history, recent = model.initial_design(), 0, [], np.zeros((0, model.n))
         if resume and self.checkpoint and self.checkpoint.exists():
             state = self.checkpoint.load()
-            if state["meta"] != self._meta():
-                raise ValueError(f"checkpoint {self.checkpoint.path} belongs to "
-                                 f"{state['meta']}, not to {self._meta()}")
+            self._check_resumable(state["meta"])
             chi, it, history, recent = state["chi"], int(state["iteration"]), state["history"], \
                 state["recent"]
         self._notify("on_start", model, history, max_it)

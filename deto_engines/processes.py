@@ -4,6 +4,7 @@ Children start in their own session (a Ctrl-C in the terminal reaches the adapte
 closes them), are killed with their whole process group on close, timeout or garbage collection,
 and their output is kept in a file so that errors can quote it.
 """
+import ctypes
 import json
 import os
 import select
@@ -15,6 +16,15 @@ from pathlib import Path
 
 from .errors import EngineError, EngineUnavailable
 from .mpi import child_environment
+
+
+def _die_with_parent():
+    """In the child before exec: a SIGKILL when the adapter's process dies, even by kill -9
+    (Linux PR_SET_PDEATHSIG), so no engine outlives the run that started it."""
+    try:
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass
 
 
 def _kill_group(proc):
@@ -43,7 +53,7 @@ def run_process(engine, argv, cwd, timeout, log, env=None, hint=None, program=No
         try:
             proc = subprocess.Popen(argv, cwd=cwd, stdout=out, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, env=child_environment(env),
-                                    start_new_session=True)
+                                    start_new_session=True, preexec_fn=_die_with_parent)
         except OSError as e:
             raise EngineUnavailable(f"engine '{engine}': cannot start {argv[0]}: {e}") from None
         guard = weakref.finalize(proc, _kill_group, proc)
@@ -73,7 +83,7 @@ class JsonLineWorker:
         try:
             self.proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                          stderr=self._err, env=child_environment(env),
-                                         start_new_session=True)
+                                         start_new_session=True, preexec_fn=_die_with_parent)
         except OSError as e:
             self._err.close()
             raise EngineUnavailable(f"engine '{engine}': cannot start {argv[0]}: {e}") from None
@@ -139,7 +149,7 @@ class CommandWorker:
         try:
             self.proc = subprocess.Popen(argv, cwd=cwd, stdin=subprocess.PIPE,
                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                         env=child_environment(env), start_new_session=True)
+                                         env=child_environment(env), start_new_session=True, preexec_fn=_die_with_parent)
         except OSError as e:
             raise EngineUnavailable(f"engine '{engine}': cannot start {argv[0]}: {e}") from None
         self._guard = weakref.finalize(self, _kill_group, self.proc)

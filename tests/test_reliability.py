@@ -124,3 +124,90 @@ def test_absurd_loads_are_flagged():
     with create_engine("reference") as eng:
         eng.setup(model)
         assert "warnings" not in eng.evaluate(np.ones(model.n)).results["load"].info
+
+
+def test_resume_refuses_a_changed_case_and_says_what_changed(tmp_path):
+    from deto_engines.errors import DetoError
+    from deto_engines.optimiser import Optimiser
+
+    def run(data, resume):
+        case = parse_case(data)
+        model = model_of(data)
+        with create_engine("reference") as eng:
+            eng.setup(model)
+            return Optimiser(model, eng, case.optimiser, tmp_path / "ck.npz").run(
+                max_iterations=2, resume=resume)
+    data = beam_dict(nelx=12, nely=4)
+    run(data, False)
+    run(data, True)                                  # the same problem resumes
+    changed = copy.deepcopy(data)
+    changed["design"]["volume_fraction"] = 0.4
+    with pytest.raises(DetoError, match=r"different problem.*design.volume_fraction: 0.5 -> 0.4"):
+        run(changed, True)
+
+
+@pytest.mark.parametrize("content", [b"", b"PK\x03\x04truncated", b"not a checkpoint at all"],
+                         ids=["empty", "truncated-zip", "foreign"])
+def test_unreadable_checkpoints_are_clear_errors(tmp_path, content):
+    import yaml
+    path = tmp_path / "beam.yaml"
+    path.write_text(yaml.safe_dump(beam_dict(nelx=10, nely=4)))
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "checkpoint.npz").write_bytes(content)
+    rc = main(["run", str(path), "--out", str(tmp_path / "out"), "--resume", "--quiet"])
+    assert rc == 2
+
+
+def _descendants(pid):
+    """PIDs of every live descendant of pid (Linux /proc)."""
+    import os
+    parent = {}
+    for p in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{p}/stat") as fh:
+                parent[int(p)] = int(fh.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+    out, frontier = set(), {pid}
+    while frontier:
+        frontier = {c for c, pp in parent.items() if pp in frontier} - out
+        out |= frontier
+    return out
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])
+def test_a_killed_run_leaves_no_engine_process_or_folder(tmp_path, sig):
+    """LIGGGHTS runs as a child; SIGTERM ends the run like Ctrl-C, SIGKILL takes the child with
+    it (parent-death signal) and the next engine removes the orphaned folder."""
+    import glob
+    import os
+    import signal
+    import subprocess
+    import sys
+    import tempfile
+    import time
+    if not engine_class("liggghts").availability()[0]:
+        pytest.skip("liggghts is not installed: apt-get install -y liggghts")
+    proc = subprocess.Popen([sys.executable, "-m", "deto_engines.cli", "run",
+                             "cases/simply_supported_beam.yaml", "--engine", "liggghts",
+                             "--out", str(tmp_path / "run"), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t_end = time.monotonic() + 120
+    while not any("liggghts" in open(f"/proc/{c}/cmdline", "rb").read().decode(errors="replace")
+                  for c in _descendants(proc.pid) if os.path.exists(f"/proc/{c}/cmdline")):
+        assert time.monotonic() < t_end and proc.poll() is None, proc.communicate()
+        time.sleep(0.1)
+    children = _descendants(proc.pid)
+    folders = glob.glob(os.path.join(tempfile.gettempdir(), f"deto-liggghts-{proc.pid}-*"))
+    assert folders
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=60)
+    time.sleep(0.5)
+    assert not [c for c in children if os.path.exists(f"/proc/{c}")
+                and open(f"/proc/{c}/stat").read().split()[2] != "Z"]
+    if sig == "SIGTERM":
+        assert proc.returncode == 130 and b"--resume" in err
+    else:
+        with create_engine("liggghts") as eng:      # the next engine sweeps orphans
+            eng.setup(model_of(beam_dict(nelx=10, nely=4)))
+    assert not any(os.path.exists(f) for f in folders)
