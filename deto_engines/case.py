@@ -231,15 +231,32 @@ class _Reader:
 def load_case(path, overrides=None):
     """Load and validate a case file; `overrides` is a nested dict merged over it (CLI flags)."""
     path = Path(path)
+    return parse_case(read_yaml(path, "a readable YAML file (a case)"), path, overrides)
+
+
+MAX_FILE_BYTES = 10_000_000
+
+
+def read_yaml(path, what):
+    """A case or study file's YAML (numbers like 1e-6 read as numbers), or a CaseError that
+    says why not: unreadable, too large, not UTF-8, not YAML, nested too deeply."""
+    path = Path(path)
     try:
-        text = path.read_text()
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise CaseError(path, "(file)", f"{what} of at most {MAX_FILE_BYTES:,} bytes",
+                            f"{path.stat().st_size:,} bytes")
+        text = path.read_bytes().decode("utf-8")
     except OSError as e:
-        raise CaseError(path, "(file)", "a readable YAML file", str(e)) from None
+        raise CaseError(path, "(file)", what, str(e)) from None
+    except UnicodeDecodeError as e:
+        raise CaseError(path, "(file)", f"{what} in UTF-8", f"byte {e.start}: "
+                        f"{e.object[e.start:e.start + 1]!r}") from None
     try:
-        data = yaml.load(text, Loader=_Loader)
+        return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as e:
         raise CaseError(path, "(file)", "valid YAML", str(e).replace("\n", " ")) from None
-    return parse_case(data, path, overrides)
+    except RecursionError:
+        raise CaseError(path, "(file)", "YAML nested less deeply", "too deep to read") from None
 
 
 def _merge(base, over):

@@ -68,13 +68,38 @@ def cmd_run(args):
     return 0
 
 
+def _read_design(path, model):
+    """A design from a .npy file: n values in [chi_min, 1], or a clear error."""
+    try:
+        chi = np.asarray(np.load(path, allow_pickle=False), dtype=float)
+    except (OSError, ValueError, EOFError) as e:
+        raise DetoError(f"{path}: not a readable .npy array of chi values ({e})") from None
+    if chi.shape != (model.n,):
+        raise DetoError(f"{path}: expected {model.n} chi values, got shape {chi.shape}")
+    bad = ~np.isfinite(chi) | (chi < model.chi_min) | (chi > 1.0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise DetoError(f"{path}: chi values must lie in [chi_min = {model.chi_min:g}, 1]; "
+                        f"{int(bad.sum())} do not (particle id {i + 1}: {chi[i]!r})")
+    return chi
+
+
+def _factors(text):
+    """--load-factors: comma-separated positive numbers."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"comma-separated numbers, got {text!r}") from None
+    if not values or not all(np.isfinite(v) and v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"positive finite numbers, got {text!r}")
+    return values
+
+
 def cmd_evaluate(args):
     case = load_case(args.case)
     model = Model.from_case(case)
     name, engine = _engine_for(case, args)
-    chi = np.load(args.chi) if args.chi else model.initial_design()
-    if chi.shape != (model.n,):
-        raise DetoError(f"{args.chi}: expected {model.n} chi values, got shape {chi.shape}")
+    chi = _read_design(args.chi, model) if args.chi else model.initial_design()
     fd = [s for s in model.simulations if s.sensitivity == "finite_difference"]
     with engine:
         engine.setup(model)
@@ -124,7 +149,7 @@ def cmd_sensitivity_check(args):
     from .sensitivity_check import check
     case = load_case(args.case)
     out = Path(args.out) if args.out else case.output.directory / "sensitivity-check"
-    check(case, args.engine or case.engine, [float(x) for x in args.load_factors.split(",")],
+    check(case, args.engine or case.engine, args.load_factors,
           [int(x) for x in args.iterations.split(",")], out, args.workers, args.scheme)
     print((out / "check.md").read_text())
     print(f"-> {out}")
@@ -193,7 +218,8 @@ def build_parser():
                        help="full (finite-difference) vs partial (direct) sensitivities, Eq. 4.2")
     k.add_argument("case", help="case file (YAML)")
     k.add_argument("--engine", help="engine name (overrides the case's engine)")
-    k.add_argument("--load-factors", default="0.2,2,20", help="factors on the case's forces")
+    k.add_argument("--load-factors", type=_factors, default=[0.2, 2.0, 20.0],
+                   help="comma-separated factors on the case's forces (default 0.2,2,20)")
     k.add_argument("--iterations", default="0,10",
                    help="compare on the designs after these optimisation iterations")
     k.add_argument("--workers", type=int, default=1, help="processes for finite differences")

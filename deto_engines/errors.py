@@ -1,4 +1,10 @@
 """Exceptions: every failure names what failed, what it said and how to fix it."""
+import reprlib
+
+_SHORT = reprlib.Repr()          # a value in a message: bounded, whatever the case file holds
+_SHORT.maxstring = _SHORT.maxother = 200
+_SHORT.maxlist = _SHORT.maxdict = _SHORT.maxtuple = 10
+_SHORT.maxlevel = 3
 
 
 class DetoError(Exception):
@@ -13,7 +19,7 @@ class CaseError(DetoError):
         where = f"{path}: " if path else ""
         msg = f"{where}key '{key}': expected {expected}"
         if got is not None:
-            msg += f", got {got!r}"
+            msg += f", got {_SHORT.repr(got)}"
         super().__init__(msg)
 
     def __reduce__(self):            # rebuilt from its parts in worker processes / MPI ranks

@@ -14,6 +14,8 @@ import ast
 
 import numpy as np
 
+from .errors import DetoError
+
 FUNCTIONS = {"max": np.max, "min": np.min, "mean": np.mean, "sum": np.sum, "abs": np.abs,
              "sqrt": np.sqrt, "exp": np.exp, "log": np.log, "final": lambda a: np.asarray(a)[-1],
              "norm": np.linalg.norm}
@@ -24,13 +26,27 @@ _NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Call, ast.Name, ast.Consta
           ast.Subscript, ast.Slice, ast.operator, ast.unaryop)
 
 
+MAX_LENGTH = 10_000      # characters of a formula
+MAX_EXPONENT = 100       # |constant exponent| of a power: 9**9**9 would run for ever
+
+
 def check(formula, names):
     """None if `formula` is a valid expression over `names` and FUNCTIONS, else why not."""
+    formula = str(formula)
+    if len(formula) > MAX_LENGTH:
+        return f"a formula of at most {MAX_LENGTH:,} characters ({len(formula):,} given)"
     try:
-        tree = ast.parse(str(formula), mode="eval")
+        tree = ast.parse(formula, mode="eval")
     except SyntaxError as e:
         return f"not a valid expression ({e.msg})"
+    except (RecursionError, MemoryError):
+        return "a formula nested too deeply to parse"
     for node in ast.walk(tree):
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            e = node.right.operand if isinstance(node.right, ast.UnaryOp) else node.right
+            if not (isinstance(e, ast.Constant) and isinstance(e.value, (int, float))
+                    and abs(e.value) <= MAX_EXPONENT):
+                return f"a power's exponent must be a number of magnitude <= {MAX_EXPONENT}"
         if not isinstance(node, _NODES):
             return f"'{type(node).__name__}' is not allowed in an objective expression"
         if isinstance(node, ast.Constant) and not isinstance(node.value, (int, float)):
@@ -44,8 +60,14 @@ def check(formula, names):
 
 
 def evaluate(formula, quantities):
+    """The formula's value on a run's quantities; DetoError naming the formula if it fails."""
     code = compile(ast.parse(formula, mode="eval"), "<objective expression>", "eval")
-    return eval(code, {"__builtins__": {}}, {**FUNCTIONS, **quantities})
+    try:
+        with np.errstate(all="raise"):
+            return eval(code, {"__builtins__": {}}, {**FUNCTIONS, **quantities})
+    except (ArithmeticError, IndexError, TypeError, ValueError, FloatingPointError) as e:
+        raise DetoError(f"objective expression '{formula[:200]}' cannot be evaluated on this "
+                        f"run: {type(e).__name__}: {e}") from None
 
 
 def run_quantities(result):

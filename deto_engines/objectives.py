@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import UnsupportedCase
+from .errors import DetoError, UnsupportedCase
 from .expression import evaluate, run_quantities
 
 
@@ -53,11 +53,16 @@ class ExpressionObjective:
     def value(self, result, statistic="final"):
         v = np.asarray(evaluate(self.expression, run_quantities(result)), dtype=float)
         if v.ndim == 0:
-            return float(v)
-        if v.ndim != 1 or result.series is None or len(v) != len(result.series["step"]):
-            raise ValueError(f"objective expression '{self.expression}' gives an array of shape "
-                             f"{v.shape}, not a scalar or one value per recorded step")
-        return float({"final": v[-1], "max": v.max(), "mean": v.mean()}[statistic])
+            value = float(v)
+        elif v.ndim != 1 or result.series is None or len(v) != len(result.series["step"]):
+            raise DetoError(f"objective expression '{self.expression[:200]}' gives an array of "
+                            f"shape {v.shape}, not a scalar or one value per recorded step")
+        else:
+            value = float({"final": v[-1], "max": v.max(), "mean": v.mean()}[statistic])
+        if not np.isfinite(value):
+            raise DetoError(f"objective expression '{self.expression[:200]}' gives {value} on "
+                            "this run")
+        return value
 
 
 def objective_of(sim):

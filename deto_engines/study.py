@@ -20,9 +20,8 @@ import re
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from .case import CaseError, _Loader, parse_case
+from .case import CaseError, parse_case, read_yaml
 from .errors import DetoError
 from .model import Model
 from .optimiser import Optimiser
@@ -69,10 +68,7 @@ def fit_exponential(history):
 
 def load_study(path):
     path = Path(path)
-    try:
-        data = yaml.load(path.read_text(), Loader=_Loader)
-    except (OSError, yaml.YAMLError) as e:
-        raise CaseError(path, "(file)", "a readable YAML study file", str(e)) from None
+    data = read_yaml(path, "a readable YAML study file")
     if not isinstance(data, dict) or "case" not in data:
         raise CaseError(path, "case", "the path of the base case file")
     if "variants" in data:
@@ -90,10 +86,7 @@ def load_study(path):
     if data.get("fit") not in (None, "exponential"):
         raise CaseError(path, "fit", "'exponential' or nothing", data.get("fit"))
     base_path = (path.parent / data["case"]).resolve()
-    try:
-        base = yaml.load(base_path.read_text(), Loader=_Loader)
-    except (OSError, yaml.YAMLError) as e:
-        raise CaseError(path, "case", "a readable case file", str(e)) from None
+    base = read_yaml(base_path, "a readable YAML case file (the study's base case)")
     return data, base_path, base, variants
 
 

@@ -211,3 +211,73 @@ def test_a_killed_run_leaves_no_engine_process_or_folder(tmp_path, sig):
         with create_engine("liggghts") as eng:      # the next engine sweeps orphans
             eng.setup(model_of(beam_dict(nelx=10, nely=4)))
     assert not any(os.path.exists(f) for f in folders)
+
+
+@pytest.mark.parametrize("formula, expected", [
+    ("9**9**9", "exponent"), ("compliance**1e6", "exponent"),
+    ("+".join(["work"] * 5000), "at most 10,000 characters"),
+])
+def test_formulas_that_would_hang_are_refused_when_read(formula, expected):
+    data = beam_dict()
+    data["simulations"][0].update(objective="expression", expression=formula)
+    with pytest.raises(CaseError, match=expected):
+        parse_case(data)
+
+
+@pytest.mark.parametrize("formula, expected", [
+    ("compliance / 0", "cannot be evaluated"), ("displacement[100000]", "cannot be evaluated"),
+    ("displacement", "gives an array"), ("log(compliance - compliance)", "cannot be evaluated"),
+])
+def test_formula_failures_at_run_time_are_clear(formula, expected):
+    from deto_engines.errors import DetoError
+    from deto_engines.objectives import combine
+    data = beam_dict(nelx=10, nely=4)
+    data["simulations"][0].update(objective="expression", expression=formula)
+    model = model_of(data)
+    with create_engine("reference") as eng:
+        eng.setup(model)
+        ev = eng.evaluate(np.ones(model.n))
+    with pytest.raises(DetoError, match=expected):
+        combine(model, ev, sensitivities=False)
+
+
+def test_command_line_faults_are_one_line_errors(tmp_path, capsys):
+    import yaml
+    case = tmp_path / "beam.yaml"
+    case.write_text(yaml.safe_dump(beam_dict(nelx=10, nely=4)))
+    (tmp_path / "chi.txt").write_text("not an array")
+    np.save(tmp_path / "neg.npy", np.full(model_of(beam_dict(nelx=10, nely=4)).n, -0.5))
+    (tmp_path / "afile").write_text("")
+    for argv, expected in [
+            (["evaluate", str(case), "--chi", str(tmp_path / "chi.txt")], "not a readable .npy"),
+            (["evaluate", str(case), "--chi", str(tmp_path / "missing.npy")], "not a readable"),
+            (["evaluate", str(case), "--chi", str(tmp_path / "neg.npy")], "must lie in"),
+            (["run", str(case), "--out", str(tmp_path / "afile"), "--quiet"], "afile"),
+            (["run", str(case), "--out", str(tmp_path / "afile" / "inside"), "--quiet"], "afile")]:
+        rc = main(argv)
+        err = capsys.readouterr().err
+        assert rc == 2 and expected in err and "Traceback" not in err, (argv, err)
+    with pytest.raises(SystemExit) as exit_:
+        main(["sensitivity-check", str(case), "--load-factors", "abc"])
+    assert exit_.value.code == 2 and "comma-separated numbers" in capsys.readouterr().err
+
+
+def test_a_defect_is_one_line_with_the_traceback_in_a_file(tmp_path, capsys, monkeypatch):
+    import deto_engines.cli as cli
+    import yaml
+    case = tmp_path / "beam.yaml"
+    case.write_text(yaml.safe_dump(beam_dict(nelx=10, nely=4)))
+
+    def broken(args):
+        raise ZeroDivisionError("a defect")
+    monkeypatch.setattr(cli, "cmd_evaluate", broken)
+    parser = cli.build_parser()
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    for action in parser._subparsers._group_actions[0].choices.values():
+        if action.get_default("func").__name__ == "cmd_evaluate":
+            action.set_defaults(func=broken)
+    assert cli.main(["evaluate", str(case)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("internal error: ZeroDivisionError: a defect (traceback in ")
+    log = err.split("traceback in ")[1].split(";")[0]
+    assert "ZeroDivisionError" in open(log).read()

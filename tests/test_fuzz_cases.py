@@ -1,0 +1,110 @@
+"""Generated malformed cases through `deto evaluate`: each ends with exit status 2 and a one-line
+error that names the key, never a traceback, a hang or an accepted invalid value."""
+import copy
+import math
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import beam_dict
+from deto_engines.cli import main
+
+BASE = beam_dict(nelx=8, nely=3)
+NOT_A_NUMBER = [math.nan, math.inf, -math.inf, "text", True, [1.0], {"a": 1}]
+# (path in the case, values that are always wrong there, the key the error must name)
+TARGETS = [
+    (("geometry", "diameter"), NOT_A_NUMBER + [0.0, -1e-3], "geometry.diameter"),
+    (("geometry", "nelx"), NOT_A_NUMBER + [1, 2.5, -4, 10 ** 9], "geometry"),
+    (("geometry", "nely"), NOT_A_NUMBER + [0, 1.5], "geometry.nely"),
+    (("interaction", "k0"), NOT_A_NUMBER + [0.0, -1.0], "interaction.k0"),
+    (("design", "volume_fraction"), NOT_A_NUMBER + [0.0, 1.5, -0.2], "design.volume_fraction"),
+    (("design", "penalty"), NOT_A_NUMBER + [0.0, -2.0], "design.penalty"),
+    (("design", "chi_min"), NOT_A_NUMBER + [0.0, -0.1, 2.0], "design.chi_min"),
+    (("filter", "radius"), NOT_A_NUMBER + [-1.0], "filter.radius"),
+    (("optimiser", "max_iterations"), NOT_A_NUMBER + [-1, 2.5], "optimiser.max_iterations"),
+    (("optimiser", "tolerance"), NOT_A_NUMBER + [-1.0], "optimiser.tolerance"),
+    (("simulations", 0, "weight"), NOT_A_NUMBER + [-1.0], "simulations[0].weight"),
+    (("simulations", 0, "loads", 0, "force"),
+     [[0.0, math.nan], [math.inf, 0.0], [0.0], "down", [0.0, "x"]], "simulations[0].loads[0].force"),
+    (("simulations", 0, "loads", 0, "select", "nearest"),
+     [[math.nan, 0.0], [0.0], "here", [0.0, True]], "simulations[0].loads[0].select.nearest"),
+    (("supports", 0, "fix"), [["q"], [], "x", [1]], "supports[0].fix"),
+]
+
+
+def _set(data, path, value):
+    node = data
+    for k in path[:-1]:
+        node = node[k]
+    node[path[-1]] = value
+
+
+def _run(tmp_path, text, capsys):
+    path = tmp_path / "case.yaml"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    rc = main(["evaluate", str(path), "--engine", "reference"])
+    return rc, capsys.readouterr().err
+
+
+FUZZ = settings(max_examples=200, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+@FUZZ
+@given(st.sampled_from(TARGETS).flatmap(
+    lambda t: st.tuples(st.just(t[0]), st.sampled_from(t[1]), st.just(t[2]))))
+def test_wrong_values_name_their_key(tmp_path, capsys, target):
+    path, value, key = target
+    data = copy.deepcopy(BASE)
+    _set(data, path, value)
+    rc, err = _run(tmp_path, yaml.safe_dump(data), capsys)
+    assert rc == 2 and f"key '{key}" in err and "Traceback" not in err, (path, value, err)
+
+
+SECTIONS = [(), ("geometry",), ("interaction",), ("design",), ("optimiser",),
+            ("simulations", 0), ("simulations", 0, "loads", 0), ("supports", 0)]
+
+
+@FUZZ
+@given(st.sampled_from(SECTIONS), st.from_regex(r"[a-z_]{1,12}", fullmatch=True))
+def test_unknown_keys_are_named(tmp_path, capsys, section, key):
+    data = copy.deepcopy(BASE)
+    node = data
+    for k in section:
+        node = node[k]
+    if key in node or (section == () and key in ("engine", "filter", "output")) or \
+            (section == ("simulations", 0) and key in ("type", "objective", "sensitivity",
+                                                       "fd_step", "fd_scheme", "expression",
+                                                       "maximise", "quantities")) or \
+            (section == ("geometry",) and key in ("nelz", "file", "remove")) or \
+            (section == ("design",) and key in ("initial", "fixed", "chi_map")) or \
+            (section == ("interaction",) and key in ("a", "bond_cutoff", "density",
+                                                     "break_strain", "contact")) or \
+            (section == ("optimiser",) and key in ("method", "move_limit", "stop", "window",
+                                                   "objective_tolerance", "workers")) or \
+            (section == ("simulations", 0, "loads", 0) and key in ("displacement", "velocity")):
+        return                                       # a known key: not what this test is for
+    node[key] = 1.0
+    rc, err = _run(tmp_path, yaml.safe_dump(data), capsys)
+    assert rc == 2 and key in err and "Traceback" not in err, (section, key, err)
+
+
+@FUZZ
+@given(st.binary(max_size=300))
+def test_arbitrary_bytes_end_in_a_clear_error(tmp_path, capsys, blob):
+    rc, err = _run(tmp_path, blob, capsys)
+    assert rc == 2 and err.startswith("error:") and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("text, expected", [
+    (b"name: \xff\xfe case", "UTF-8"),
+    ("a: " + "[" * 5000 + "]" * 5000, "nested less deeply"),
+    ("a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"{c}: &{c} [*{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}]\n"
+        for p, c in zip("abcdefgh", "bcdefghi")) + "name: *i\n", "name"),
+])
+def test_hostile_files_are_bounded_errors(tmp_path, capsys, text, expected):
+    rc, err = _run(tmp_path, text, capsys)
+    assert rc == 2 and expected in err and len(err) < 2000, err[:500]
