@@ -18,16 +18,16 @@ from .model import Model
 from .objectives import combine
 from .optimiser import Optimiser
 from .output import RunWriter, result_warnings
-from .registry import create_engine, describe_engines
+from .registry import ALLOW_PROGRAMS, describe_engines, engine_for_case
 
 
 def _engine_for(case, args):
     name = args.engine or case.engine
-    options = dict(case.engine_options) if name == case.engine else {}
+    options = {}
     for kv in args.engine_option or []:
         key, _, value = kv.partition("=")
         options[key] = yaml.load(value, Loader=_Loader)    # 1e-6 is a number, as in cases
-    return name, create_engine(name, options)
+    return name, engine_for_case(case, name, options)
 
 
 class _Progress:
@@ -171,6 +171,9 @@ def cmd_engines(args):
 
 def build_parser():
     p = argparse.ArgumentParser(prog="deto", description="Discrete Element Topology Optimisation")
+    p.add_argument("--allow-engine-programs", action="store_true",
+                   help="let case files set engine options that run programs or raw engine "
+                   "commands (commands, executable, python, yade_path): such a case is code")
     sub = p.add_subparsers(dest="command", required=True)
 
     def engine_args(sp):
@@ -238,6 +241,8 @@ def main(argv=None):
     """Under `mpirun -n K`, rank 0 runs the command and the other ranks serve its
     finite-difference runs (deto_engines.mpi)."""
     args = build_parser().parse_args(argv)
+    if args.allow_engine_programs:
+        os.environ[ALLOW_PROGRAMS] = "1"          # also for worker processes
     try:
         comm = mpi.world()
     except RuntimeError as e:

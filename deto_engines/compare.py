@@ -9,7 +9,7 @@ import numpy as np
 from .errors import DetoError
 from .objectives import combine
 from .optimiser import Optimiser
-from .registry import create_engine, engine_names
+from .registry import engine_for_case, engine_names
 
 # agreement thresholds of the verdict (the cross-engine tests use the same)
 SAME_CLASS = 0.95
@@ -28,7 +28,7 @@ def solid(model, chi):
 def run_engine(name, case, model, evaluate_only, max_iterations=None):
     """One engine's results, or {'available': False, 'reason': ...}."""
     try:
-        engine = create_engine(name, case.engine_options if name == case.engine else {})
+        engine = engine_for_case(case, name)
     except DetoError as e:
         return {"available": False, "reason": str(e)}
     out = {"available": True}

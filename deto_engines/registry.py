@@ -2,11 +2,13 @@
 
 Built-in backends register exactly as third-party packages do (see docs/adding-an-engine.md).
 """
+import os
 from importlib.metadata import entry_points
 
-from .errors import EngineUnavailable
+from .errors import CaseError, EngineUnavailable
 
 GROUP = "deto_engines.engines"
+ALLOW_PROGRAMS = "DETO_ALLOW_ENGINE_PROGRAMS"
 
 
 def _entry_points():
@@ -36,6 +38,27 @@ def create_engine(name, options=None):
     if not ok:
         raise EngineUnavailable(f"engine '{name}' is not available: {reason}")
     return cls(**(options or {}))
+
+
+def engine_for_case(case, name=None, overrides=None):
+    """The engine a case runs on: `name` (default the case's own), with the case's engine
+    options when it is the case's engine, then `overrides` (the command line's).
+
+    Options that start programs or hand an engine raw commands (an engine class's
+    `program_options`: LAMMPS and LIGGGHTS `commands`, which reach their `shell` command,
+    LIGGGHTS `executable`, YADE `python` and `yade_path`) make a case file code. From a case
+    file they need the user's consent: DETO_ALLOW_ENGINE_PROGRAMS=1 in the environment, or
+    `deto --allow-engine-programs`. Given in Python or on the command line they are the user's
+    own choice."""
+    name = name or case.engine
+    from_case = dict(case.engine_options) if name == case.engine else {}
+    risky = sorted(set(from_case) & set(getattr(engine_class(name), "program_options", ())))
+    if risky and os.environ.get(ALLOW_PROGRAMS) != "1":
+        raise CaseError(case.path, f"engine.options.{risky[0]}",
+                        "no programs or raw engine commands in a case file unless you allow "
+                        "them: read the case, then run with deto --allow-engine-programs or "
+                        f"{ALLOW_PROGRAMS}=1", from_case[risky[0]])
+    return create_engine(name, {**from_case, **(overrides or {})})
 
 
 def describe_engines():

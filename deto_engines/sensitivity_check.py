@@ -18,7 +18,7 @@ from .model import Model
 from .objectives import energy_sensitivity, objective_of
 from .optimiser import Optimiser
 from .output import draw_design
-from .registry import create_engine
+from .registry import engine_for_case
 
 
 def scaled(case_data, factor):
@@ -45,9 +45,8 @@ def check(case, engine_name, factors, iterations, out, workers=1, scheme=None):
                 sim["fd_scheme"] = scheme
         c = parse_case(data, case.path)
         model = Model.from_case(c)
-        options = case.engine_options if engine_name == case.engine else {}
         try:
-            rows += _compare(model, c, engine_name, options, workers, factor, iterations, out, plt)
+            rows += _compare(model, c, engine_name, workers, factor, iterations, out, plt)
         except DetoError as e:       # e.g. no equilibrium at this load: reported, not hidden
             rows.append({"load_factor": factor, "error": str(e).splitlines()[0]})
     (out / "check.json").write_text(json.dumps(rows, indent=2))
@@ -59,10 +58,10 @@ def check(case, engine_name, factors, iterations, out, workers=1, scheme=None):
     return rows
 
 
-def _compare(model, c, engine_name, options, workers, factor, iterations, out, plt):
+def _compare(model, c, engine_name, workers, factor, iterations, out, plt):
     rows = []
-    with create_engine(engine_name, options) as eng, \
-            PerturbationPool(engine_name, options, model, workers) as pool:
+    with engine_for_case(c, engine_name) as eng, \
+            PerturbationPool(engine_name, eng.options, model, workers) as pool:
         eng.setup(model)
         for it in iterations:
             chi = Optimiser(model, eng, c.optimiser).run(it).chi if it else \

@@ -26,7 +26,7 @@ from .errors import DetoError
 from .model import Model
 from .optimiser import Optimiser
 from .output import RunWriter, draw_design
-from .registry import create_engine
+from .registry import engine_for_case
 
 _ITEM = re.compile(r"^(\w+)\[(\d+)\]$")
 
@@ -106,8 +106,7 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None):
         eng_name = engine or data.get("engine") or case.engine
         folder = out / _slug(v["label"])
         try:
-            with create_engine(eng_name, case.engine_options if eng_name == case.engine
-                               else {}) as eng:
+            with engine_for_case(case, eng_name) as eng:
                 eng.setup(model)
                 observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
                 observers += [progress] if progress else []

@@ -281,3 +281,20 @@ def test_a_defect_is_one_line_with_the_traceback_in_a_file(tmp_path, capsys, mon
     assert err.startswith("internal error: ZeroDivisionError: a defect (traceback in ")
     log = err.split("traceback in ")[1].split(";")[0]
     assert "ZeroDivisionError" in open(log).read()
+
+
+def test_engine_programs_in_a_case_file_need_consent(tmp_path, capsys, monkeypatch):
+    import yaml
+    from deto_engines.registry import ALLOW_PROGRAMS
+    monkeypatch.delenv(ALLOW_PROGRAMS, raising=False)
+    data = beam_dict(nelx=10, nely=4)
+    data["engine"] = {"name": "lammps", "options": {"commands": ["shell touch pwned"]}}
+    case = tmp_path / "beam.yaml"
+    case.write_text(yaml.safe_dump(data))
+    assert main(["evaluate", str(case)]) == 2
+    err = capsys.readouterr().err
+    assert "engine.options.commands" in err and "--allow-engine-programs" in err
+    monkeypatch.chdir(tmp_path)
+    data["engine"]["options"]["commands"] = ["variable x equal 1"]
+    case.write_text(yaml.safe_dump(data))
+    assert main(["--allow-engine-programs", "evaluate", str(case)]) == 0

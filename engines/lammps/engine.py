@@ -69,6 +69,7 @@ class LammpsEngine(Engine):
         "keep_directory": None,      # where to keep the data file and log (default: temporary)
     }
 
+    program_options = {"commands"}     # options that make a case file code (registry)
     option_choices = {"static_solver": {"newton", "minimize"},
                       "linear_solver": {"auto", "superlu", "pardiso"},
                       "min_style": {"fire", "cg", "quickmin", "sd", "hftn"},

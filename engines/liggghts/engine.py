@@ -77,6 +77,7 @@ class LiggghtsEngine(Engine):
         "keep_directory": None,
     }
 
+    program_options = {"commands", "executable"}     # options that make a case file code (registry)
     option_choices = {"static_solver": {"newton", "minimize"},
                       "linear_solver": {"auto", "superlu", "pardiso"}}
 

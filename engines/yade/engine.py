@@ -77,6 +77,7 @@ class YadeEngine(Engine):
         "keep_directory": None,
     }
 
+    program_options = {"python", "yade_path"}     # options that make a case file code (registry)
     option_choices = {"static_solver": {"newton", "relaxation"},
                       "linear_solver": {"auto", "superlu", "pardiso"}}
 
