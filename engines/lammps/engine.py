@@ -14,18 +14,19 @@ by the force residual on free DOFs relative to the load, never by LAMMPS's stop 
 """
 import ctypes
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
 from deto_engines.dynamics import Trajectory, bonds_to_break, dynamic_result, initial_state
-from deto_engines.engine import Capabilities, Engine, static_result
-from deto_engines.equilibrium import NewtonCorrector, NewtonOptions
+from deto_engines.dem import DemEngine, StaticState
+from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
 from deto_engines.mechanics import hertz_scale
 from deto_engines.mpi import self_communicator
 from deto_engines.potentials import POTENTIALS
-from deto_engines.scaling import InternalUnits, jacobi_masses, row_groups
+from deto_engines.scaling import jacobi_masses, row_groups
 
 from . import library
 
@@ -37,7 +38,7 @@ FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS l
            "engine option keep_directory"
 
 
-class LammpsEngine(Engine):
+class LammpsEngine(DemEngine):
     name = "lammps"
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset(POTENTIALS),
@@ -46,10 +47,8 @@ class LammpsEngine(Engine):
                                 breakable_bonds=True, contacts=True,
                                 quantities="LAMMPS equal-style variable formula", damping=True)
     default_options = {
-        "static_solver": "newton",   # newton: LAMMPS's forces (run 0) driven to zero by the
-                                     # core's Newton corrector; minimize: LAMMPS's minimiser
-        "accuracy": 1e-10,           # newton: relative displacement error to stop at
-        "linear_solver": "auto",     # newton: the tangent's factorisation (reference engine's)
+        **DemEngine.default_options,  # static_solver newton: LAMMPS's forces (run 0) driven
+                                      # to zero by the core; minimize: LAMMPS's minimiser
         "min_style": "fire",         # damped dynamics with Jacobi masses (see _apply_design)
         "fire_timestep": 0.07,       # internal units; measured best of 0.03..0.14 (docs)
         "line_search": "forcezero",  # for min_style cg: energy-based searches stall (measured)
@@ -58,9 +57,6 @@ class LammpsEngine(Engine):
         "restarts": 4,               # minimize: further tries from rest, other timesteps
         "dmax": 10.0,                # max move per step, in particle diameters
         "min_modify": "",            # extra min_modify keywords (e.g. FIRE's tmax, abcfire)
-        "warm_start": True,          # from the previous design's equilibrium (FIRE from there
-                                     # often crawls, >50k steps, where from rest it needs ~3k:
-                                     # minimize then retries from rest)
         "stiffness_floor": 1e-12,    # least k / k0 solved with (chi_min^(2p) at p = 3 is 1e-18,
                                      # where FIRE stalled at 7e-4, measured); energies use the
                                      # true stiffness
@@ -70,8 +66,7 @@ class LammpsEngine(Engine):
     }
 
     program_options = {"commands"}     # options that make a case file code (registry)
-    option_choices = {"static_solver": {"newton", "minimize"},
-                      "linear_solver": {"auto", "superlu", "pardiso"},
+    option_choices = {**DemEngine.option_choices, "static_solver": {"newton", "minimize"},
                       "min_style": {"fire", "cg", "quickmin", "sd", "hftn"},
                       "line_search": {"backtrack", "quadratic", "forcezero"}}
 
@@ -89,7 +84,7 @@ class LammpsEngine(Engine):
                 raise EngineError(self.name, f"case '{self.model.name}': LAMMPS command "
                                   f"'{c[:200]}' failed: {e}", FIX_HINT) from None
 
-    def _build(self, model):
+    def _build_engine(self, model):
         try:
             lammps = library.load_lammps()
         except ImportError as e:
@@ -97,7 +92,6 @@ class LammpsEngine(Engine):
         self.workdir = self._make_workdir("deto-lammps-")
         self.lmp = lammps(cmdargs=["-log", str(self.workdir / "log.lammps"), "-screen", "none",
                                    "-nocite"], comm=self_communicator())
-        self.units = InternalUnits.of(model)
         self.F0, self.L0, self.x0 = self.units.F0, self.units.L0, self.units.x0
         self.force_floor = self.units.force_floor
         self._write_data(model)
@@ -119,9 +113,7 @@ class LammpsEngine(Engine):
         if model.contact is not None:
             self._define_contacts()
         self._cmd(*self.options["commands"])
-        self._warm, self._applied = {}, None
-        self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
-            accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
+        self._applied = None
 
     def _write_data(self, model):
         n, m, dim = model.n, len(model.bonds), model.dim
@@ -259,31 +251,16 @@ class LammpsEngine(Engine):
         self._cmd(*cmds)
         return fixes
 
-    def _run(self, sim, chi):
-        if sim.type == "dynamic":
-            return self._run_dynamic(sim, chi)
-        model, opt = self.model, self.options
-        t0 = time.perf_counter()
+    @contextmanager
+    def _static_state(self, sim, chi, newton):
+        """LAMMPS holds design chi and the simulation's fixes while a static solve runs."""
         self._apply_design(chi)
-        start = self._warm.get(sim.name) if opt["warm_start"] else None
         fixes = self._simulation_fixes(sim)
         try:
-            if opt["static_solver"] == "newton":
-                u, info = self.corrector.solve(
-                    sim, self._k_solve * model.k0, lambda uu: self._net_force(sim, uu),
-                    None if start is None else start * self.L0,
-                    float(np.abs(self.x0).max()) * self.L0)
-            else:
-                u, info = self._minimise(sim, start)
-            quantities = self._quantities(sim)
+            yield StaticState(self._k_solve * self.model.k0, lambda u: self._net_force(sim, u),
+                              float(np.abs(self.x0).max()) * self.L0)
         finally:
             self._cmd(*[f"unfix {f}" for f in fixes], *[f"group {f} delete" for f in fixes])
-        self._warm[sim.name] = u / self.L0
-        info["seconds"] = time.perf_counter() - t0
-        # energies from the analytic law at LAMMPS's positions: floored bonds count with what
-        # they really hold, and tabulated laws lose the table's spline offset ~ k (h a)^4 /
-        # (384 a^2) per bond (7e-12 J measured at 2 um imposed displacement)
-        return static_result(model, sim, chi, u, info, quantities)
 
     def _net_force(self, sim, u):
         """The net force LAMMPS computes (bonds, addforce; held DOFs zeroed by setforce) at
@@ -293,7 +270,7 @@ class LammpsEngine(Engine):
         self._cmd("run 0 post no")
         return self.lmp.numpy.extract_atom("f")[:, :dim][np.argsort(order)] * self.F0
 
-    def _minimise(self, sim, start):
+    def _minimise(self, sim, chi, start):
         """LAMMPS's own minimiser (min_style), judged by the force residual on free DOFs
         relative to the load, never below what round-off of the positions allows."""
         model, opt = self.model, self.options
@@ -333,6 +310,9 @@ class LammpsEngine(Engine):
                 "use engine option static_solver: newton, raise restarts or max_iterations, or "
                 "relax force_tolerance")
         xs = self.lmp.numpy.extract_atom("x")[:, :dim][np.argsort(order)]
+        # energies from the analytic law at LAMMPS's positions (static_result): floored bonds
+        # count with what they really hold, and tabulated laws lose the table's spline offset
+        # ~ k (h a)^4 / (384 a^2) per bond (7e-12 J measured at 2 um imposed displacement)
         return (xs - self.x0) * self.L0, {"solver": style, "iterations": iters,
                                           "residual": residual, "floor": floor,
                                           "warm_start": u0 is not None}
@@ -449,16 +429,12 @@ class LammpsEngine(Engine):
                   f"neighbor {0.2 * D:.6g} bin", "neigh_modify every 1 delay 0 check yes",
                   "neigh_modify exclude group all all")
 
-    def _place(self, sim, u0):
-        """Positions at the start of a minimisation: u0 (internal units) or rest, plus the
-        imposed displacements."""
-        model, dim = self.model, self.model.dim
-        u = np.zeros((model.n, dim)) if u0 is None else u0.copy()
-        u[sim.imposed] = sim.displacement[sim.imposed] / self.L0
-        u[model.supported & ~sim.imposed] = 0.0
+    def _place(self, sim, start):
+        """Positions at the start of a minimisation: `start` (case units) or rest, plus the
+        imposed displacements; velocities zero."""
         order = self._ids - 1
-        x = self.lmp.numpy.extract_atom("x")
-        x[:, :dim] = self.x0[order] + u[order]
+        self.lmp.numpy.extract_atom("x")[:, :self.model.dim] = \
+            (self.x0 + self._start(sim, start))[order]
         self.lmp.numpy.extract_atom("v")[:] = 0.0
 
     def _stop_reason(self):

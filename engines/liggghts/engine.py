@@ -21,17 +21,18 @@ import os
 import re
 import shutil
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
-from deto_engines.engine import Capabilities, Engine, static_result
-from deto_engines.equilibrium import NewtonCorrector, NewtonOptions
+from deto_engines.dem import DemEngine, StaticState
+from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_engines.lammps_data import box, id_ranges, write_data
 from deto_engines.processes import CommandWorker, run_process, tail
-from deto_engines.scaling import InternalUnits, row_groups
+from deto_engines.scaling import row_groups
 
 TEMPLATES = Path(__file__).with_name("templates")
 
@@ -52,18 +53,15 @@ MPI_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_pml": "ob1"}
 HINT = "run with engine option keep_directory to inspect the input, data file and log"
 
 
-class LiggghtsEngine(Engine):
+class LiggghtsEngine(DemEngine):
     name = "liggghts"
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset({"harmonic"}),
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}), damping=True)
     default_options = {
-        "static_solver": "newton",    # newton: LIGGGHTS's forces (one long-lived process, run 0)
-                                      # driven to zero by the core's Newton corrector;
-                                      # minimize: LIGGGHTS's CG, one process per solve
-        "accuracy": 1e-10,            # newton: relative displacement error to stop at
-        "linear_solver": "auto",      # newton: the tangent's factorisation
+        **DemEngine.default_options,  # static_solver newton: LIGGGHTS's forces (run 0) driven
+                                      # to zero by the core; minimize: LIGGGHTS's CG
         "executable": "liggghts",     # on PATH, or a full path
         "force_tolerance": 2e-5,      # minimize: |residual|_2 on free DOFs relative to the
                                       # load; CG stalls ("linesearch alpha is zero") near 1e-5
@@ -71,15 +69,13 @@ class LiggghtsEngine(Engine):
         "max_iterations": 100_000,    # CG iterations per minimize
         "tries": 5,                   # minimize restarts after 'linesearch alpha is zero'
         "dmax": 0.1,                  # max move per CG step, in particle diameters
-        "warm_start": True,           # start from the previous design's equilibrium
         "timeout": 900.0,             # seconds per LIGGGHTS run
         "commands": [],               # raw LIGGGHTS commands, run after supports and loads
         "keep_directory": None,
     }
 
     program_options = {"commands", "executable"}     # options that make a case file code (registry)
-    option_choices = {"static_solver": {"newton", "minimize"},
-                      "linear_solver": {"auto", "superlu", "pardiso"}}
+    option_choices = {**DemEngine.option_choices, "static_solver": {"newton", "minimize"}}
 
     @classmethod
     def availability(cls):
@@ -88,7 +84,7 @@ class LiggghtsEngine(Engine):
             return False, None, "liggghts is not on PATH: apt-get install -y liggghts"
         return True, f"LIGGGHTS ({exe})", ""
 
-    def _build(self, model):
+    def _build_engine(self, model):
         exe = shutil.which(self.options["executable"])
         if exe is None:
             raise EngineUnavailable(f"engine 'liggghts': executable "
@@ -96,11 +92,8 @@ class LiggghtsEngine(Engine):
                                     "apt-get install -y liggghts or set engine option executable")
         self.argv = ([shutil.which("stdbuf"), "-oL"] if shutil.which("stdbuf") else []) + [exe]
         self.workdir = self._make_workdir("deto-liggghts-")
-        self.units = InternalUnits.of(model)
         self.env = {**os.environ, **MPI_ENV}
-        self._warm, self._interpreter = {}, None
-        self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
-            accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
+        self._interpreter = None
 
     # --- input files ----------------------------------------------------------------------
     def _origin(self, sim):
@@ -163,32 +156,20 @@ class LiggghtsEngine(Engine):
         (self.workdir / "fixes.in").write_text("\n".join(lines) + "\n")
 
     # --- running --------------------------------------------------------------------------
-    def _run(self, sim, chi):
-        if sim.type == "dynamic":
-            return self._run_dynamic(sim, chi)
-        model, opt, units = self.model, self.options, self.units
-        t0 = time.perf_counter()
-        start = self._warm.get(sim.name) if opt["warm_start"] else None
-        if opt["static_solver"] == "newton":
-            u, info = self._newton(sim, chi, start)
-        else:
-            u, info = self._minimise(sim, chi, start)
-        self._warm[sim.name] = u / units.L0
-        info["seconds"] = time.perf_counter() - t0
-        return static_result(model, sim, chi, u, info)
-
-    def _newton(self, sim, chi, start):
-        """The core's Newton corrector on the forces of one LIGGGHTS process per solve: the
-        design and the simulation's fixes are read once (read_data), each force evaluation is
-        set + run 0 + write_dump."""
+    @contextmanager
+    def _static_state(self, sim, chi, newton):
+        """For Newton solves one LIGGGHTS interpreter holds the design and the simulation's
+        fixes (read once, read_data); each force evaluation is set + run 0 + write_dump. The
+        minimiser runs a process of its own."""
+        if not newton:
+            yield None
+            return
         model, units = self.model, self.units
         what = f"simulation '{sim.name}' of case '{model.name}'"
         x0 = units.x0
         self._write_model(chi, x0, np.zeros_like(x0), 0.0)
         self._write_fixes(sim)
         dim = model.dim
-        if self._interpreter is not None:     # LIGGGHTS's `clear` fails on fixes it deletes:
-            self._interpreter.close()         # a fresh process per solve (~0.04 s)
         self._interpreter = CommandWorker(
             self.name, self.argv + ["-log", "log.liggghts", "-nocite"], self.workdir, self.env,
             HINT, program="LIGGGHTS")
@@ -218,19 +199,19 @@ class LiggghtsEngine(Engine):
             return np.loadtxt(self.workdir / "forces.dump", skiprows=9,
                               ndmin=2)[:, 1:1 + dim] * units.F0
 
-        return self.corrector.solve(sim, model.bond_stiffness(chi), net_force,
-                                    None if start is None else start * units.L0,
-                                    float(np.abs(x0).max()) * units.L0)
+        try:
+            yield StaticState(model.bond_stiffness(chi), net_force,
+                              float(np.abs(x0).max()) * units.L0)
+        finally:
+            self._interpreter.close()
+            self._interpreter = None
 
     def _minimise(self, sim, chi, start):
         """LIGGGHTS's conjugate gradients in one process, to the force tolerance or the
         round-off floor, whichever is higher."""
         model, opt, units = self.model, self.options, self.units
-        u = np.zeros((model.n, model.dim)) if start is None else start.copy()
-        u[sim.imposed] = sim.displacement[sim.imposed] / units.L0
-        u[model.supported & ~sim.imposed] = 0.0
         x0 = self._origin(sim)
-        self._write_model(chi, x0, u, opt["chi_floor"])
+        self._write_model(chi, x0, self._start(sim, start), opt["chi_floor"])
         self._write_fixes(sim)
         scale = units.load_scale(sim)
         floor = 10 * float(np.finfo(float).eps * np.abs(x0).max()) / scale

@@ -12,16 +12,17 @@ import glob
 import os
 import subprocess
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
-from deto_engines.engine import Capabilities, Engine, static_result
-from deto_engines.equilibrium import NewtonCorrector, NewtonOptions
+from deto_engines.dem import DemEngine, StaticState
+from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineUnavailable
 from deto_engines.processes import JsonLineWorker
-from deto_engines.scaling import InternalUnits, jacobi_masses, row_groups
+from deto_engines.scaling import jacobi_masses, row_groups
 
 SESSION = Path(__file__).with_name("session.py")
 HINT = "check the case's supports and loads, or the yade engine options (max_steps, " \
@@ -52,17 +53,15 @@ def _probe(python, yade_path):
     return True, f"YADE {out.stdout.strip().splitlines()[-1]} ({yade_path})", ""
 
 
-class YadeEngine(Engine):
+class YadeEngine(DemEngine):
     name = "yade"
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset({"harmonic"}),
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}))
     default_options = {
-        "static_solver": "newton",        # newton: YADE's forces driven to zero by the core's
-                                          # Newton corrector; relaxation: damped dynamics
-        "accuracy": 1e-10,                # newton: relative displacement error to stop at
-        "linear_solver": "auto",          # newton: the tangent's factorisation
+        **DemEngine.default_options,      # static_solver newton: YADE's forces driven to zero
+                                          # by the core; relaxation: damped dynamics
         "python": "/usr/bin/python3",     # the interpreter YADE was built for
         "yade_path": None,                # YADE's py folder (default: Debian's yade-double)
         "force_tolerance": 1e-6,          # relaxation: |residual|_2 on free DOFs / the load
@@ -73,36 +72,29 @@ class YadeEngine(Engine):
         "stall_steps": 400_000,           # steps without a 1 % better residual = stalled
         "wall_seconds": 900.0,            # per static solve, checked by the session
         "request_timeout": None,          # the adapter's limit per request (wall_seconds + 60)
-        "warm_start": True,               # start from the previous design's equilibrium
         "keep_directory": None,
     }
 
     program_options = {"python", "yade_path"}     # options that make a case file code (registry)
-    option_choices = {"static_solver": {"newton", "relaxation"},
-                      "linear_solver": {"auto", "superlu", "pardiso"}}
+    option_choices = {**DemEngine.option_choices, "static_solver": {"newton", "relaxation"}}
 
     @classmethod
     def availability(cls):
         opts = cls.default_options
         return _probe(opts["python"], opts["yade_path"] or _default_yade_path())
 
-    def _build(self, model):
+    def _build_engine(self, model):
         opt = self.options
         ok, _, reason = _probe(opt["python"], opt["yade_path"] or _default_yade_path())
         if not ok:
             raise EngineUnavailable(f"engine 'yade': {reason}")
         self.workdir = self._make_workdir("deto-yade-")
-        self.units = InternalUnits.of(model)
         self.worker = JsonLineWorker(
             self.name, [opt["python"], str(SESSION), opt["yade_path"] or _default_yade_path()],
             self.workdir / "session.log", env={**os.environ, "OMP_NUM_THREADS": "1"}, hint=HINT)
-        self.version = self.worker.greeting.get("version")
         self.worker.request("build", 120.0, dim=model.dim, positions=self.units.x0.tolist(),
                             radii=(0.5 * model.diameters / self.units.L0).tolist(),
                             bonds=model.bonds.tolist())
-        self._warm = {}
-        self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
-            accuracy=opt["accuracy"], linear_solver=opt["linear_solver"]))
 
     def _held_and_forces(self, sim):
         held = self.model.supported | sim.imposed
@@ -110,24 +102,15 @@ class YadeEngine(Engine):
                  for j, row in enumerate(held) if row.any()],
                 [(vec.tolist(), idx.tolist()) for vec, idx in row_groups(sim.force / self.units.F0)])
 
-    def _run(self, sim, chi):
-        if sim.type == "dynamic":
-            return self._run_dynamic(sim, chi)
-        model, opt, units = self.model, self.options, self.units
-        t0 = time.perf_counter()
-        k = model.bond_stiffness(chi) / model.k0
-        start = self._warm.get(sim.name) if opt["warm_start"] else None
-        if opt["static_solver"] == "newton":
+    @contextmanager
+    def _static_state(self, sim, chi, newton):
+        """YADE's session holds the design's bond stiffness, supports and loads."""
+        k = self.model.bond_stiffness(chi)
+        if newton:
             held, forces = self._held_and_forces(sim)
-            self.worker.request("design", 120.0, stiffness=k.tolist(), held=held, forces=forces)
-            u, info = self.corrector.solve(
-                sim, k * model.k0, self._net_force, None if start is None else start * units.L0,
-                float(np.abs(units.x0).max()) * units.L0)
-        else:
-            u, info = self._relax(sim, k, start)
-        self._warm[sim.name] = u / units.L0
-        info["seconds"] = time.perf_counter() - t0
-        return static_result(model, sim, chi, u, info)
+            self.worker.request("design", 120.0, stiffness=(k / self.model.k0).tolist(),
+                                held=held, forces=forces)
+        yield StaticState(k, self._net_force, float(np.abs(self.units.x0).max()) * self.units.L0)
 
     def _net_force(self, u):
         """YADE's net force on every body at displacements u (case units), in case units."""
@@ -135,14 +118,13 @@ class YadeEngine(Engine):
         reply = self.worker.request("forces", 120.0, positions=(units.x0 + u / units.L0).tolist())
         return np.asarray(reply["forces"]) * units.F0
 
-    def _relax(self, sim, k, start):
+    def _minimise(self, sim, chi, start):
         """YADE's damped dynamic relaxation with Jacobi masses, to the force tolerance or the
         round-off floor, whichever is higher."""
         model, opt, units = self.model, self.options, self.units
+        k = model.bond_stiffness(chi) / model.k0
         held, forces = self._held_and_forces(sim)
-        u = np.zeros((model.n, model.dim)) if start is None else start.copy()
-        u[sim.imposed] = sim.displacement[sim.imposed] / units.L0
-        u[model.supported & ~sim.imposed] = 0.0
+        u = self._start(sim, start)
         scale = units.load_scale(sim)
         floor = 10 * units.force_floor / scale
         target = max(opt["force_tolerance"], floor)

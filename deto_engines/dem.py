@@ -1,0 +1,83 @@
+"""What every DEM adapter shares: internal units, warm starts, and static solves either by Newton
+corrections of the engine's own forces (equilibrium.py) or by the engine's own minimiser.
+
+A DEM backend derives from DemEngine and implements:
+
+  _build_engine(model)                 the engine-side model, once
+  _static_state(sim, chi, newton)      a context manager: the engine holds design chi and the
+                                       simulation's supports and loads inside it, and it yields
+                                       a StaticState (stiffness solved with, net_force(u), and
+                                       the largest coordinate the engine stores)
+  _minimise(sim, chi, start)           the engine's own static solver: (u, info), case units
+  _run_dynamic(sim, chi)               dynamic runs (dynamics.py builds the result)
+
+and may override _quantities(sim) (engine quantities, evaluated inside the static state).
+Results are built by static_result from the engine's positions, so every adapter reports the
+same energies for the same equilibrium.
+"""
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .engine import Engine, static_result
+from .equilibrium import NewtonCorrector, NewtonOptions
+from .scaling import InternalUnits
+
+
+@dataclass
+class StaticState:
+    stiffness: np.ndarray                # (m,) bond stiffness the engine solves with
+    net_force: Callable                  # u (n, dim) -> the engine's net force (n, dim)
+    extent: float                        # largest |coordinate| the engine stores
+
+
+class DemEngine(Engine):
+    default_options = {
+        "static_solver": "newton",   # newton: the engine's forces driven to zero by the core's
+                                     # Newton corrector; else the engine's own minimiser
+        "accuracy": 1e-10,           # newton: relative displacement error to stop at
+        "linear_solver": "auto",     # newton: the tangent's factorisation (as the reference's)
+        "warm_start": True,          # start from the previous design's equilibrium
+    }
+    option_choices = {"linear_solver": {"auto", "superlu", "pardiso"}}
+
+    def _build(self, model):
+        self.units = InternalUnits.of(model)
+        self._warm = {}
+        self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
+            accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
+        self._build_engine(model)
+
+    def _run(self, sim, chi):
+        if sim.type == "dynamic":
+            return self._run_dynamic(sim, chi)
+        t0 = time.perf_counter()
+        newton = self.options["static_solver"] == "newton"
+        start = self._warm.get(sim.name) if self.options["warm_start"] else None
+        with self._static_state(sim, chi, newton) as state:
+            if newton:
+                u, info = self.corrector.solve(sim, state.stiffness, state.net_force, start,
+                                               state.extent)
+            else:
+                u, info = self._minimise(sim, chi, start)
+            quantities = self._quantities(sim)
+        self._warm[sim.name] = u
+        info["seconds"] = time.perf_counter() - t0
+        return static_result(self.model, sim, chi, u, info, quantities)
+
+    def _start(self, sim, start):
+        """Start positions of a minimisation in internal units: `start` (case units) or rest,
+        with the imposed displacements and supports applied."""
+        model, L0 = self.model, self.units.L0
+        u = np.zeros((model.n, model.dim)) if start is None else start / L0
+        u[sim.imposed] = sim.displacement[sim.imposed] / L0
+        u[model.supported & ~sim.imposed] = 0.0
+        return u
+
+    def _quantities(self, sim):
+        return {}
+
+    def _minimise(self, sim, chi, start):
+        raise NotImplementedError(f"engine '{self.name}' has no static solver of its own")
