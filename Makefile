@@ -12,6 +12,9 @@ validate: validate-fast
 	$(DETO) run cases/simply_supported_beam.yaml --quiet
 	$(DETO) run cases/pinned_beam.yaml --quiet
 	$(DETO) run cases/l_shape.yaml --quiet
+	$(DETO) compare cases/l_shape_deto.yaml --engines reference,lammps,yade,liggghts
+	$(PYTHON) validation/held_out.py runs/held-out
+	$(PYTHON) bench/static_solvers.py
 	$(DETO) study studies/filter.yaml --quiet
 	$(DETO) study studies/volume_fraction.yaml --quiet
 	$(DETO) study studies/mesh.yaml --quiet
