@@ -15,7 +15,8 @@ import numpy as np
 
 from deto_engines import mpi
 from deto_engines.case import parse_case
-from deto_engines.finite_difference import PerturbationPool, fd_gradient
+from deto_engines.finite_difference import fd_gradient
+from deto_engines.pools import PerturbationPool, serve, stop_workers
 from deto_engines.model import Model
 
 SIZES = {"reference": (40, 12), "lammps": (20, 8), "yade": (12, 4), "liggghts": (20, 8)}
@@ -52,13 +53,13 @@ def main():
     comm = mpi.world()
     if comm is not None:
         if comm.rank > 0:
-            return mpi.serve(comm)
+            return serve(comm)
         args.workers = comm.size
     try:
         run(args, comm is not None)
     finally:
         if comm is not None:
-            mpi.stop_workers(comm)
+            stop_workers(comm)
 
 
 def run(args, over_mpi):

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import mpi
+from . import mpi, pools
 from .case import _Loader, load_case
 from .errors import DetoError
 from .model import Model
@@ -44,16 +44,26 @@ class _Progress:
         self.bar.close()
 
 
+def provenance(case, engine):
+    """Where a result came from: versions, the case file, the engine and its options."""
+    from . import __version__
+    return {"deto_version": __version__, "case_path": str(case.path) if case.path else None,
+            "engine_version": type(engine).availability()[1],
+            "engine_options": {k: v for k, v in engine.options.items()
+                               if isinstance(v, (bool, int, float, str, list, type(None)))}}
+
+
 def cmd_run(args):
     case = load_case(args.case)
     model = Model.from_case(case)
     name, engine = _engine_for(case, args)
     out = Path(args.out) if args.out else case.output.directory
-    writer = RunWriter(out, model, name, case.output.dump_every)
+    writer = RunWriter(out, model, name, case.output.dump_every, provenance(case, engine))
     with engine:
         engine.setup(model)
         opt = Optimiser(model, engine, case.optimiser, checkpoint=out / "checkpoint.npz",
                         observers=[writer] + ([] if args.quiet else [_Progress()]))
+        writer.provenance["fingerprint"] = opt.fingerprint()
         try:
             result = opt.run(max_iterations=args.max_iter, resume=args.resume)
         except KeyboardInterrupt:
@@ -106,7 +116,8 @@ def cmd_evaluate(args):
         ev = engine.evaluate(chi)
         gradients = {}
         if fd and not args.no_sensitivity:
-            from .finite_difference import PerturbationPool, fd_gradient
+            from .finite_difference import fd_gradient
+            from .pools import PerturbationPool
             with PerturbationPool(name, engine.options, model, args.workers) as pool:
                 gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd}
         J, dJ, values = combine(model, ev, gradients, not args.no_sensitivity)
@@ -171,6 +182,8 @@ def cmd_engines(args):
 
 def build_parser():
     p = argparse.ArgumentParser(prog="deto", description="Discrete Element Topology Optimisation")
+    from . import __version__
+    p.add_argument("--version", action="version", version=f"deto-engines {__version__}")
     p.add_argument("--allow-engine-programs", action="store_true",
                    help="let case files set engine options that run programs or raw engine "
                    "commands (commands, executable, python, yade_path): such a case is code")
@@ -239,7 +252,7 @@ def build_parser():
 
 def main(argv=None):
     """Under `mpirun -n K`, rank 0 runs the command and the other ranks serve its
-    finite-difference runs (deto_engines.mpi)."""
+    finite-difference runs (deto_engines.pools)."""
     args = build_parser().parse_args(argv)
     if args.allow_engine_programs:
         os.environ[ALLOW_PROGRAMS] = "1"          # also for worker processes
@@ -250,7 +263,7 @@ def main(argv=None):
         return 2
     signal.signal(signal.SIGTERM, _terminate)     # what `timeout` and schedulers send
     if comm is not None and comm.rank > 0:
-        return mpi.serve(comm)
+        return pools.serve(comm)
     try:
         return args.func(args)
     except DetoError as e:
@@ -272,7 +285,7 @@ def main(argv=None):
         return 1
     finally:
         if comm is not None:
-            mpi.stop_workers(comm)
+            pools.stop_workers(comm)
 
 
 def _terminate(signum, frame):

@@ -20,9 +20,10 @@ import numpy as np
 
 from .errors import DetoError
 from .filter import SensitivityFilter
-from .finite_difference import PerturbationPool, fd_gradient
+from .finite_difference import fd_gradient
 from .oc import oc_update
 from .objectives import combine
+from .pools import PerturbationPool
 
 
 @dataclass
@@ -108,6 +109,10 @@ class Optimiser:
         problem.update({f"engine.options.{k}": repr(v) for k, v in self.engine.options.items()
                         if k != "keep_directory"})
         return {"case": self.model.name, "n": self.model.n, "problem": problem}
+
+    def fingerprint(self):
+        """A short hash of what a run of this optimiser computes (case, particles, engine)."""
+        return hashlib.sha1(json.dumps(self._meta(), sort_keys=True).encode()).hexdigest()[:16]
 
     def _check_resumable(self, meta):
         mine = self._meta()

@@ -2,6 +2,7 @@
 import csv
 import json
 import os
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,25 @@ def result_warnings(evaluation):
     if evaluation is None:
         return []
     return [w for r in evaluation.results.values() for w in r.info.get("warnings", [])]
+
+
+def grey_level(model, chi):
+    """Mean of 4 chi (1 - chi) over the design particles: 0 for a 0-1 design, 1 all grey."""
+    c = np.asarray(chi)[model.design_mask]
+    return float(np.mean(4.0 * c * (1.0 - c)))
+
+
+SOLVER_KEYS = ("solver", "iterations", "steps", "load_steps", "residual", "displacement_error",
+               "objective_error", "floor", "max_bond_strain")
+
+
+def solver_summary(evaluation):
+    """What each simulation's last solve reported: solver, iterations, residual, errors."""
+    if evaluation is None:
+        return {}
+    return {name: {k: (float(v) if isinstance(v, np.floating) else v)
+                   for k, v in r.info.items() if k in SOLVER_KEYS}
+            for name, r in evaluation.results.items()}
 
 
 def atomic_write_text(path, text):
@@ -110,11 +130,12 @@ def plot_convergence(path, history):
 class RunWriter:
     """Optimiser observer that writes everything under one output directory."""
 
-    def __init__(self, directory, model, engine_name, dump_every=10):
+    def __init__(self, directory, model, engine_name, dump_every=10, provenance=None):
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
         (self.dir / "dumps").mkdir(exist_ok=True)
         self.model, self.engine_name, self.dump_every = model, engine_name, dump_every
+        self.provenance = dict(provenance or {})     # versions, options, case, fingerprint
         self.sim_names = [s.name for s in model.simulations if s.weight > 0]
 
     def _row(self, r):
@@ -152,7 +173,11 @@ class RunWriter:
                    "final_simulations": result.history[-1]["simulations"],
                    "volume_fraction": float(result.chi[model.design_mask].mean()),
                    "wall_seconds": result.wall_seconds, "n_particles": model.n,
-                   "n_bonds": len(model.bonds), "warnings": result_warnings(result.evaluation)}
+                   "n_bonds": len(model.bonds), "warnings": result_warnings(result.evaluation),
+                   "grey_level": grey_level(model, result.chi),
+                   "solver": solver_summary(result.evaluation),
+                   "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                   **self.provenance}
         atomic_write_text(self.dir / "result.json", json.dumps(summary, indent=2) + "\n")
         plot_design(self.dir / "design.png", model, result.chi,
                     f"{model.name} ({self.engine_name}): J = {result.final_objective:.4g}")

@@ -13,7 +13,8 @@ import numpy as np
 
 from .case import parse_case
 from .errors import DetoError
-from .finite_difference import PerturbationPool, fd_gradient
+from .finite_difference import fd_gradient
+from .pools import PerturbationPool
 from .model import Model
 from .objectives import energy_sensitivity, objective_of
 from .optimiser import Optimiser

@@ -6,7 +6,8 @@ import pytest
 
 from deto_engines.case import parse_case
 from deto_engines.errors import UnsupportedCase
-from deto_engines.finite_difference import PerturbationPool, fd_gradient, step_bounds
+from deto_engines.finite_difference import fd_gradient, step_bounds
+from deto_engines.pools import PerturbationPool
 from deto_engines.model import Model
 from deto_engines.objectives import combine, energy_sensitivity
 from deto_engines.optimiser import Optimiser
@@ -188,14 +189,14 @@ def test_mpirun_reports_an_engine_failure_on_any_rank(tmp_path):
 
 MPI_POOL_SCRIPT = """
 import sys, numpy as np, yaml
-from deto_engines import mpi
+from deto_engines import mpi, pools
 from deto_engines.case import parse_case
 from deto_engines.errors import EngineError
-from deto_engines.finite_difference import PerturbationPool
+from deto_engines.pools import PerturbationPool
 from deto_engines.model import Model
 comm = mpi.world()
 if comm.rank > 0:
-    sys.exit(mpi.serve(comm))
+    sys.exit(pools.serve(comm))
 model = Model.from_case(parse_case(yaml.safe_load(open(sys.argv[1]))))
 good = model.initial_design()
 bad = good.copy()
@@ -208,7 +209,7 @@ try:
             print("raised on rank 0:", str(e).splitlines()[0])
         print("then", pool.values(model.simulations[0], [good] * 4).tolist())
 finally:
-    mpi.stop_workers(comm)
+    pools.stop_workers(comm)
 """
 
 

@@ -298,3 +298,14 @@ def test_engine_programs_in_a_case_file_need_consent(tmp_path, capsys, monkeypat
     data["engine"]["options"]["commands"] = ["variable x equal 1"]
     case.write_text(yaml.safe_dump(data))
     assert main(["--allow-engine-programs", "evaluate", str(case)]) == 0
+
+
+def test_python_api_page_runs(tmp_path, monkeypatch):
+    """The example of docs/python-api.md, as it stands there."""
+    import pathlib
+    import re
+    text = (pathlib.Path(__file__).parents[1] / "docs/python-api.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "docs/python-api.md", "exec"), {})
+    assert (tmp_path / "chi.npy").is_file()
