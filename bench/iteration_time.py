@@ -24,7 +24,8 @@ from deto_engines.optimiser import Optimiser
 from deto_engines.registry import create_engine
 
 SIZES = {"40x12": (40, 12, None), "60x20": (60, 20, None), "75x25": (75, 25, None),
-         "135x45": (135, 45, None), "hcp-20k": (34, 24, 26), "l-shape-deto": "l_shape_deto.yaml"}
+         "135x45": (135, 45, None), "hcp-20k": (34, 24, 26), "hcp-84k": (75, 45, 25),
+         "l-shape-deto": "l_shape_deto.yaml"}
 ROOT = Path(__file__).resolve().parents[1]
 # (chi map, engine options) measured per engine; the first is the engine's default (Newton
 # corrections of the engine's forces, warm started), then the engine's own minimiser

@@ -41,7 +41,7 @@ class DemEngine(Engine):
         "linear_solver": "auto",     # newton: the tangent's factorisation (as the reference's)
         "warm_start": True,          # start from the previous design's equilibrium
     }
-    option_choices = {"linear_solver": {"auto", "superlu", "pardiso"}}
+    option_choices = {"linear_solver": {"auto", "superlu", "pardiso", "amg"}}
 
     def _build(self, model):
         self.units = InternalUnits.of(model)

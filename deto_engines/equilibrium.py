@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import ConvergenceError, MechanismError
 from .mechanics import bond_energy, internal_force
-from .tangent import Tangent, factorise
+from .tangent import Tangent, TangentSolver
 
 EPS = np.finfo(float).eps
 FLOOR_FACTOR = 10.0     # how far above eps |x| / |u| the displacement error can be pushed
@@ -45,6 +45,14 @@ class NewtonCorrector:
     def __init__(self, engine, model, options=NewtonOptions()):
         self.engine, self.model, self.options = engine, model, options
         self.tangent = Tangent(model)
+        self._solvers = {}
+
+    def _solver(self, sim, free_map):
+        """The simulation's tangent solver, kept across designs (an AMG hierarchy is reused)."""
+        if sim.name not in self._solvers:
+            self._solvers[sim.name] = TangentSolver(self.engine, sim.name, self.model,
+                                                    self.options.linear_solver, free_map)
+        return self._solvers[sim.name]
 
     def solve(self, sim, k, net_force, start=None, extent=None):
         """(u, info): equilibrium displacements (n, dim) of simulation `sim` with bond stiffness
@@ -127,8 +135,7 @@ class NewtonCorrector:
             fresh = lu is None
             if fresh:
                 try:
-                    lu = factorise(self.tangent.matrix(k, u, free_map), self.engine, sim.name,
-                                   model, opt.linear_solver)
+                    lu = self._solver(sim, free_map).factor(self.tangent.matrix(k, u, free_map))
                 except MechanismError as e:
                     state["why"] = e.message
                     return False, state

@@ -1,8 +1,13 @@
-"""The tangent stiffness of a bond network and its factorisation, shared by the reference
+"""The tangent stiffness of a bond network and the solves with it, shared by the reference
 engine's Newton-Raphson and the Newton corrector that drives DEM engines' forces to zero.
 
 Geometrically exact: each bond contributes k g''(s) n n^T along its deformed direction and the
-geometric stiffness k g'(s) / r (I - n n^T) across it.
+geometric stiffness k g'(s) / r (I - n n^T) across it. The sparse pattern of a support pattern
+is found once; each assembly then only sums the bond blocks into it.
+
+Solvers: SuperLU (2D, small 3D), PARDISO when asked for, and for 3D tangents from
+ITERATIVE_FROM free DOFs conjugate gradients preconditioned by smoothed-aggregation AMG, whose
+memory grows like the matrix's (a direct factor of an 84k-particle HCP lattice took 24 GB).
 """
 import numpy as np
 import scipy.sparse as sp
@@ -11,12 +16,13 @@ from scipy.sparse.linalg import splu
 from .errors import ConvergenceError, MechanismError
 from .mechanics import bond_geometry
 
-PARDISO_FROM = 30_000     # free DOFs from which PARDISO (when installed) factorises
+ITERATIVE_FROM = 30_000   # free DOFs from which 3D tangents are solved by AMG-CG (auto)
+AMG_TOLERANCE = 1e-3      # relative residual of each iterative solve (an inexact Newton step)
+AMG_MAX_ITERATIONS = 2000
 
 
 class Tangent:
-    """Assembles K(u) on the free DOFs of one support pattern; the sparsity pattern of the
-    2 dim x 2 dim bond blocks is built once per model."""
+    """Assembles K(u) on the free DOFs of a support pattern."""
 
     def __init__(self, model):
         self.model = model
@@ -24,6 +30,7 @@ class Tangent:
         dofs = (b[:, :, None] * dim + np.arange(dim)).reshape(len(b), 2 * dim)
         self._rows = np.repeat(dofs, 2 * dim, axis=1).ravel()
         self._cols = np.tile(dofs, (1, 2 * dim)).ravel()
+        self._patterns = {}
 
     @staticmethod
     def free_map(fixed):
@@ -32,54 +39,92 @@ class Tangent:
         m[~fixed] = np.arange((~fixed).sum())
         return m
 
+    def _pattern(self, free_map):
+        """(kept block entries, their slot in the CSC data, indptr, indices, n_free)."""
+        key = free_map.tobytes()
+        if key not in self._patterns:
+            n_free = int((free_map >= 0).sum())
+            rows, cols = free_map[self._rows], free_map[self._cols]
+            keep = np.flatnonzero((rows >= 0) & (cols >= 0))
+            # column-major keys: sorted unique keys are the CSC order
+            flat, slot = np.unique(cols[keep].astype(np.int64) * n_free + rows[keep],
+                                   return_inverse=True)
+            indptr = np.searchsorted(flat // n_free, np.arange(n_free + 1))
+            if len(self._patterns) >= 4:            # a case has a few support patterns
+                self._patterns.pop(next(iter(self._patterns)))
+            self._patterns[key] = (keep, slot.ravel(), indptr,
+                                   (flat % n_free).astype(np.int32), n_free)
+        return self._patterns[key]
+
     def matrix(self, k, u, free_map):
-        model, dim = self.model, self.model.dim
-        n_free = int((free_map >= 0).sum())
-        _, r, n, s = bond_geometry(model, u)
-        pot = model.potential
+        dim = self.model.dim
+        _, r, n, s = bond_geometry(self.model, u)
+        pot = self.model.potential
         kn = k * pot.stiffness(s)
         kt = k * pot.force(s) / r
         nn = n[:, :, None] * n[:, None, :]
         kb = kn[:, None, None] * nn + kt[:, None, None] * (np.eye(dim) - nn)
         block = np.concatenate([np.concatenate([kb, -kb], axis=2),
                                 np.concatenate([-kb, kb], axis=2)], axis=1)
-        rows, cols = free_map[self._rows], free_map[self._cols]
-        keep = (rows >= 0) & (cols >= 0)
-        return sp.csc_matrix((block.ravel()[keep], (rows[keep], cols[keep])),
-                             shape=(n_free, n_free))
+        keep, slot, indptr, indices, n_free = self._pattern(free_map)
+        data = np.bincount(slot, block.ravel()[keep], minlength=len(indices))
+        return sp.csc_matrix((data, indices, indptr), shape=(n_free, n_free))
 
 
-def factorise(K, engine, sim_name, model, linear_solver="auto"):
-    """A factorisation of K with .solve(b); MechanismError where K is singular."""
+class TangentSolver:
+    """Solves with the tangents of one simulation: SuperLU, PARDISO, or AMG-CG (a hierarchy
+    per tangent: building one costs about as much as two solves with it, and an earlier
+    design's hierarchy needed ten times the iterations, measured)."""
+
+    def __init__(self, engine, sim_name, model, linear_solver, free_map):
+        self.engine, self.sim_name, self.model = engine, sim_name, model
+        self.free_map = free_map
+        self.choice = linear_solver
+        if linear_solver == "auto" and int((free_map >= 0).sum()) >= ITERATIVE_FROM:
+            self.choice = "amg" if model.dim == 3 else ("pardiso" if _has_pardiso() else
+                                                       "superlu")
+
+    def factor(self, K):
+        """An object with .solve(b) for K; MechanismError where K is singular."""
+        try:
+            if self.choice == "amg":
+                return _AmgCg(K, self)
+            if _use_pardiso(K, self.engine, self.choice):
+                return _Pardiso(K)
+            return splu(K, permc_spec="MMD_AT_PLUS_A")
+        except RuntimeError as e:
+            model = self.model
+            weak = np.flatnonzero(np.bincount(model.bonds.ravel(), minlength=model.n)
+                                  < model.dim) + 1
+            raise MechanismError(
+                self.engine, f"simulation '{self.sim_name}': the stiffness matrix is singular "
+                f"({e}); the structure is a mechanism" +
+                (f" (particles with fewer than {model.dim} bonds: ids {weak[:10].tolist()})"
+                 if len(weak) else ""),
+                "add supports against rigid-body motion or remove loosely bonded particles"
+            ) from None
+
+
+def _has_pardiso():
     try:
-        if _use_pardiso(K, engine, linear_solver):
-            return _Pardiso(K)
-        return splu(K, permc_spec="MMD_AT_PLUS_A")
-    except RuntimeError as e:
-        weak = np.flatnonzero(np.bincount(model.bonds.ravel(), minlength=model.n) < model.dim) + 1
-        raise MechanismError(
-            engine, f"simulation '{sim_name}': the stiffness matrix is singular ({e}); the "
-            "structure is a mechanism" + (f" (particles with fewer than {model.dim} "
-                                          f"bonds: ids {weak[:10].tolist()})" if len(weak) else ""),
-            "add supports against rigid-body motion or remove loosely bonded particles") from None
+        import pypardiso  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def _use_pardiso(K, engine, choice):
-    if choice == "superlu":
+    if choice != "pardiso":
         return False
     try:
         import pypardiso  # noqa: F401  (optional: MKL PARDISO, nested-dissection ordering)
     except ImportError:
-        if choice == "pardiso":
-            raise ConvergenceError(engine, "linear_solver 'pardiso' asked for but pypardiso "
-                                   "is not installed", "pip install 'deto-engines[fast]'")
-        return False
-    return choice == "pardiso" or K.shape[0] >= PARDISO_FROM
+        raise ConvergenceError(engine, "linear_solver 'pardiso' asked for but pypardiso is not "
+                               "installed", "pip install 'deto-engines[fast]'") from None
+    return True
 
 
 class _Pardiso:
-    """SuperLU's fill explodes on 3D lattices, PARDISO's not."""
-
     def __init__(self, K):
         import pypardiso
         self.K = K.tocsr()
@@ -89,3 +134,44 @@ class _Pardiso:
 
     def solve(self, b):
         return self.solver.solve(self.K, b)
+
+
+def _jacobi(K):
+    """1 / sqrt|diag K|: the scaling that makes the diagonal one (compressed bonds' geometric
+    terms can make an entry negative)."""
+    d = np.sqrt(np.abs(K.diagonal()))
+    if not np.all(d > 0):
+        raise RuntimeError("a free DOF without stiffness")
+    return 1.0 / d
+
+
+class _AmgCg:
+    """CG on the Jacobi-scaled tangent, preconditioned by smoothed-aggregation AMG (pyamg)
+    with the rigid-body modes on the free DOFs as near-nullspace, so that a 1e12 stiffness
+    contrast between solid and void does not set the pace. Each solve reaches AMG_TOLERANCE
+    relative to its right-hand side: an inexact Newton step, whose error the next Newton
+    iteration removes (the Newton loops judge the true residual)."""
+
+    def __init__(self, K, owner):
+        import pyamg
+        from .supports import rigid_body_modes
+        self.owner = owner
+        self.scale = _jacobi(K)
+        self.S = (sp.diags(self.scale) @ K @ sp.diags(self.scale)).tocsr()
+        model = owner.model
+        modes = rigid_body_modes(model.positions / model.length_scale)
+        B = modes[np.flatnonzero(owner.free_map >= 0)] / self.scale[:, None]
+        self.ml = pyamg.smoothed_aggregation_solver(
+            self.S, B=B, strength=("symmetric", {"theta": 0.0}), max_coarse=500)
+
+    def solve(self, b):
+        residuals = []
+        y = self.ml.solve(self.scale * b, tol=AMG_TOLERANCE, accel="cg",
+                          maxiter=AMG_MAX_ITERATIONS, residuals=residuals)
+        if residuals[-1] > 10 * AMG_TOLERANCE * residuals[0]:
+            raise ConvergenceError(
+                self.owner.engine, f"simulation '{self.owner.sim_name}': AMG-preconditioned CG "
+                f"reached a relative residual of {residuals[-1] / residuals[0]:.1e} > "
+                f"{AMG_TOLERANCE:.0e} in {len(residuals) - 1} iterations",
+                "engine option linear_solver: pardiso or superlu (direct, more memory)")
+        return self.scale * y

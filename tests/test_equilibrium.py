@@ -177,3 +177,29 @@ def test_dynamic_runs_are_not_checked():
                                     "force": [0.0, -1.0]}]}]}))
     from deto_engines.supports import check_supported
     check_supported(model, "any")          # a pendulum may swing
+
+
+@pytest.mark.parametrize("engine", [available(e) for e in ("reference", "lammps")])
+def test_iterative_tangent_solves_match_direct_ones_in_3d(engine):
+    """AMG-preconditioned CG (the default for 3D tangents from 30k free DOFs) against SuperLU on
+    a heterogeneous 3D design, for the reference engine's Newton and the DEM corrector."""
+    D = 1e-3
+    model = Model.from_case(parse_case({
+        "name": "block", "geometry": {"lattice": "hcp3d", "nelx": 12, "nely": 6, "nelz": 5,
+                                      "diameter": D},
+        "interaction": {"potential": "harmonic", "k0": 1e8},
+        "design": {"volume_fraction": 0.4}, "filter": {"radius": 1.5 * D},
+        "supports": [{"select": {"box": [[None, 0.6 * D], [None, None], [None, None]]},
+                      "fix": ["x", "y", "z"]}],
+        "simulations": [{"name": "load", "loads": [
+            {"select": {"box": [[11 * D, None], [None, None], [None, None]]},
+             "force": [0.0, -10.0, 0.0]}]}]}))
+    chi = np.random.default_rng(5).uniform(0.05, 1.0, model.n)
+    out = {}
+    for solver in ("superlu", "amg"):
+        with create_engine(engine, {"linear_solver": solver}) as eng:
+            eng.setup(model)
+            out[solver] = combine(model, eng.evaluate(chi))
+    (J0, dJ0, _), (J1, dJ1, _) = out["superlu"], out["amg"]
+    assert abs(J1 - J0) <= 1e-9 * abs(J0)
+    assert np.linalg.norm(dJ1 - dJ0) <= 1e-7 * np.linalg.norm(dJ0)

@@ -13,7 +13,7 @@ from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError
 from deto_engines.mechanics import internal_force
 from deto_engines.potentials import POTENTIALS
-from deto_engines.tangent import Tangent, factorise
+from deto_engines.tangent import Tangent, TangentSolver
 
 
 class ReferenceEngine(Engine):
@@ -34,7 +34,7 @@ class ReferenceEngine(Engine):
                                       # superlu | pardiso
     }
 
-    option_choices = {"linear_solver": {"auto", "superlu", "pardiso"}}
+    option_choices = {"linear_solver": {"auto", "superlu", "pardiso", "amg"}}
 
     @classmethod
     def availability(cls):
@@ -43,7 +43,14 @@ class ReferenceEngine(Engine):
 
     def _build(self, model):
         self._tangent = Tangent(model)
-        self._warm = {}
+        self._warm, self._solvers = {}, {}
+
+    def _solver(self, sim, free_map):
+        """The simulation's tangent solver, kept across designs (an AMG hierarchy is reused)."""
+        if sim.name not in self._solvers:
+            self._solvers[sim.name] = TangentSolver(self.name, sim.name, self.model,
+                                                    self.options["linear_solver"], free_map)
+        return self._solvers[sim.name]
 
     def _run(self, sim, chi):
         model, opt = self.model, self.options
@@ -105,8 +112,7 @@ class ReferenceEngine(Engine):
         lu, res_rel, step = None, np.abs(R).max() / scale, np.inf
         for it in range(1, opt["max_iterations"] + 1):
             if lu is None:
-                lu = factorise(self._tangent.matrix(k, u, free_map), self.name, sim.name, model,
-                               opt["linear_solver"])
+                lu = self._solver(sim, free_map).factor(self._tangent.matrix(k, u, free_map))
             du = -lu.solve(R)
             if not np.all(np.isfinite(du)):
                 return False, it, np.inf
