@@ -130,10 +130,6 @@ class Case:
     output: Output
     raw: dict = field(repr=False, default_factory=dict)
 
-    @property
-    def dim(self):
-        return 3 if self.geometry.lattice == "hcp3d" else 2 if self.geometry.lattice == "hex2d" else None
-
 
 class _Loader(yaml.SafeLoader):
     """SafeLoader that also reads 1e8 / 1.0e-3 as floats (YAML 1.1 wants a sign and a dot)."""
@@ -310,8 +306,9 @@ def parse_case(data, path=None, overrides=None):
               required=("name", "geometry", "interaction", "design", "simulations"))
     base = path.parent if path else Path(".")
     name = data["name"]
-    if not isinstance(name, str) or not name:
-        r.fail("name", "a non-empty string", name)
+    if not isinstance(name, str) or not name or len(name) > 200 or \
+            any(not c.isprintable() for c in name):
+        r.fail("name", "a non-empty printable string of at most 200 characters", name)
 
     engine = data.get("engine", "reference")
     engine_options = {}

@@ -62,6 +62,9 @@ class ChiMap:
         columns, rows = None, []
         for line in open(path):
             line = line.split("#")[0].strip()
+            if line.startswith("num_mat") and line.split()[1:2] != ["1"]:
+                raise ValueError(f"{path}: '{line}': chi maps of several materials are not "
+                                 "supported here; give one material (num_mat 1)")
             if not line or line.startswith("num_mat"):
                 continue
             if line.startswith("PROPERTIES:"):
@@ -70,7 +73,12 @@ class ChiMap:
             rows.append(line.split())
         if columns is None or "chi" not in columns:
             raise ValueError(f"{path}: no 'PROPERTIES: chi ...' header line")
+        if any(len(r) != len(columns) for r in rows):
+            raise ValueError(f"{path}: every row needs the {len(columns)} columns {columns}")
         table = {c: [r[k] for r in rows] for k, c in enumerate(columns)}
+        if len(set(table.get("material", []))) > 1:
+            raise ValueError(f"{path}: materials {sorted(set(table['material']))}: chi maps of "
+                             "several materials are not supported here")
         order = np.argsort([float(c) for c in table["chi"]])
         props = {c: np.array([float(table[c][k]) for k in order]) for c in columns
                  if c not in ("chi", "material")}

@@ -26,12 +26,6 @@ def bond_energy(model, k, u):
     return k * model.potential.energy(s)
 
 
-def bond_tension(model, k, u):
-    """Tension (positive) in each bond: k g'(s)."""
-    _, _, _, s = bond_geometry(model, u)
-    return k * model.potential.force(s)
-
-
 def internal_force(model, k, u):
     """Gradient of U_tot with respect to the positions, (n, dim), and the bond energies."""
     _, _, n, s = bond_geometry(model, u)

@@ -137,9 +137,20 @@ class Model:
 
         design = case.design
         spec = design.chi_map
-        chi_map = {"continuous": lambda: ChiMap(),
-                   "levels": lambda: ChiMap.uniform(spec.levels, design.chi_min),
-                   "file": lambda: ChiMap.read(spec.file)}[spec.kind]()
+        try:
+            chi_map = {"continuous": lambda: ChiMap(),
+                       "levels": lambda: ChiMap.uniform(spec.levels, design.chi_min),
+                       "file": lambda: ChiMap.read(spec.file)}[spec.kind]()
+        except (OSError, ValueError, IndexError) as e:
+            raise CaseError(path, "design.chi_map", "a readable chi map (DETO chimap.dat: "
+                            "'PROPERTIES: chi material type', one row per level)", str(e))
+        if chi_map.levels is not None and chi_map.levels[0] < design.chi_min * (1 - 1e-12):
+            # DETO reads 0.0 as a removed particle: no static solve can hold it, and engines
+            # would disagree on what it means
+            raise CaseError(path, "design.chi_map", f"levels at or above design.chi_min "
+                            f"({design.chi_min:g}); write the void level as {design.chi_min:g} "
+                            "(DETO_3D's L-shape map uses 0.001) or lower design.chi_min",
+                            f"lowest level {chi_map.levels[0]:g}")
         design_mask = np.ones(n, dtype=bool)
         fixed_chi = np.full(n, np.nan)
         for i, (sel, chi) in enumerate(design.fixed):

@@ -24,8 +24,7 @@ from .expression import evaluate, run_quantities
 @dataclass(frozen=True)
 class Objective:
     name: str
-    sense: int
-    description: str
+    sense: int                    # +1 minimised, -1 maximised
 
     def value(self, result, statistic="final"):
         """The objective of a result; for dynamic runs `statistic` (final, max, mean) of its
@@ -73,12 +72,10 @@ def objective_of(sim):
 
 
 OBJECTIVES = {
-    "compliance": Objective("compliance", +1, "complementary energy U* = F.u - U (minimised)"),
-    "strain_energy": Objective("strain_energy", -1, "strain energy U (maximised)"),
-    "kinetic_energy": Objective("kinetic_energy", +1, "kinetic energy of a dynamic run "
-                                "(minimised)"),
-    "fracture_energy": Objective("fracture_energy", +1, "energy taken out by broken bonds, "
-                                 "U_frac = E_in - E_final (minimised)"),
+    "compliance": Objective("compliance", +1),
+    "strain_energy": Objective("strain_energy", -1),
+    "kinetic_energy": Objective("kinetic_energy", +1),
+    "fracture_energy": Objective("fracture_energy", +1),
 }
 
 

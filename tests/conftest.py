@@ -1,7 +1,6 @@
 import copy
 
 import numpy as np
-import pytest
 
 from deto_engines import Model
 from deto_engines.case import parse_case
@@ -49,11 +48,6 @@ def model_of(data):
 
 def random_design(model, seed=0, lo=0.05, hi=1.0):
     return np.random.default_rng(seed).uniform(lo, hi, model.n)
-
-
-@pytest.fixture
-def beam_model():
-    return model_of(beam_dict())
 
 
 def evaluate(engine, model, chi):

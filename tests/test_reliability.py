@@ -309,3 +309,28 @@ def test_python_api_page_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     exec(compile(code, "docs/python-api.md", "exec"), {})
     assert (tmp_path / "chi.npy").is_file()
+
+
+@pytest.mark.parametrize("name", ["x" * 50_000_000, "two\nlines", ""])
+def test_case_names_are_short_printable_text(name):
+    data = beam_dict()
+    data["name"] = name
+    with pytest.raises(CaseError, match="key 'name'") as err:
+        parse_case(data)
+    assert len(str(err.value)) < 1000
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("num_mat 1\nPROPERTIES: chi material type\n0.0 homo 1\n0.5 homo 2\n1.0 homo 3\n",
+     "levels at or above design.chi_min"),
+    ("num_mat 2\nPROPERTIES: chi material type\n0.001 alpha 1\n1.0 beta 2\n", "several materials"),
+    ("num_mat 1\nchi material type\n0.1 homo 1\n", "PROPERTIES"),
+    ("num_mat 1\nPROPERTIES: chi material type\n0.5 homo\n", "columns"),
+], ids=["zero-level", "multi-material", "no-header", "short-row"])
+def test_deto_chi_maps_that_cannot_be_honoured_are_refused_alike(tmp_path, text, expected):
+    """One verdict for every engine: the chi map is checked when the model is built."""
+    (tmp_path / "chimap.dat").write_text(text)
+    data = beam_dict()
+    data["design"]["chi_map"] = {"file": str(tmp_path / "chimap.dat")}
+    with pytest.raises(CaseError, match=f"design.chi_map'.*{expected}"):
+        model_of(data)
