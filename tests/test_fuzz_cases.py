@@ -48,7 +48,7 @@ def _run(tmp_path, text, capsys):
     return rc, capsys.readouterr().err
 
 
-FUZZ = settings(max_examples=200, deadline=None, derandomize=True,
+FUZZ = settings(max_examples=400, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
