@@ -33,8 +33,9 @@ def _engine_for(case, args):
 class _Progress:
     def on_start(self, model, history, max_iterations):
         from tqdm import tqdm
-        self.bar = tqdm(total=max_iterations, initial=len(history), unit="it",
-                        desc=model.name, file=sys.stderr, mininterval=0.5)
+        # iterations 0..max: max + 1 evaluations; no bar when stderr is not a terminal
+        self.bar = tqdm(total=max_iterations + 1, initial=len(history), unit="it",
+                        desc=model.name, file=sys.stderr, mininterval=0.5, disable=None)
 
     def on_iteration(self, it, chi, evaluation, row):
         self.bar.set_postfix(J=f"{row['objective']:.5g}", change=f"{row['change']:.3g}")
