@@ -297,19 +297,8 @@ def _expression_objective(r, s, key, sim):
                "sensitivity", "direct")
 
 
-def parse_case(data, path=None, overrides=None):
-    r = _Reader(path)
-    data = _merge(data if isinstance(data, dict) else r.fail("(top level)", "a mapping", data),
-                  overrides)
-    r.section(data, "", ("name", "engine", "geometry", "interaction", "design", "filter",
-                         "supports", "simulations", "optimiser", "output"),
-              required=("name", "geometry", "interaction", "design", "simulations"))
-    base = path.parent if path else Path(".")
-    name = data["name"]
-    if not isinstance(name, str) or not name or len(name) > 200 or \
-            any(not c.isprintable() for c in name):
-        r.fail("name", "a non-empty printable string of at most 200 characters", name)
-
+def _engine_section(r, data):
+    """engine: a name, or {name, options}."""
     engine = data.get("engine", "reference")
     engine_options = {}
     if isinstance(engine, dict):
@@ -320,7 +309,11 @@ def parse_case(data, path=None, overrides=None):
         engine = engine["name"]
     if not isinstance(engine, str):
         r.fail("engine", "an engine name or {name: ..., options: {...}}", engine)
+    return engine, engine_options
 
+
+def _geometry_section(r, data, base):
+    """geometry: a lattice or a particle file, cut-outs; (geometry, dim or None)."""
     g = r.section(data["geometry"], "geometry",
                   ("lattice", "nelx", "nely", "nelz", "diameter", "file", "remove"),
                   required=("lattice", "diameter"))
@@ -346,7 +339,11 @@ def parse_case(data, path=None, overrides=None):
     if not isinstance(remove, list):
         r.fail("geometry.remove", "a list of selections", remove)
     geometry.remove = [r.selection(s, f"geometry.remove[{i}]", dim) for i, s in enumerate(remove)]
+    return geometry, dim
 
+
+def _interaction_section(r, data):
+    """interaction: the bond law, k0, cutoff, density, breakage, contacts."""
     it = r.section(data["interaction"], "interaction", ("potential", "k0", "a", "bond_cutoff",
                                                         "density", "break_strain", "contact"),
                    required=("potential", "k0"))
@@ -365,7 +362,11 @@ def parse_case(data, path=None, overrides=None):
         interaction.contact = (r.number(ct, "young", "interaction.contact", positive=True),
                                r.number(ct, "poisson", "interaction.contact", 0.3, lo=-0.99,
                                         hi=0.49))
+    return interaction
 
+
+def _design_section(r, data, base, dim):
+    """design: volume fraction, penalty, chi_min, chi map, fixed particles."""
     d = r.section(data["design"], "design",
                   ("volume_fraction", "penalty", "chi_min", "chi_map", "fixed", "initial"),
                   required=("volume_fraction",))
@@ -397,11 +398,11 @@ def parse_case(data, path=None, overrides=None):
         r.section(f, key, ("select", "chi"), required=("select",))
         design.fixed.append((r.selection(f["select"], key + ".select", dim),
                              r.number(f, "chi", key, 1.0, lo=design.chi_min, hi=1.0)))
+    return design
 
-    flt = data.get("filter") or {}
-    r.section(flt, "filter", ("radius",))
-    filter_radius = r.number(flt, "radius", "filter", 0.0, lo=0.0, allow_none=True)
 
+def _supports_section(r, data, dim):
+    """supports: selections and the axes they hold."""
     supports = []
     sup = data.get("supports") or []
     if not isinstance(sup, list):
@@ -414,81 +415,92 @@ def parse_case(data, path=None, overrides=None):
         if not isinstance(fix, list) or not fix or not all(a in axes for a in fix):
             r.fail(key + ".fix", f"a non-empty list of axes from {list(axes)}", fix)
         supports.append((r.selection(s["select"], key + ".select", dim), list(fix)))
+    return supports
 
+
+def _simulation(r, s, i, dim, interaction):
+    """One entry of `simulations`, key simulations[i]."""
+    key = f"simulations[{i}]"
+    r.section(s, key, ("name", "type", "loads", "objective", "weight", "sensitivity",
+                       "timestep", "steps", "fd_step", "fd_scheme", "record_every",
+                       "statistic", "expression", "maximise", "quantities", "damping"),
+              required=("name",))
+    sim = Simulation(str(s["name"]), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
+                     objective=r.choice(s, "objective", key, OBJECTIVES, "compliance"),
+                     weight=r.number(s, "weight", key, 1.0, lo=0.0),
+                     sensitivity=r.choice(s, "sensitivity", key, SENSITIVITIES,
+                                          "finite_difference" if s.get("type") == "dynamic"
+                                          or s.get("objective") == "expression"
+                                          else "direct"),
+                     fd_step=r.number(s, "fd_step", key, None, positive=True, hi=0.5),
+                     fd_scheme=r.choice(s, "fd_scheme", key, ("forward", "central"),
+                                        "forward"))
+    if sim.type == "dynamic":
+        sim.timestep = r.number(s, "timestep", key, positive=True)
+        sim.steps = r.number(s, "steps", key, integer=True, lo=1)
+        sim.record_every = r.number(s, "record_every", key, max(1, sim.steps // 200),
+                                    integer=True, lo=1)
+        sim.statistic = r.choice(s, "statistic", key, STATISTICS, "final")
+        sim.damping = r.number(s, "damping", key, 0.0, lo=0.0)
+        if interaction.density is None:
+            r.fail("interaction.density", "a particle density (mass per volume) for the "
+                   f"dynamic simulation '{sim.name}'")
+        if sim.sensitivity == "direct":
+            r.fail(key + ".sensitivity", "finite_difference: a dynamic simulation has no "
+                   "direct sensitivity", "direct")
+    else:
+        for k in ("statistic", "record_every", "damping", "timestep", "steps"):
+            if k in s:
+                r.fail(f"{key}.{k}", "type: dynamic to go with it (a static simulation "
+                       "has no time)", s[k])
+    if sim.objective in ("kinetic_energy", "fracture_energy") and sim.type != "dynamic":
+        r.fail(key + ".objective", "compliance or strain_energy for a static simulation",
+               sim.objective)
+    _expression_objective(r, s, key, sim)
+    loads = s.get("loads") or []
+    if not isinstance(loads, list):
+        r.fail(key + ".loads", "a list of loads", loads)
+    for j, ld in enumerate(loads):
+        lkey = f"{key}.loads[{j}]"
+        r.section(ld, lkey, ("select",) + LOAD_KINDS, required=("select",))
+        kinds = [k for k in LOAD_KINDS if k in ld]
+        if len(kinds) != 1:
+            r.fail(lkey, "exactly one of force / displacement / velocity", sorted(ld))
+        kind = kinds[0]
+        vec = r.vector(ld[kind], f"{lkey}.{kind}", dim, allow_none=(kind == "displacement"))
+        sim.loads.append(Load(r.selection(ld["select"], lkey + ".select", dim), kind, vec))
+    if not sim.loads:
+        r.fail(key + ".loads", "at least one load (force, displacement or velocity)", loads)
+    if sim.type == "static" and any(ld.kind == "velocity" for ld in sim.loads):
+        r.fail(key + ".loads", "force or displacement loads in a static simulation", "velocity")
+    if sim.type == "static" and sim.objective == "strain_energy" and \
+            sim.sensitivity == "direct" and any(ld.kind == "force" for ld in sim.loads):
+        # J = -U would rise while OC lowers U: its direct sensitivity holds for imposed
+        # displacements only
+        r.fail(key + ".objective", "compliance for a simulation loaded by forces "
+               "(strain_energy is maximised and meant for imposed displacements; under dead "
+               "loads in the linear range the complementary energy U* equals the bond "
+               "energy U that DETO_3D's ebond minimises)", "strain_energy")
+    return sim
+
+
+def _simulations_section(r, data, dim, interaction):
+    """simulations: one or more, unique names, one with weight > 0."""
     sims = data["simulations"]
     if not isinstance(sims, list) or not sims:
         r.fail("simulations", "a non-empty list of simulations", sims)
-    simulations = []
-    for i, s in enumerate(sims):
-        key = f"simulations[{i}]"
-        r.section(s, key, ("name", "type", "loads", "objective", "weight", "sensitivity",
-                           "timestep", "steps", "fd_step", "fd_scheme", "record_every",
-                           "statistic", "expression", "maximise", "quantities", "damping"),
-                  required=("name",))
-        sim = Simulation(str(s["name"]), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
-                         objective=r.choice(s, "objective", key, OBJECTIVES, "compliance"),
-                         weight=r.number(s, "weight", key, 1.0, lo=0.0),
-                         sensitivity=r.choice(s, "sensitivity", key, SENSITIVITIES,
-                                              "finite_difference" if s.get("type") == "dynamic"
-                                              or s.get("objective") == "expression"
-                                              else "direct"),
-                         fd_step=r.number(s, "fd_step", key, None, positive=True, hi=0.5),
-                         fd_scheme=r.choice(s, "fd_scheme", key, ("forward", "central"),
-                                            "forward"))
-        if sim.type == "dynamic":
-            sim.timestep = r.number(s, "timestep", key, positive=True)
-            sim.steps = r.number(s, "steps", key, integer=True, lo=1)
-            sim.record_every = r.number(s, "record_every", key, max(1, sim.steps // 200),
-                                        integer=True, lo=1)
-            sim.statistic = r.choice(s, "statistic", key, STATISTICS, "final")
-            sim.damping = r.number(s, "damping", key, 0.0, lo=0.0)
-            if interaction.density is None:
-                r.fail("interaction.density", "a particle density (mass per volume) for the "
-                       f"dynamic simulation '{sim.name}'")
-            if sim.sensitivity == "direct":
-                r.fail(key + ".sensitivity", "finite_difference: a dynamic simulation has no "
-                       "direct sensitivity", "direct")
-        else:
-            for k in ("statistic", "record_every", "damping", "timestep", "steps"):
-                if k in s:
-                    r.fail(f"{key}.{k}", "type: dynamic to go with it (a static simulation "
-                           "has no time)", s[k])
-        if sim.objective in ("kinetic_energy", "fracture_energy") and sim.type != "dynamic":
-            r.fail(key + ".objective", "compliance or strain_energy for a static simulation",
-                   sim.objective)
-        _expression_objective(r, s, key, sim)
-        loads = s.get("loads") or []
-        if not isinstance(loads, list):
-            r.fail(key + ".loads", "a list of loads", loads)
-        for j, ld in enumerate(loads):
-            lkey = f"{key}.loads[{j}]"
-            r.section(ld, lkey, ("select",) + LOAD_KINDS, required=("select",))
-            kinds = [k for k in LOAD_KINDS if k in ld]
-            if len(kinds) != 1:
-                r.fail(lkey, "exactly one of force / displacement / velocity", sorted(ld))
-            kind = kinds[0]
-            vec = r.vector(ld[kind], f"{lkey}.{kind}", dim, allow_none=(kind == "displacement"))
-            sim.loads.append(Load(r.selection(ld["select"], lkey + ".select", dim), kind, vec))
-        if not sim.loads:
-            r.fail(key + ".loads", "at least one load (force, displacement or velocity)", loads)
-        if sim.type == "static" and any(ld.kind == "velocity" for ld in sim.loads):
-            r.fail(key + ".loads", "force or displacement loads in a static simulation", "velocity")
-        if sim.type == "static" and sim.objective == "strain_energy" and \
-                sim.sensitivity == "direct" and any(ld.kind == "force" for ld in sim.loads):
-            # J = -U would rise while OC lowers U: its direct sensitivity holds for imposed
-            # displacements only
-            r.fail(key + ".objective", "compliance for a simulation loaded by forces "
-                   "(strain_energy is maximised and meant for imposed displacements; under dead "
-                   "loads in the linear range the complementary energy U* equals the bond "
-                   "energy U that DETO_3D's ebond minimises)", "strain_energy")
-        simulations.append(sim)
+    simulations = [_simulation(r, s, i, dim, interaction) for i, s in enumerate(sims)]
     if not any(s.weight > 0 for s in simulations):
         r.fail("simulations", "at least one simulation with weight > 0 (the objective is their "
                "weighted sum)", [s.weight for s in simulations])
     names = [s.name for s in simulations]
     if len(set(names)) != len(names):
         r.fail("simulations", "unique simulation names", names)
+    return simulations
 
+
+def _optimiser_section(r, data):
+    """optimiser: method, move limit, stop rules."""
     o = data.get("optimiser") or {}
     r.section(o, "optimiser", ("method", "move_limit", "max_iterations", "tolerance", "stop",
                                "window", "objective_tolerance", "workers"))
@@ -505,13 +517,40 @@ def parse_case(data, path=None, overrides=None):
     if not isinstance(stop, list) or not stop or not all(x in STOP_RULES for x in stop):
         r.fail("optimiser.stop", f"a rule or list of rules from {list(STOP_RULES)}", stop)
     optimiser.stop = list(stop)
+    return optimiser
 
+
+def _output_section(r, data, name):
+    """output: directory and dump interval."""
     out = data.get("output") or {}
     r.section(out, "output", ("directory", "dump_every"))
     directory = out.get("directory", f"runs/{name}")
     if not isinstance(directory, str):
         r.fail("output.directory", "a path", directory)
     output = Output(Path(directory), r.number(out, "dump_every", "output", 10, integer=True, lo=0))
+    return output
 
+
+def parse_case(data, path=None, overrides=None):
+    r = _Reader(path)
+    data = _merge(data if isinstance(data, dict) else r.fail("(top level)", "a mapping", data),
+                  overrides)
+    r.section(data, "", ("name", "engine", "geometry", "interaction", "design", "filter",
+                         "supports", "simulations", "optimiser", "output"),
+              required=("name", "geometry", "interaction", "design", "simulations"))
+    base = path.parent if path else Path(".")
+    name = data["name"]
+    if not isinstance(name, str) or not name or len(name) > 200 or \
+            any(not c.isprintable() for c in name):
+        r.fail("name", "a non-empty printable string of at most 200 characters", name)
+
+    engine, engine_options = _engine_section(r, data)
+    geometry, dim = _geometry_section(r, data, base)
+    interaction = _interaction_section(r, data)
+    design = _design_section(r, data, base, dim)
+    flt = data.get("filter") or {}
+    r.section(flt, "filter", ("radius",))
+    filter_radius = r.number(flt, "radius", "filter", 0.0, lo=0.0, allow_none=True)
     return Case(name, path, engine, engine_options, geometry, interaction, design, filter_radius,
-                supports, simulations, optimiser, output, raw=data)
+                _supports_section(r, data, dim), _simulations_section(r, data, dim, interaction),
+                _optimiser_section(r, data), _output_section(r, data, name), raw=data)
