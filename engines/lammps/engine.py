@@ -22,11 +22,11 @@ from deto_engines.dynamics import Trajectory, bonds_to_break, dynamic_result, in
 from deto_engines.dem import DemEngine, StaticState
 from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
-from deto_engines.lammps_data import box, id_ranges, write_data
+from deto_backends.lammps_family import box, support_and_load_commands, write_data
 from deto_engines.mechanics import hertz_scale
 from deto_engines.mpi import self_communicator
 from deto_engines.potentials import POTENTIALS
-from deto_engines.scaling import jacobi_masses, row_groups
+from deto_engines.scaling import jacobi_masses
 
 from . import library
 
@@ -237,18 +237,8 @@ class LammpsEngine(DemEngine):
     # --- running --------------------------------------------------------------------------
     def _simulation_fixes(self, sim):
         """Support, imposed-displacement and load fixes for one simulation; returns fix ids."""
-        model, fixes, cmds = self.model, [], []
-        pad = " NULL" if model.dim == 2 else ""
-        for p, (pattern, idx) in enumerate(row_groups(model.supported | sim.imposed)):
-            comps = " ".join("0.0" if h else "NULL" for h in pattern) + pad
-            cmds += [f"group hold{p} id {id_ranges(idx + 1)}", f"fix hold{p} hold{p} setforce {comps}"]
-            fixes.append(f"hold{p}")
-        for v, (vec, idx) in enumerate(row_groups(sim.force / self.F0)):
-            comps = " ".join(f"{c:.17g}" for c in vec) + (" 0.0" if model.dim == 2 else "")
-            cmds += [f"group load{v} id {id_ranges(idx + 1)}", f"fix load{v} load{v} addforce {comps}",
-                     f"fix_modify load{v} energy yes"]
-            fixes.append(f"load{v}")
-        self._cmd(*cmds)
+        commands, fixes = support_and_load_commands(self.model, sim, self.F0)
+        self._cmd(*commands)
         return fixes
 
     @contextmanager

@@ -30,23 +30,12 @@ from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
 from deto_engines.dem import DemEngine, StaticState
 from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
-from deto_engines.lammps_data import box, id_ranges, write_data
+from deto_backends.lammps_family import box, read_frames, support_and_load_commands, write_data
 from deto_engines.processes import CommandWorker, run_process, tail
-from deto_engines.scaling import row_groups
 
 TEMPLATES = Path(__file__).with_name("templates")
 
 
-def _read_frames(path, n):
-    """[(step, rows)] of a LAMMPS-style custom dump with n atoms per frame."""
-    lines = path.read_text().splitlines()
-    frames, i = [], 0
-    while i < len(lines):
-        step = int(lines[i + 1])
-        rows = np.loadtxt(lines[i + 9:i + 9 + n], ndmin=2)
-        frames.append((step, rows))
-        i += 9 + n
-    return frames
 MAX_GROUPS = 30          # LIGGGHTS allows 32 groups, 'all' included
 # Open MPI singleton start-up: ~0.35 s by default, ~0.04 s with these (measured)
 MPI_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_pml": "ob1"}
@@ -133,21 +122,12 @@ class LiggghtsEngine(DemEngine):
                    bond_types, len(coeffs), coeffs, np.full(n_types, mass), v)
 
     def _write_fixes(self, sim):
-        model, lines, pad = self.model, [], " 0.0" if self.model.dim == 2 else ""
-        held = row_groups(model.supported | sim.imposed)
-        loads = row_groups(sim.force / self.units.F0)
-        if len(held) + len(loads) > MAX_GROUPS:
-            raise EngineError(self.name, f"simulation '{sim.name}' needs {len(held) + len(loads)} "
-                              f"groups for its supports and loads; LIGGGHTS allows {MAX_GROUPS}",
+        model = self.model
+        lines, fixes = support_and_load_commands(model, sim, self.units.F0)
+        if len(fixes) > MAX_GROUPS:
+            raise EngineError(self.name, f"simulation '{sim.name}' needs {len(fixes)} groups for "
+                              f"its supports and loads; LIGGGHTS allows {MAX_GROUPS}",
                               "use fewer distinct load vectors or support patterns")
-        for p, (pattern, idx) in enumerate(held):
-            comps = " ".join("0.0" if h else "NULL" for h in pattern) + (" NULL" if pad else "")
-            lines += [f"group hold{p} id {id_ranges(idx + 1)}",
-                      f"fix hold{p} hold{p} setforce {comps}"]
-        for v, (vec, idx) in enumerate(loads):
-            comps = " ".join(f"{c:.17g}" for c in vec) + pad
-            lines += [f"group load{v} id {id_ranges(idx + 1)}",
-                      f"fix load{v} load{v} addforce {comps}", f"fix_modify load{v} energy yes"]
         if model.dim == 2:
             lines.append("fix plane all enforce2d")
         if sim.type == "dynamic" and sim.damping:
@@ -272,7 +252,7 @@ class LiggghtsEngine(DemEngine):
         self._write_fixes(sim)
         _, out = self._liggghts(sim, "dynamic.in", {"steps": sim.steps,
                                                     "every": sim.record_every})
-        frames = _read_frames(out, model.n)
+        frames = read_frames(out, model.n)
         steps = np.array([f[0] for f in frames])
         keep = (steps % sim.record_every == 0) | (steps == sim.steps)
         dim = model.dim

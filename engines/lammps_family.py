@@ -1,9 +1,10 @@
-"""LAMMPS-format model files, shared by the LAMMPS-family adapters (LAMMPS, LIGGGHTS).
-
-One writer for the data file (atoms with a molecule id, bonds, optional bond coefficients) and
-the compact id-range syntax of group commands, so both engines read the model the same way.
+"""What the LAMMPS-family adapters (LAMMPS, LIGGGHTS) share: the data file they read the model
+from, the commands that hold supports and apply loads, and the custom dumps they write, so
+both engines read and drive the model the same way.
 """
 import numpy as np
+
+from deto_engines.scaling import row_groups
 
 
 def id_ranges(ids):
@@ -49,3 +50,34 @@ def write_data(path, x, lo, hi, atom_types, n_atom_types, bonds, bond_types, n_b
                        fmt=["%d", "%.17g", "%.17g", "%.17g"])
         fh.write("\nBonds\n\n")
         np.savetxt(fh, np.column_stack([np.arange(1, m + 1), bond_types + 1, bonds + 1]), fmt="%d")
+
+
+def support_and_load_commands(model, sim, force_unit):
+    """(commands, fix ids): one group and setforce fix per support pattern (supports and
+    imposed DOFs), one group and addforce fix per distinct load vector (in units of
+    force_unit, energy counted in the potential), with 2D's z component padded."""
+    commands, fixes = [], []
+    for p, (pattern, idx) in enumerate(row_groups(model.supported | sim.imposed)):
+        comps = " ".join("0.0" if h else "NULL" for h in pattern) + \
+            (" NULL" if model.dim == 2 else "")
+        commands += [f"group hold{p} id {id_ranges(idx + 1)}",
+                     f"fix hold{p} hold{p} setforce {comps}"]
+        fixes.append(f"hold{p}")
+    for v, (vec, idx) in enumerate(row_groups(sim.force / force_unit)):
+        comps = " ".join(f"{c:.17g}" for c in vec) + (" 0.0" if model.dim == 2 else "")
+        commands += [f"group load{v} id {id_ranges(idx + 1)}",
+                     f"fix load{v} load{v} addforce {comps}", f"fix_modify load{v} energy yes"]
+        fixes.append(f"load{v}")
+    return commands, fixes
+
+
+def read_frames(path, n):
+    """[(step, rows)] of a LAMMPS-style custom dump with n atoms per frame."""
+    lines = path.read_text().splitlines()
+    frames, i = [], 0
+    while i < len(lines):
+        step = int(lines[i + 1])
+        rows = np.loadtxt(lines[i + 9:i + 9 + n], ndmin=2)
+        frames.append((step, rows))
+        i += 9 + n
+    return frames
