@@ -2,7 +2,7 @@
 
 All arrays are in particle order (0-based index i; dumps and `ids` selections use id = i + 1).
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 
 import numpy as np
@@ -94,115 +94,140 @@ class Model:
 
     @classmethod
     def from_case(cls, case: Case):
-        path = case.path
-        g = case.geometry
-        diam = None
-        if g.lattice == "hex2d":
-            pos, dim = hex2d(g.nelx, g.nely, g.diameter), 2
-        elif g.lattice == "hcp3d":
-            pos, dim = hcp3d(g.nelx, g.nely, g.nelz, g.diameter), 3
-        else:
-            try:
-                pos, diam, dim = read_particles(g.file)
-            except (OSError, ValueError) as e:
-                raise CaseError(path, "geometry.file", "a CSV of x,y[,z][,diameter]", str(e))
-        if diam is None:
-            diam = np.full(len(pos), g.diameter)
-        if g.lattice == "file":
-            span = pos.max(0) - pos.min(0) + diam.max()
-            volume = float(np.prod(span))
-        else:
-            volume = lattice_volume(g.lattice, g.nelx, g.nely, g.nelz, g.diameter)
-
-        def pick(sel, key):
-            kind = next(iter(sel))
-            if kind != "ids" and len(next(iter(sel.values()))) != dim:
-                raise CaseError(path, key, f"{dim} coordinates per point or box", sel)
-            idx = select(pos, sel, g.diameter)
-            if len(idx) and (idx.min() < 0 or idx.max() >= len(pos)):
-                raise CaseError(path, key, f"ids between 1 and {len(pos)}", sel)
-            if len(idx) == 0:
-                raise CaseError(path, key, "a selection that picks at least one particle", sel)
-            return idx
-
-        if g.remove:
+        path, it, design = case.path, case.interaction, case.design
+        pos, diam, dim, volume = _particles(case)
+        pick = _Picker(path, pos, dim, case.geometry.diameter)
+        if case.geometry.remove:
             keep = np.ones(len(pos), dtype=bool)
-            for i, sel in enumerate(g.remove):
+            for i, sel in enumerate(case.geometry.remove):
                 keep[pick(sel, f"geometry.remove[{i}]")] = False
             pos, diam = pos[keep], diam[keep]
+            pick = _Picker(path, pos, dim, case.geometry.diameter)
         n = len(pos)
-        bonds, r0 = find_bonds(pos, diam, case.interaction.bond_cutoff)
+        bonds, r0 = find_bonds(pos, diam, it.bond_cutoff)
         if len(bonds) == 0:
             raise CaseError(path, "interaction.bond_cutoff", "a cutoff that creates bonds", 0)
-
-        design = case.design
-        spec = design.chi_map
-        try:
-            chi_map = {"continuous": lambda: ChiMap(),
-                       "levels": lambda: ChiMap.uniform(spec.levels, design.chi_min),
-                       "file": lambda: ChiMap.read(spec.file)}[spec.kind]()
-        except (OSError, ValueError, IndexError) as e:
-            raise CaseError(path, "design.chi_map", "a readable chi map (DETO chimap.dat: "
-                            "'PROPERTIES: chi material type', one row per level)", str(e))
-        if chi_map.levels is not None and chi_map.levels[0] < design.chi_min * (1 - 1e-12):
-            # DETO reads 0.0 as a removed particle: no static solve can hold it, and engines
-            # would disagree on what it means
-            raise CaseError(path, "design.chi_map", f"levels at or above design.chi_min "
-                            f"({design.chi_min:g}); write the void level as {design.chi_min:g} "
-                            "(DETO_3D's L-shape map uses 0.001) or lower design.chi_min",
-                            f"lowest level {chi_map.levels[0]:g}")
-        design_mask = np.ones(n, dtype=bool)
-        fixed_chi = np.full(n, np.nan)
-        for i, (sel, chi) in enumerate(design.fixed):
-            idx = pick(sel, f"design.fixed[{i}].select")
-            design_mask[idx] = False
-            fixed_chi[idx] = chi
-        if not design_mask.any():
-            raise CaseError(path, "design.fixed", "at least one design particle left", "none")
-
+        design_mask, fixed_chi = _design_arrays(case, n, pick)
         supported = np.zeros((n, dim), dtype=bool)
         for i, (sel, axes) in enumerate(case.supports):
             idx = pick(sel, f"supports[{i}].select")
             for a in axes:
                 supported[idx, AXES.index(a)] = True
+        sims = [_simulation_arrays(case, i, s, n, dim, supported, pick)
+                for i, s in enumerate(case.simulations)]
+        return cls(name=case.name, dim=dim, positions=pos, diameters=diam, bonds=bonds,
+                   rest_length=r0, potential=make_potential(it.potential, it.a), k0=it.k0,
+                   penalty=design.penalty, chi_min=design.chi_min, chi_map=_chi_map(case),
+                   design_mask=design_mask, fixed_chi=fixed_chi, supported=supported,
+                   simulations=sims, volume=volume,
+                   masses=None if it.density is None else it.density * np.pi / 6 * diam ** 3,
+                   break_strain=it.break_strain, contact=it.contact,
+                   volume_fraction=design.volume_fraction, initial_chi=design.initial,
+                   filter_radius=case.filter_radius, case=case)
 
-        sims = []
-        for i, s in enumerate(case.simulations):
-            force = np.zeros((n, dim))
-            imposed = np.zeros((n, dim), dtype=bool)
-            disp = np.zeros((n, dim))
-            vel = np.zeros((n, dim))
-            for j, ld in enumerate(s.loads):
-                idx = pick(ld.select, f"simulations[{i}].loads[{j}].select")
-                vec = ld.vector
-                acting = [d for d in range(dim) if vec[d] is not None and vec[d] != 0]
-                if ld.kind == "force" and acting and supported[np.ix_(idx, acting)].all():
-                    raise CaseError(path, f"simulations[{i}].loads[{j}]", "a force on at least "
-                                    "one DOF that supports do not hold (this one does no work)",
-                                    [AXES[d] for d in acting])
-                for d in range(dim):
-                    if vec[d] is None:
-                        continue
-                    if ld.kind == "force":
-                        force[idx, d] += vec[d] / len(idx)   # total shared equally
-                    elif ld.kind == "displacement":
-                        imposed[idx, d] = True
-                        disp[idx, d] = vec[d]
-                    else:
-                        vel[idx, d] = vec[d]
-            if s.type == "static" and not (force.any() or (imposed & (disp != 0)).any()):
-                raise CaseError(path, f"simulations[{i}].loads", "a non-zero force or displacement")
-            sims.append(SimulationModel(s.name, s.type, s.objective, s.weight, s.sensitivity,
-                                        force, imposed, disp, vel, s.timestep, s.steps,
-                                        s.fd_step, s.fd_scheme, s.record_every, s.statistic,
-                                        s.expression, s.maximise, dict(s.quantities),
-                                        s.damping))
-        return cls(case.name, dim, pos, diam, bonds, r0,
-                   make_potential(case.interaction.potential, case.interaction.a),
-                   case.interaction.k0, design.penalty, design.chi_min, chi_map, design_mask,
-                   fixed_chi, supported, sims, volume,
-                   None if case.interaction.density is None else
-                   case.interaction.density * np.pi / 6 * diam ** 3,
-                   case.interaction.break_strain, case.interaction.contact,
-                   design.volume_fraction, design.initial,
-                   case.filter_radius, case)
+
+def _particles(case):
+    """(positions, diameters, dim, domain volume) of the case's lattice or particle file."""
+    g = case.geometry
+    diam = None
+    if g.lattice == "hex2d":
+        pos, dim = hex2d(g.nelx, g.nely, g.diameter), 2
+    elif g.lattice == "hcp3d":
+        pos, dim = hcp3d(g.nelx, g.nely, g.nelz, g.diameter), 3
+    else:
+        try:
+            pos, diam, dim = read_particles(g.file)
+        except (OSError, ValueError) as e:
+            raise CaseError(case.path, "geometry.file", "a CSV of x,y[,z][,diameter]", str(e))
+    if diam is None:
+        diam = np.full(len(pos), g.diameter)
+    if g.lattice == "file":
+        volume = float(np.prod(pos.max(0) - pos.min(0) + diam.max()))
+    else:
+        volume = lattice_volume(g.lattice, g.nelx, g.nely, g.nelz, g.diameter)
+    return pos, diam, dim, volume
+
+
+class _Picker:
+    """The particles a selection picks, or a CaseError naming its key."""
+
+    def __init__(self, path, positions, dim, diameter):
+        self.path, self.pos, self.dim, self.diameter = path, positions, dim, diameter
+
+    def __call__(self, sel, key):
+        kind = next(iter(sel))
+        if kind != "ids" and len(next(iter(sel.values()))) != self.dim:
+            raise CaseError(self.path, key, f"{self.dim} coordinates per point or box", sel)
+        idx = select(self.pos, sel, self.diameter)
+        if len(idx) and (idx.min() < 0 or idx.max() >= len(self.pos)):
+            raise CaseError(self.path, key, f"ids between 1 and {len(self.pos)}", sel)
+        if len(idx) == 0:
+            raise CaseError(self.path, key, "a selection that picks at least one particle", sel)
+        return idx
+
+
+def _chi_map(case):
+    path, design = case.path, case.design
+    spec = design.chi_map
+    try:
+        chi_map = {"continuous": lambda: ChiMap(),
+                   "levels": lambda: ChiMap.uniform(spec.levels, design.chi_min),
+                   "file": lambda: ChiMap.read(spec.file)}[spec.kind]()
+    except (OSError, ValueError, IndexError) as e:
+        raise CaseError(path, "design.chi_map", "a readable chi map (DETO chimap.dat: "
+                        "'PROPERTIES: chi material type', one row per level)", str(e))
+    if chi_map.levels is not None and chi_map.levels[0] < design.chi_min * (1 - 1e-12):
+        # DETO reads 0.0 as a removed particle: no static solve can hold it, and engines
+        # would disagree on what it means
+        raise CaseError(path, "design.chi_map", f"levels at or above design.chi_min "
+                        f"({design.chi_min:g}); write the void level as {design.chi_min:g} "
+                        "(DETO_3D's L-shape map uses 0.001) or lower design.chi_min",
+                        f"lowest level {chi_map.levels[0]:g}")
+    return chi_map
+
+
+def _design_arrays(case, n, pick):
+    """(design mask, chi of the non-design particles, nan elsewhere)."""
+    design_mask = np.ones(n, dtype=bool)
+    fixed_chi = np.full(n, np.nan)
+    for i, (sel, chi) in enumerate(case.design.fixed):
+        idx = pick(sel, f"design.fixed[{i}].select")
+        design_mask[idx] = False
+        fixed_chi[idx] = chi
+    if not design_mask.any():
+        raise CaseError(case.path, "design.fixed", "at least one design particle left", "none")
+    return design_mask, fixed_chi
+
+
+def _simulation_arrays(case, i, s, n, dim, supported, pick):
+    """SimulationModel of case simulation i: its loads as (n, dim) arrays, everything else
+    copied by field name."""
+    path = case.path
+    force = np.zeros((n, dim))
+    imposed = np.zeros((n, dim), dtype=bool)
+    disp = np.zeros((n, dim))
+    vel = np.zeros((n, dim))
+    for j, ld in enumerate(s.loads):
+        idx = pick(ld.select, f"simulations[{i}].loads[{j}].select")
+        vec = ld.vector
+        acting = [d for d in range(dim) if vec[d] is not None and vec[d] != 0]
+        if ld.kind == "force" and acting and supported[np.ix_(idx, acting)].all():
+            raise CaseError(path, f"simulations[{i}].loads[{j}]", "a force on at least one DOF "
+                            "that supports do not hold (this one does no work)",
+                            [AXES[d] for d in acting])
+        for d in range(dim):
+            if vec[d] is None:
+                continue
+            if ld.kind == "force":
+                force[idx, d] += vec[d] / len(idx)   # total shared equally
+            elif ld.kind == "displacement":
+                imposed[idx, d] = True
+                disp[idx, d] = vec[d]
+            else:
+                vel[idx, d] = vec[d]
+    if s.type == "static" and not (force.any() or (imposed & (disp != 0)).any()):
+        raise CaseError(path, f"simulations[{i}].loads", "a non-zero force or displacement")
+    shared = {f.name for f in fields(SimulationModel)} & {f.name for f in fields(s)}
+    return SimulationModel(**{k: getattr(s, k) for k in shared if k != "quantities"},
+                           quantities=dict(s.quantities), force=force, imposed=imposed,
+                           displacement=disp, velocity=vel)
