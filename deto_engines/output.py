@@ -42,31 +42,47 @@ def atomic_write_text(path, text):
     os.replace(tmp, path)
 
 
-def write_dump(path, model, chi, evaluation, timestep=0):
-    """LAMMPS-style text dump: id type x y z chi, then per simulation ux uy uz, shyd, svm.
-
-    Positions are the initial ones (the design), stresses follow Eq. 3.14-3.16 (tension > 0).
-    `type` is the chi-map level (1-based) for level maps; 1 = design, 2 = non-design otherwise.
-    """
+def particle_fields(model, chi, evaluation):
+    """{name: (n,) or (n, 3) array} of what the outputs show per particle: type, radius, chi,
+    and per simulation the displacement and the hydrostatic / von Mises stress (Eq. 3.14-3.16,
+    tension > 0). `type` is the chi-map level (1-based) for level maps; 1 = design,
+    2 = non-design otherwise."""
     n, dim = model.n, model.dim
-    pos = np.zeros((n, 3))
-    pos[:, :dim] = model.positions
-    if model.chi_map.continuous:
-        types = np.where(model.design_mask, 1, 2)
-    else:
-        types = model.chi_map.level_index(chi) + 1
-    cols, names = [np.arange(1, n + 1), types, pos[:, 0], pos[:, 1], pos[:, 2], chi], \
-        ["id", "type", "x", "y", "z", "chi"]
+    types = np.where(model.design_mask, 1, 2) if model.chi_map.continuous else \
+        model.chi_map.level_index(chi) + 1
+    out = {"type": types, "radius": 0.5 * model.diameters, "chi": np.asarray(chi, dtype=float)}
     k = model.bond_stiffness(chi)
     for name, res in (evaluation.results.items() if evaluation else []):
         _, hyd, vm = particle_stress(model, k, res.displacement)
         u = np.zeros((n, 3))
         u[:, :dim] = res.displacement
         tag = name.replace(" ", "_")
-        cols += [u[:, 0], u[:, 1], u[:, 2], hyd, vm]
-        names += [f"ux_{tag}", f"uy_{tag}", f"uz_{tag}", f"shyd_{tag}", f"svm_{tag}"]
+        out.update({f"u_{tag}": u, f"shyd_{tag}": hyd, f"svm_{tag}": vm})
+    return out
+
+
+def _positions3(model):
+    pos = np.zeros((model.n, 3))
+    pos[:, :model.dim] = model.positions
+    return pos
+
+
+def write_dump(path, model, chi, evaluation, timestep=0):
+    """LAMMPS-style text dump (OVITO): id type x y z radius chi, then per simulation
+    ux uy uz shyd svm. Positions are the initial ones (the design)."""
+    pos, fields = _positions3(model), particle_fields(model, chi, evaluation)
+    cols, names = [np.arange(1, model.n + 1), fields.pop("type"), pos[:, 0], pos[:, 1],
+                   pos[:, 2]], ["id", "type", "x", "y", "z"]
+    for name, v in fields.items():
+        if v.ndim == 2:
+            tag = name[2:]
+            cols += [v[:, 0], v[:, 1], v[:, 2]]
+            names += [f"ux_{tag}", f"uy_{tag}", f"uz_{tag}"]
+        else:
+            cols.append(v)
+            names.append(name)
     lo, hi = pos.min(0) - 0.5 * model.diameters.max(), pos.max(0) + 0.5 * model.diameters.max()
-    lines = ["ITEM: TIMESTEP", str(timestep), "ITEM: NUMBER OF ATOMS", str(n),
+    lines = ["ITEM: TIMESTEP", str(timestep), "ITEM: NUMBER OF ATOMS", str(model.n),
              "ITEM: BOX BOUNDS ss ss ss"] + [f"{a:.10g} {b:.10g}" for a, b in zip(lo, hi)]
     lines.append("ITEM: ATOMS " + " ".join(names))
     table = np.column_stack(cols)
@@ -74,6 +90,16 @@ def write_dump(path, model, chi, evaluation, timestep=0):
     with open(path, "w") as fh:
         fh.write("\n".join(lines) + "\n")
         np.savetxt(fh, table, fmt=fmt)
+
+
+def write_vtu(path, model, chi, evaluation):
+    """The design as a VTK unstructured grid of vertices (ParaView): the fields of
+    particle_fields as point data, displacements as vectors."""
+    import meshio
+    pos = _positions3(model)
+    cells = [("vertex", np.arange(model.n).reshape(-1, 1))]
+    meshio.write(str(path), meshio.Mesh(pos, cells,
+                                        point_data=particle_fields(model, chi, evaluation)))
 
 
 def draw_design(fig, ax, model, chi):
@@ -167,6 +193,7 @@ class RunWriter:
                    result.chi, result.evaluation, result.iterations)
         write_dump(self.dir / "final.lammpstrj", model, result.chi, result.evaluation,
                    result.iterations)
+        write_vtu(self.dir / "final.vtu", model, result.chi, result.evaluation)
         summary = {"case": model.name, "engine": self.engine_name,
                    "iterations": result.iterations, "converged": result.converged,
                    "stopped_by": result.stopped_by, "final_objective": result.final_objective,

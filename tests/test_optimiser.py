@@ -69,7 +69,8 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     assert main(["run", str(case), "--quiet"]) == 0
     out = tmp_path / "out"
     for f in ("history.csv", "result.json", "chi.npy", "design.png", "convergence.png",
-              "final.lammpstrj", "dumps/design.00000.lammpstrj", "dumps/design.00002.lammpstrj"):
+              "final.lammpstrj", "final.vtu", "dumps/design.00000.lammpstrj",
+              "dumps/design.00002.lammpstrj"):
         assert (out / f).is_file(), f
     rows = list(csv.DictReader(open(out / "history.csv")))
     assert [r["iteration"] for r in rows] == ["0", "1", "2", "3", "4"]
@@ -80,7 +81,13 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     assert np.isclose(result["final_objective"], float(rows[-1]["objective"]), rtol=1e-10)
     dump = (out / "final.lammpstrj").read_text().splitlines()
     assert dump[0] == "ITEM: TIMESTEP" and dump[3] == "117"
-    assert dump[8].startswith("ITEM: ATOMS id type x y z chi ux_load uy_load uz_load shyd_load")
+    assert dump[8].startswith("ITEM: ATOMS id type x y z radius chi ux_load uy_load uz_load "
+                              "shyd_load")
+    import meshio
+    grid = meshio.read(out / "final.vtu")             # what ParaView opens
+    assert len(grid.points) == 117 and grid.point_data["u_load"].shape == (117, 3)
+    assert np.allclose(grid.point_data["chi"], np.load(out / "chi.npy"))
+    assert result["fingerprint"] and result["deto_version"] and result["solver"]["load"]
     # resume continues to a larger iteration budget from the checkpoint
     assert main(["run", str(case), "--quiet", "--resume", "--max-iter", "6"]) == 0
     rows2 = list(csv.DictReader(open(out / "history.csv")))
