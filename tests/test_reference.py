@@ -108,17 +108,22 @@ def test_geometric_nonlinearity_against_small_load():
     assert big.info["iterations"] > small.info["iterations"]
 
 
-def test_void_contrast_keeps_solid_accurate():
-    # chi_min = 1e-3 (stiffness contrast 1e12): the solid part's response matches a solve in
-    # which the void is replaced by chi 1e-2 only up to the void's own small contribution
-    data = beam_dict(nelx=20, nely=6)
-    m = model_of(data)
-    chi = np.full(m.n, 1.0)
-    chi[m.positions[:, 1] > 0.003] = 1e-3          # a void band at the top
-    chi[np.flatnonzero(m.simulations[0].force[:, 1])] = 1.0
-    res = solve(m, chi).results["load"]
-    assert res.info["residual"] < 1e-10
-    assert np.all(np.isfinite(res.displacement))
+def test_void_contrast_is_solved_accurately():
+    """chi_min = 1e-3 (stiffness contrast 1e12 between void-void and solid bonds): the load
+    sits on a solid particle in a void band at the top, carried by void-solid bonds of
+    stiffness k0 chi_void^p, so the compliance follows 1 / chi_void^2 from 1e-2 to 1e-3 (the
+    solid below adds a part that does not scale), at a residual of 1e-10 or better."""
+    from deto_engines.objectives import combine
+    m = model_of(beam_dict(nelx=20, nely=6))
+    J = {}
+    for void in (1e-2, 1e-3):
+        chi = np.full(m.n, 1.0)
+        chi[m.positions[:, 1] > 0.003] = void              # a void band at the top
+        chi[np.flatnonzero(m.simulations[0].force[:, 1])] = 1.0
+        ev = solve(m, chi)
+        assert ev.results["load"].info["residual"] < 1e-10
+        J[void] = combine(m, ev)[0]
+    assert 90.0 < J[1e-3] / J[1e-2] < 100.0
 
 
 def test_floating_cluster_is_reported():
