@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from .case import parse_case
-from .engine import Capabilities, Engine
+from .engine import Capabilities, Engine, Evaluation, static_result
 from .errors import UnsupportedCase
 from .geometry import hcp3d, hex2d
 from .model import Model
@@ -116,6 +116,59 @@ def trajectory_case(folder, kind, tip_over_d, chi_map):
     return data
 
 
+def independent_equilibrium(model, chi, sim, linear=False):
+    """Displacements (n, dim) at equilibrium of a harmonic spring network under forces, by
+    Newton's method with a dense tangent, both written here from the bond law alone (no engine,
+    no solver of the package), from the linear solution; linear=True returns that (free DOFs
+    only). Dense: for the kit's small models."""
+    if model.potential.name != "harmonic" or sim.imposed.any():
+        raise ValueError("the independent solution covers harmonic bonds under forces")
+    b, x0, k, dim = model.bonds, model.positions, model.bond_stiffness(chi), model.dim
+    free = ~(model.supported | sim.imposed).ravel()
+    d0 = x0[b[:, 1]] - x0[b[:, 0]]
+    r0 = np.linalg.norm(d0, axis=1)
+    F = sim.force.ravel()[free]
+
+    def state(q):
+        """(balance of the free DOFs, dense tangent on them) at free displacements q."""
+        u = np.zeros(x0.size)
+        u[free] = q
+        u = u.reshape(x0.shape)
+        du = u[b[:, 1]] - u[b[:, 0]]
+        d = d0 + du
+        r = np.linalg.norm(d, axis=1)
+        stretch = (2 * np.einsum("ij,ij->i", d0, du) + np.einsum("ij,ij->i", du, du)) / (r + r0)
+        n = d / r[:, None]
+        t = k * stretch
+        f = np.zeros_like(u)
+        np.add.at(f, b[:, 0], t[:, None] * n)
+        np.add.at(f, b[:, 1], -t[:, None] * n)
+        nn = n[:, :, None] * n[:, None, :]
+        kb = k[:, None, None] * nn + (t / r)[:, None, None] * (np.eye(dim) - nn)
+        K = np.zeros((x0.size, x0.size))
+        for m, (i, j) in enumerate(b):
+            for p, q_, sign in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
+                K[dim * p:dim * p + dim, dim * q_:dim * q_ + dim] += sign * kb[m]
+        return f.ravel()[free] + F, K[np.ix_(free, free)]
+
+    q = np.linalg.solve(state(np.zeros(int(free.sum())))[1], F)
+    if linear:
+        return q
+    for _ in range(100):
+        R, K = state(q)
+        if np.abs(R).max() <= 1e-12 * np.abs(F).max():
+            break
+        step, alpha = np.linalg.solve(K, R), 1.0
+        while alpha > 1e-6 and np.abs(state(q + alpha * step)[0]).max() >= np.abs(R).max():
+            alpha *= 0.5
+        q = q + alpha * step
+    else:
+        raise RuntimeError("independent equilibrium not found in 100 Newton steps")
+    u = np.zeros(x0.size)
+    u[free] = q
+    return u.reshape(x0.shape)
+
+
 def _children():
     """PIDs of this process's children (Linux /proc), to catch leaked subprocesses."""
     me, out = os.getpid(), set()
@@ -157,15 +210,30 @@ class EngineConformance:
         model = Model.from_case(parse_case(data))
         ref_model = Model.from_case(parse_case(reference_data or data))
         chi = np.random.default_rng(seed).uniform(0.05, 1.0, model.n)
-        with create_engine("reference") as ref:
-            ref.setup(ref_model)
-            J_ref, dJ_ref, _ = combine(ref_model, ref.evaluate(chi))
+        J_ref, dJ_ref = self.expected(ref_model, [chi])[0]
         with self.make() as eng:
             eng.setup(model)
             J, dJ, _ = combine(model, eng.evaluate(chi))
         J, dJ = J / energy_unit, dJ / energy_unit
         assert abs(J - J_ref) <= OBJECTIVE_REL * abs(J_ref), (J, J_ref)
         assert np.linalg.norm(dJ - dJ_ref) <= SENSITIVITY_REL * np.linalg.norm(dJ_ref)
+
+    def expected(self, model, designs):
+        """[(J, dJ)] the engine under test must give for each design: the reference engine's,
+        and for the reference engine itself an independent solution (independent_equilibrium)
+        where that covers the case, so that it is never checked against itself."""
+        if self.engine_name == "reference":
+            out = []
+            for chi in designs:
+                chi = model.chi_map.quantise(chi)
+                results = {s.name: static_result(model, s, chi,
+                                                 independent_equilibrium(model, chi, s), {})
+                           for s in model.simulations}
+                out.append(combine(model, Evaluation(chi, results))[:2])
+            return out
+        with create_engine("reference") as ref:
+            ref.setup(model)
+            return [combine(model, ref.evaluate(chi))[:2] for chi in designs]
 
     # --- the suite ------------------------------------------------------------------------
     def test_declares_capabilities(self):
@@ -228,10 +296,10 @@ class EngineConformance:
         with create_engine("reference") as ref:
             ref.setup(model)
             Optimiser(model, ref, case.optimiser, observers=[designs]).run(TRAJECTORY_ITERATIONS)
-            expected = [combine(model, ref.evaluate(chi)) for chi, _ in designs.chi]
+        expected = self.expected(model, [chi for chi, _ in designs.chi])
         with self.make() as eng:
             eng.setup(model)
-            for it, ((chi, _), (J_ref, dJ_ref, _)) in enumerate(zip(designs.chi, expected)):
+            for it, ((chi, _), (J_ref, dJ_ref)) in enumerate(zip(designs.chi, expected)):
                 J, dJ, _ = combine(model, eng.evaluate(chi))
                 assert abs(J - J_ref) <= OBJECTIVE_REL * abs(J_ref), (it, J, J_ref)
                 assert np.linalg.norm(dJ - dJ_ref) <= SENSITIVITY_REL * np.linalg.norm(dJ_ref), it

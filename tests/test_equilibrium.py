@@ -3,7 +3,6 @@
 the same mechanism refusals everywhere."""
 import numpy as np
 import pytest
-from scipy.optimize import root
 
 from deto_engines.case import parse_case
 from deto_engines.engine import static_result
@@ -12,6 +11,7 @@ from deto_engines.geometry import hex2d
 from deto_engines.model import Model
 from deto_engines.objectives import combine
 from deto_engines.registry import create_engine, engine_class
+from deto_engines.testing import independent_equilibrium
 
 ENGINES = ["reference", "lammps", "yade", "liggghts"]
 D, K0 = 2.0, 50.0                # plain numbers: a unit system that is not SI
@@ -39,45 +39,6 @@ def cantilever(tmp_path, tip_force, nelx=12, nely=5, chi_map="continuous"):
                                              [None, None]]}, "fix": ["x", "y"]}],
             "simulations": [{"name": "tip", "loads": [{"select": {"nearest": tip},
                                                         "force": [0.0, -tip_force]}]}]}
-
-
-def independent_equilibrium(model, chi, sim, linear=False):
-    """Equilibrium of the spring network by MINPACK's hybrid method on the force balance,
-    written here from the bond law alone (no engine, no tangent of the package)."""
-    b, x0, k = model.bonds, model.positions, model.bond_stiffness(chi)
-    free = ~(model.supported | sim.imposed).ravel()
-    d0 = x0[b[:, 1]] - x0[b[:, 0]]
-    r0 = np.linalg.norm(d0, axis=1)
-
-    def balance(q):
-        u = np.zeros(x0.size)
-        u[free] = q
-        u = u.reshape(x0.shape)
-        du = u[b[:, 1]] - u[b[:, 0]]
-        d = d0 + du
-        r = np.linalg.norm(d, axis=1)
-        stretch = (2 * np.einsum("ij,ij->i", d0, du) + np.einsum("ij,ij->i", du, du)) / (r + r0)
-        t = (k * stretch / r)[:, None] * d
-        f = np.zeros_like(u)
-        np.add.at(f, b[:, 0], t)
-        np.add.at(f, b[:, 1], -t)
-        return (f + sim.force).ravel()[free] / np.abs(sim.force).max()
-
-    # start from the linear solution of the same network
-    n = d0 / r0[:, None]
-    kb = k[:, None, None] * n[:, :, None] * n[:, None, :]
-    K = np.zeros((x0.size, x0.size))
-    for s, (i, j) in enumerate(b):
-        for p, q, sign in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
-            K[2 * p:2 * p + 2, 2 * q:2 * q + 2] += sign * kb[s]
-    q0 = np.linalg.solve(K[np.ix_(free, free)], sim.force.ravel()[free])
-    if linear:
-        return q0
-    sol = root(balance, q0, method="hybr", options={"xtol": 1e-14, "maxfev": 100000})
-    assert np.abs(balance(sol.x)).max() < 1e-9, sol.message
-    u = np.zeros(x0.size)
-    u[free] = sol.x
-    return u.reshape(x0.shape)
 
 
 @pytest.mark.parametrize("engine", [available(e) for e in ENGINES])
