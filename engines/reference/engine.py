@@ -46,7 +46,7 @@ class ReferenceEngine(Engine):
         self._warm, self._solvers = {}, {}
 
     def _solver(self, sim, free_map):
-        """The simulation's tangent solver, kept across designs (an AMG hierarchy is reused)."""
+        """The simulation's tangent solver (its linear-solver choice made once)."""
         if sim.name not in self._solvers:
             self._solvers[sim.name] = TangentSolver(self.name, sim.name, self.model,
                                                     self.options["linear_solver"], free_map)
