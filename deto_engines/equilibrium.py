@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConvergenceError, MechanismError
+from .errors import ConvergenceError, EngineError, MechanismError
 from .mechanics import bond_energy, internal_force
 from .tangent import Tangent, TangentSolver
 
@@ -165,14 +165,20 @@ class NewtonCorrector:
             previous = error
             best = float(np.linalg.norm(r))
             pi = float(energy.sum()) - load_work(u)
+            engine_error = None
             alpha = min(1.0, opt.max_step * model.length_scale / max(np.abs(du).max(), tiny))
             accepted = False
             for _ in range(12):
                 trial = u.copy()
                 trial.ravel()[free] = u_free + alpha * du
-                with np.errstate(over="ignore", invalid="ignore"):
-                    r_trial = f_net(trial)
                 state["evaluations"] += 1
+                try:
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        r_trial = f_net(trial)
+                except EngineError as e:       # e.g. a trial past a tabulated law's range:
+                    engine_error = e.message   # a shorter step may stay inside it
+                    alpha *= 0.5
+                    continue
                 norm = float(np.linalg.norm(r_trial))
                 if np.isfinite(norm) and (norm < best or norm <= 10 * noise or
                                           potential(trial) < pi - 1e-4 * alpha * abs(r @ du)):
@@ -183,7 +189,9 @@ class NewtonCorrector:
                 if not fresh:
                     lu = None      # a stale tangent: try once more with a fresh one
                     continue
-                state["why"] = "no correction lowers the engine's force residual"
+                state["why"] = "no correction lowers the engine's force residual" + \
+                    (f" (the engine refused the last trial: {engine_error})" if engine_error
+                     else "")
                 return error <= opt.max_error, state
             contraction = norm / max(best, tiny)
             u[...] = trial
