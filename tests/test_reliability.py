@@ -263,6 +263,8 @@ def test_command_line_faults_are_one_line_errors(tmp_path, capsys):
 
 
 def test_a_defect_is_one_line_with_the_traceback_in_a_file(tmp_path, capsys, monkeypatch):
+    import os
+
     import deto_engines.cli as cli
     import yaml
     case = tmp_path / "beam.yaml"
@@ -281,6 +283,7 @@ def test_a_defect_is_one_line_with_the_traceback_in_a_file(tmp_path, capsys, mon
     assert err.startswith("internal error: ZeroDivisionError: a defect (traceback in ")
     log = err.split("traceback in ")[1].split(";")[0]
     assert "ZeroDivisionError" in open(log).read()
+    os.remove(log)
 
 
 def test_engine_programs_in_a_case_file_need_consent(tmp_path, capsys, monkeypatch):
