@@ -6,8 +6,8 @@ A DEM backend derives from DemEngine and implements:
   _build_engine(model)                 the engine-side model, once
   _static_state(sim, chi, newton)      a context manager: the engine holds design chi and the
                                        simulation's supports and loads inside it, and it yields
-                                       a StaticState (stiffness solved with, net_force(u), and
-                                       the largest coordinate the engine stores)
+                                       a StaticState (stiffness solved with, net_force(u)); the
+                                       engine stores the centred coordinates units.x0 + u / L0
   _minimise(sim, chi, start)           the engine's own static solver: (u, info), case units
   _run_dynamic(sim, chi)               dynamic runs (dynamics.py builds the result)
 
@@ -30,7 +30,6 @@ from .scaling import InternalUnits
 class StaticState:
     stiffness: np.ndarray                # (m,) bond stiffness the engine solves with
     net_force: Callable                  # u (n, dim) -> the engine's net force (n, dim)
-    extent: float                        # largest |coordinate| the engine stores
 
 
 class DemEngine(Engine):
@@ -58,8 +57,11 @@ class DemEngine(Engine):
         start = self._warm.get(sim.name) if self.options["warm_start"] else None
         with self._static_state(sim, chi, newton) as state:
             if newton:
-                u, info = self.corrector.solve(sim, state.stiffness, state.net_force, start,
-                                               state.extent)
+                # the coordinates the engine stores are the centred units.x0 (+ u): their
+                # largest size sets the round-off floor
+                u, info = self.corrector.solve(
+                    sim, state.stiffness, state.net_force, start,
+                    float(np.abs(self.units.x0).max()) * self.units.L0)
             else:
                 u, info = self._minimise(sim, chi, start)
             quantities = self._quantities(sim)

@@ -21,7 +21,8 @@ import numpy as np
 
 from .errors import ConvergenceError, EngineError, MechanismError
 from .mechanics import bond_energy, internal_force
-from .tangent import Tangent, TangentSolver
+from .scaling import jacobi_masses
+from .tangent import Tangent
 
 EPS = np.finfo(float).eps
 FLOOR_FACTOR = 10.0     # how far above eps |x| / |u| the displacement error can be pushed
@@ -45,14 +46,6 @@ class NewtonCorrector:
     def __init__(self, engine, model, options=NewtonOptions()):
         self.engine, self.model, self.options = engine, model, options
         self.tangent = Tangent(model)
-        self._solvers = {}
-
-    def _solver(self, sim, free_map):
-        """The simulation's tangent solver (its linear-solver choice made once)."""
-        if sim.name not in self._solvers:
-            self._solvers[sim.name] = TangentSolver(self.engine, sim.name, self.model,
-                                                    self.options.linear_solver, free_map)
-        return self._solvers[sim.name]
 
     def solve(self, sim, k, net_force, start=None, extent=None):
         """(u, info): equilibrium displacements (n, dim) of simulation `sim` with bond stiffness
@@ -110,7 +103,7 @@ class NewtonCorrector:
         model, opt = self.model, self.options
         tiny = np.finfo(float).tiny
         # position round-off eps |x| in every bond: force noise kdiag eps |x| per DOF
-        kdiag = np.repeat(np.bincount(model.bonds.ravel(), np.repeat(k, 2), model.n), model.dim)
+        kdiag = np.repeat(jacobi_masses(model, k), model.dim)
         noise = EPS * max(extent, tiny) * float(np.linalg.norm(kdiag[free]))
         state = {"evaluations": 1, "why": "", "error": np.inf, "objective_error": np.inf,
                  "residual": np.inf, "floor": np.inf}
@@ -135,7 +128,8 @@ class NewtonCorrector:
             fresh = lu is None
             if fresh:
                 try:
-                    lu = self._solver(sim, free_map).factor(self.tangent.matrix(k, u, free_map))
+                    lu = self.tangent.solver(self.engine, sim.name, opt.linear_solver,
+                                             free_map).factor(self.tangent.matrix(k, u, free_map))
                 except MechanismError as e:
                     state["why"] = e.message
                     return False, state

@@ -9,6 +9,7 @@ change max |chi_k - chi_(k-1)| that produced it. Stop rules (any may be enabled)
   objective — (max - min) of J over the last `window` iterations <= objective_tolerance |J|.
 """
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -69,8 +70,9 @@ class Checkpoint:
                 state = {k: z[k] for k in z.files}
             for k in ("history", "meta"):
                 state[k] = json.loads(str(state[k]))
-            for k in ("chi", "iteration", "recent"):
-                state[k]
+            missing = {"chi", "iteration", "recent"} - set(state)
+            if missing:
+                raise KeyError(f"no {sorted(missing)}")
         except Exception as e:       # truncated, empty, foreign: zip, pickle or json errors
             raise DetoError(f"{self.path}: not a readable deto checkpoint ({type(e).__name__}: "
                             f"{e}); delete it to start afresh") from None
@@ -92,8 +94,9 @@ class Optimiser:
         for o in self.observers:
             getattr(o, event, lambda *a: None)(*args)
 
+    @functools.cached_property
     def _meta(self):
-        """What a checkpoint belongs to: the case as read (less its output folder and
+        """What a checkpoint belongs to (found once; every checkpoint carries it): the case as read (less its output folder and
         iteration limit, which a resumed run may change), the particles and the engine."""
         problem = {}
         case = self.model.case
@@ -112,10 +115,10 @@ class Optimiser:
 
     def fingerprint(self):
         """A short hash of what a run of this optimiser computes (case, particles, engine)."""
-        return hashlib.sha1(json.dumps(self._meta(), sort_keys=True).encode()).hexdigest()[:16]
+        return hashlib.sha1(json.dumps(self._meta, sort_keys=True).encode()).hexdigest()[:16]
 
     def _check_resumable(self, meta):
-        mine = self._meta()
+        mine = self._meta
         if meta.get("case") != mine["case"] or meta.get("n") != mine["n"]:
             raise DetoError(f"checkpoint {self.checkpoint.path} belongs to case "
                             f"'{meta.get('case')}' with {meta.get('n')} particles, not to "
@@ -181,7 +184,7 @@ class Optimiser:
             chi, it = new, it + 1
             if self.checkpoint:
                 self.checkpoint.save(chi=chi, iteration=it, history=history, recent=recent,
-                                     meta=self._meta())
+                                     meta=self._meta)
         result = OptimisationResult(chi, it, stopped_by != "max_iterations", stopped_by, J,
                                     history, wall0 + time.perf_counter() - t_start, ev)
         self._notify("on_finish", result)

@@ -30,7 +30,14 @@ class Tangent:
         dofs = (b[:, :, None] * dim + np.arange(dim)).reshape(len(b), 2 * dim)
         self._rows = np.repeat(dofs, 2 * dim, axis=1).ravel()
         self._cols = np.tile(dofs, (1, 2 * dim)).ravel()
-        self._patterns = {}
+        self._patterns, self._solvers = {}, {}
+
+    def solver(self, engine, sim_name, linear_solver, free_map):
+        """The TangentSolver of one simulation, made once (its linear-solver choice with it)."""
+        if sim_name not in self._solvers:
+            self._solvers[sim_name] = TangentSolver(engine, sim_name, self.model, linear_solver,
+                                                    free_map)
+        return self._solvers[sim_name]
 
     @staticmethod
     def free_map(fixed):
@@ -83,13 +90,16 @@ class TangentSolver:
         if linear_solver == "auto" and int((free_map >= 0).sum()) >= ITERATIVE_FROM:
             self.choice = "amg" if model.dim == 3 else ("pardiso" if _has_pardiso() else
                                                        "superlu")
+        if self.choice == "pardiso" and not _has_pardiso():
+            raise ConvergenceError(engine, "linear_solver 'pardiso' asked for but pypardiso is "
+                                   "not installed", "pip install 'deto-engines[fast]'")
 
     def factor(self, K):
         """An object with .solve(b) for K; MechanismError where K is singular."""
         try:
             if self.choice == "amg":
                 return _AmgCg(K, self)
-            if _use_pardiso(K, self.engine, self.choice):
+            if self.choice == "pardiso":
                 return _Pardiso(K)
             return splu(K, permc_spec="MMD_AT_PLUS_A")
         except RuntimeError as e:
@@ -107,20 +117,9 @@ class TangentSolver:
 
 def _has_pardiso():
     try:
-        import pypardiso  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def _use_pardiso(K, engine, choice):
-    if choice != "pardiso":
-        return False
-    try:
         import pypardiso  # noqa: F401  (optional: MKL PARDISO, nested-dissection ordering)
     except ImportError:
-        raise ConvergenceError(engine, "linear_solver 'pardiso' asked for but pypardiso is not "
-                               "installed", "pip install 'deto-engines[fast]'") from None
+        return False
     return True
 
 

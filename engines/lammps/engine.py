@@ -247,8 +247,7 @@ class LammpsEngine(DemEngine):
         self._apply_design(chi)
         fixes = self._simulation_fixes(sim)
         try:
-            yield StaticState(self._k_solve * self.model.k0, lambda u: self._net_force(sim, u),
-                              float(np.abs(self.x0).max()) * self.L0)
+            yield StaticState(self._k_solve * self.model.k0, lambda u: self._net_force(sim, u))
         finally:
             self._cmd(*[f"unfix {f}" for f in fixes], *[f"group {f} delete" for f in fixes])
 

@@ -180,8 +180,7 @@ class LiggghtsEngine(DemEngine):
                               ndmin=2)[:, 1:1 + dim] * units.F0
 
         try:
-            yield StaticState(model.bond_stiffness(chi), net_force,
-                              float(np.abs(x0).max()) * units.L0)
+            yield StaticState(model.bond_stiffness(chi), net_force)
         finally:
             self._interpreter.close()
             self._interpreter = None

@@ -13,7 +13,7 @@ from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError
 from deto_engines.mechanics import internal_force
 from deto_engines.potentials import POTENTIALS
-from deto_engines.tangent import Tangent, TangentSolver
+from deto_engines.tangent import Tangent
 
 
 class ReferenceEngine(Engine):
@@ -30,8 +30,9 @@ class ReferenceEngine(Engine):
         "min_load_steps": 1,          # load steps from the undeformed state when not warm
                                       # starting: > 1 follows the loading path (bistable cases)
         "warm_start": True,
-        "linear_solver": "auto",      # auto (PARDISO from 30k free DOFs when installed) |
-                                      # superlu | pardiso
+        "linear_solver": "auto",      # auto (from 30k free DOFs: AMG-CG in 3D, PARDISO in
+                                      # 2D when installed; else SuperLU) | superlu | pardiso |
+                                      # amg
     }
 
     option_choices = {"linear_solver": {"auto", "superlu", "pardiso", "amg"}}
@@ -43,14 +44,7 @@ class ReferenceEngine(Engine):
 
     def _build(self, model):
         self._tangent = Tangent(model)
-        self._warm, self._solvers = {}, {}
-
-    def _solver(self, sim, free_map):
-        """The simulation's tangent solver (its linear-solver choice made once)."""
-        if sim.name not in self._solvers:
-            self._solvers[sim.name] = TangentSolver(self.name, sim.name, self.model,
-                                                    self.options["linear_solver"], free_map)
-        return self._solvers[sim.name]
+        self._warm = {}
 
     def _run(self, sim, chi):
         model, opt = self.model, self.options
@@ -112,7 +106,8 @@ class ReferenceEngine(Engine):
         lu, res_rel, step = None, np.abs(R).max() / scale, np.inf
         for it in range(1, opt["max_iterations"] + 1):
             if lu is None:
-                lu = self._solver(sim, free_map).factor(self._tangent.matrix(k, u, free_map))
+                lu = self._tangent.solver(self.name, sim.name, opt["linear_solver"],
+                                          free_map).factor(self._tangent.matrix(k, u, free_map))
             du = -lu.solve(R)
             if not np.all(np.isfinite(du)):
                 return False, it, np.inf

@@ -110,7 +110,7 @@ class YadeEngine(DemEngine):
             held, forces = self._held_and_forces(sim)
             self.worker.request("design", 120.0, stiffness=(k / self.model.k0).tolist(),
                                 held=held, forces=forces)
-        yield StaticState(k, self._net_force, float(np.abs(self.units.x0).max()) * self.units.L0)
+        yield StaticState(k, self._net_force)
 
     def _net_force(self, u):
         """YADE's net force on every body at displacements u (case units), in case units."""
