@@ -267,7 +267,8 @@ class EngineConformance:
 
     TRAJECTORIES = [("2d-file-far", 1e-6, "continuous"), ("2d", 1e-2, {"levels": 11}),
                      ("2d-file-far", 1e-4, {"levels": 6}), ("3d", 1e-3, "continuous")]
-    trajectory_tip_limit = None    # largest tip displacement / D to check (linear engines)
+    trajectory_tip_limit = None    # largest tip displacement / D a linear engine can be checked
+                                   # at: its trajectories run at this load instead
 
     @pytest.mark.parametrize("kind, tip_over_d, chi_map", TRAJECTORIES,
                              ids=[f"{k}-tip-{t:.0e}D-{'levels' if isinstance(c, dict) else c}"
@@ -278,9 +279,8 @@ class EngineConformance:
         dim = 3 if kind == "3d" else 2
         if dim not in self.caps.dimensions or "static" not in self.caps.simulation_types:
             pytest.skip(f"engine '{self.engine_name}' declares no static {dim}D solves")
-        if self.trajectory_tip_limit is not None and tip_over_d > self.trajectory_tip_limit:
-            pytest.skip(f"engine '{self.engine_name}' is checked up to tip displacements of "
-                        f"{self.trajectory_tip_limit:g} D")
+        if self.trajectory_tip_limit is not None:
+            tip_over_d = min(tip_over_d, self.trajectory_tip_limit)
         kind_of_map = "continuous" if chi_map == "continuous" else "levels"
         if kind_of_map not in self.caps.chi_maps:
             chi_map = {"levels": 11}
