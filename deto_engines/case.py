@@ -6,6 +6,7 @@ documents each key; the names are a contract (extend, never rename).
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import logging
 import math
 import re
 
@@ -14,11 +15,15 @@ import yaml
 from .errors import CaseError
 from .potentials import POTENTIALS
 
+log = logging.getLogger(__name__)
+
 REQUIRED = object()
 LATTICES = ("hex2d", "hcp3d", "file")
 MAX_PARTICLES = 10_000_000     # a lattice beyond this is a typo, not a model (memory)
 SIMULATION_TYPES = ("static", "dynamic")
-OBJECTIVES = ("compliance", "strain_energy", "kinetic_energy", "fracture_energy", "expression")
+OBJECTIVES = ("compliance", "strain_energy", "work", "displacement", "kinetic_energy",
+              "fracture_energy", "expression")
+LINEAR_OBJECTIVES = ("work", "displacement")      # l.u of the final state: adjoint sensitivity
 # engine quantities: the dimension says how to turn engine (internal) units into the case's
 QUANTITY_DIMENSIONS = {"static": ("none", "energy", "force", "length"),
                        "dynamic": ("none", "energy", "force", "length", "time", "velocity",
@@ -27,6 +32,7 @@ STATISTICS = ("final", "max", "mean")
 SENSITIVITIES = ("direct", "finite_difference")
 LOAD_KINDS = ("force", "displacement", "velocity")
 STOP_RULES = ("change", "window", "objective")
+METHODS = ("oc", "mma")
 AXES = ("x", "y", "z")
 
 
@@ -86,12 +92,13 @@ class Simulation:
     sensitivity: str = "direct"
     timestep: float | None = None
     steps: int | None = None
-    fd_step: float | None = None        # finite-difference chi step (default: 0.01 or a level)
-    fd_scheme: str = "forward"          # forward (Eq. 2.7) | central
+    fd_step: float | None = None        # absolute finite-difference chi step (default below)
+    fd_scheme: str = "forward"          # forward (Eq. 2.7) | central (default for static)
     record_every: int | None = None     # dynamic: steps between recorded states
     statistic: str = "final"            # dynamic: final | max | mean of the objective's energy
     expression: str | None = None       # objective: expression — the formula (expression.py)
-    maximise: bool = False              # objective: expression — maximise instead of minimise
+    maximise: bool = False              # expression / work / displacement: maximise instead
+    output: tuple | None = None         # objective displacement: (selection, direction)
     quantities: dict = field(default_factory=dict)   # name -> (engine expression, dimension)
     damping: float = 0.0                # dynamic: viscous damping F = -damping m v (1/time)
 
@@ -106,6 +113,18 @@ class Optimiser:
     window: int = 10
     objective_tolerance: float = 1e-4
     workers: int = 1                    # processes for finite-difference evaluations
+    constraints: list = field(default_factory=list)   # [Constraint]: mma only
+    threshold: bool = True              # evaluate the 0-1 design at the end of a run
+    projection: object = None           # design_map.Schedule of beta, or None
+    eta: float = 0.5                    # projection threshold
+    continuation: object = None         # design_map.Schedule of the pair penalty, or None
+
+
+@dataclass
+class Constraint:
+    """C_s <= max: a simulation's objective value bounded (method mma)."""
+    simulation: str
+    max: float
 
 
 @dataclass
@@ -129,6 +148,8 @@ class Case:
     optimiser: Optimiser
     output: Output
     raw: dict = field(repr=False, default_factory=dict)
+    warnings: list = field(repr=False, default_factory=list)   # keys read but not used
+    filter_type: str = "sensitivity"     # sensitivity (Eq. 3.10) | density (of x)
 
 
 class _Loader(yaml.SafeLoader):
@@ -147,9 +168,20 @@ class _Reader:
 
     def __init__(self, path):
         self.path = path
+        self.warnings = []
 
     def fail(self, key, expected, got=None):
         raise CaseError(self.path, key, expected, got)
+
+    def unused(self, data, keys, prefix, why):
+        """Keys that are valid in the format but do nothing here (e.g. `a` under a harmonic
+        potential): kept, so that a study may switch potentials or lattices, and reported,
+        so that a typo'd intent is not silent."""
+        for k in keys:
+            if k in data:
+                text = f"{self.path or '(case)'}: {prefix}.{k} is ignored ({why})"
+                self.warnings.append(text)
+                log.warning(text)
 
     def section(self, data, key, allowed, required=()):
         if not isinstance(data, dict):
@@ -262,7 +294,7 @@ def _merge(base, over):
     return out
 
 
-def _expression_objective(r, s, key, sim):
+def _expression_objective(r, s, key, sim, dim):
     """objective: expression — its formula, sense and the engine quantities it may use."""
     from .expression import DYNAMIC_NAMES, STATIC_NAMES, check
     quantities = s.get("quantities") or {}
@@ -278,10 +310,14 @@ def _expression_objective(r, s, key, sim):
         r.section(q, qkey, ("expression", "dimension"), required=("expression", "dimension"))
         dims = QUANTITY_DIMENSIONS[sim.type]
         sim.quantities[name] = (str(q["expression"]), r.choice(q, "dimension", qkey, dims, None))
+    if sim.objective in LINEAR_OBJECTIVES:
+        _linear_objective(r, s, key, sim, dim)
+        return
     if sim.objective != "expression":
-        for k in ("expression", "maximise"):
+        for k in ("expression", "maximise", "output"):
             if k in s:
-                r.fail(f"{key}.{k}", "objective: expression to go with it", sim.objective)
+                r.fail(f"{key}.{k}", f"objective: expression{' or displacement' * (k != 'expression')} "
+                       "to go with it", sim.objective)
         return
     if "expression" not in s:
         r.fail(key + ".expression", "the objective's formula, e.g. 'max(kinetic)'")
@@ -295,6 +331,32 @@ def _expression_objective(r, s, key, sim):
     if sim.sensitivity == "direct":
         r.fail(key + ".sensitivity", "finite_difference: an expression has no direct "
                "sensitivity", "direct")
+
+
+def _linear_objective(r, s, key, sim, dim):
+    """objective: work (F.u, the end compliance) or displacement (the mean of u.direction over
+    an output selection, e.g. a compliant mechanism's output port): minimised, or maximised."""
+    if "expression" in s:
+        r.fail(key + ".expression", "objective: expression to go with it", sim.objective)
+    sim.maximise = s.get("maximise", False)
+    if not isinstance(sim.maximise, bool):
+        r.fail(key + ".maximise", "true or false", sim.maximise)
+    if sim.type == "dynamic" and sim.statistic != "final":
+        r.fail(key + ".statistic", f"final: objective {sim.objective} is of the final state",
+               sim.statistic)
+    if sim.objective == "work":
+        if "output" in s:
+            r.fail(key + ".output", "objective: displacement to go with it", "work")
+        return
+    out = s.get("output")
+    if out is None:
+        r.fail(key + ".output", "{select: ..., direction: [...]}: where and along what the "
+               "displacement is measured")
+    r.section(out, key + ".output", ("select", "direction"), required=("select", "direction"))
+    direction = r.vector(out["direction"], key + ".output.direction", dim)
+    if not any(direction):
+        r.fail(key + ".output.direction", "a non-zero direction", direction)
+    sim.output = (r.selection(out["select"], key + ".output.select", dim), direction)
 
 
 def _engine_section(r, data):
@@ -325,6 +387,9 @@ def _geometry_section(r, data, base):
         geometry.nely = r.number(g, "nely", "geometry", integer=True, lo=1)
         if lattice == "hcp3d":
             geometry.nelz = r.number(g, "nelz", "geometry", integer=True, lo=1)
+        else:
+            r.unused(g, ("nelz",), "geometry", "a hex2d lattice is 2D")
+        r.unused(g, ("file",), "geometry", f"lattice {lattice} is generated, not read")
         size = geometry.nelx * geometry.nely * max(geometry.nelz, 1)
         if size > MAX_PARTICLES:
             r.fail("geometry", f"a lattice of at most {MAX_PARTICLES:,} particles (nelx x nely"
@@ -332,6 +397,7 @@ def _geometry_section(r, data, base):
     else:
         if not isinstance(g.get("file"), str):
             r.fail("geometry.file", "a particle file path (CSV x,y[,z][,diameter])", g.get("file"))
+        r.unused(g, ("nelx", "nely", "nelz"), "geometry", "the particles come from geometry.file")
         geometry.file = (base / g["file"]).resolve()
         if not geometry.file.is_file():
             r.fail("geometry.file", "an existing file", str(geometry.file))
@@ -353,6 +419,8 @@ def _interaction_section(r, data):
                                                    hi=3.0))
     if POTENTIALS[pot].needs_a:
         interaction.a = r.number(it, "a", "interaction", positive=True)
+    else:
+        r.unused(it, ("a",), "interaction", f"the {pot} potential has no parameter a")
     interaction.density = r.number(it, "density", "interaction", None, positive=True)
     interaction.break_strain = r.number(it, "break_strain", "interaction", None, positive=True,
                                         hi=1.0)
@@ -423,7 +491,8 @@ def _simulation(r, s, i, dim, interaction):
     key = f"simulations[{i}]"
     r.section(s, key, ("name", "type", "loads", "objective", "weight", "sensitivity",
                        "timestep", "steps", "fd_step", "fd_scheme", "record_every",
-                       "statistic", "expression", "maximise", "quantities", "damping"),
+                       "statistic", "expression", "maximise", "quantities", "damping",
+                       "output"),
               required=("name",))
     sim = Simulation(str(s["name"]), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
                      objective=r.choice(s, "objective", key, OBJECTIVES, "compliance"),
@@ -434,7 +503,8 @@ def _simulation(r, s, i, dim, interaction):
                                           else "direct"),
                      fd_step=r.number(s, "fd_step", key, None, positive=True, hi=0.5),
                      fd_scheme=r.choice(s, "fd_scheme", key, ("forward", "central"),
-                                        "forward"))
+                                        "forward" if s.get("type") == "dynamic"
+                                        else "central"))
     if sim.type == "dynamic":
         sim.timestep = r.number(s, "timestep", key, positive=True)
         sim.steps = r.number(s, "steps", key, integer=True, lo=1)
@@ -456,7 +526,7 @@ def _simulation(r, s, i, dim, interaction):
     if sim.objective in ("kinetic_energy", "fracture_energy") and sim.type != "dynamic":
         r.fail(key + ".objective", "compliance or strain_energy for a static simulation",
                sim.objective)
-    _expression_objective(r, s, key, sim)
+    _expression_objective(r, s, key, sim, dim)
     loads = s.get("loads") or []
     if not isinstance(loads, list):
         r.fail(key + ".loads", "a list of loads", loads)
@@ -499,12 +569,13 @@ def _simulations_section(r, data, dim, interaction):
     return simulations
 
 
-def _optimiser_section(r, data):
+def _optimiser_section(r, data, sims, design):
     """optimiser: method, move limit, stop rules."""
     o = data.get("optimiser") or {}
     r.section(o, "optimiser", ("method", "move_limit", "max_iterations", "tolerance", "stop",
-                               "window", "objective_tolerance", "workers"))
-    optimiser = Optimiser(r.choice(o, "method", "optimiser", ("oc",), "oc"),
+                               "window", "objective_tolerance", "workers", "constraints",
+                               "threshold", "projection", "continuation"))
+    optimiser = Optimiser(r.choice(o, "method", "optimiser", METHODS, "oc"),
                           r.number(o, "move_limit", "optimiser", 0.2, lo=1e-6, hi=1.0),
                           r.number(o, "max_iterations", "optimiser", 200, integer=True, lo=0),
                           r.number(o, "tolerance", "optimiser", 4e-3, lo=0.0),
@@ -517,7 +588,65 @@ def _optimiser_section(r, data):
     if not isinstance(stop, list) or not stop or not all(x in STOP_RULES for x in stop):
         r.fail("optimiser.stop", f"a rule or list of rules from {list(STOP_RULES)}", stop)
     optimiser.stop = list(stop)
+    optimiser.constraints = _constraints(r, o, optimiser.method, sims)
+    optimiser.projection = _schedule(r, o, "projection", "beta", lo=1e-6)
+    if optimiser.projection is not None:
+        optimiser.eta = r.number(o["projection"], "eta", "optimiser.projection", 0.5, lo=0.01,
+                                 hi=0.99)
+    optimiser.continuation = _schedule(r, o, "continuation", "penalty", lo=0.1,
+                                       hi=design.penalty)
+    if optimiser.continuation is not None and optimiser.continuation.values[-1] != \
+            design.penalty:
+        r.fail("optimiser.continuation.penalty", f"values ending at design.penalty "
+               f"({design.penalty:g})", list(optimiser.continuation.values))
+    if optimiser.continuation is not None and design.chi_map.kind != "continuous":
+        r.fail("optimiser.continuation", "a continuous chi map (continuation runs the engine "
+               "at chi^(p_k / p), which levels would round)", design.chi_map.kind)
+    optimiser.threshold = o.get("threshold", True)
+    if not isinstance(optimiser.threshold, bool):
+        r.fail("optimiser.threshold", "true or false", optimiser.threshold)
     return optimiser
+
+
+def _schedule(r, o, key, values_key, lo=None, hi=None):
+    """optimiser.<key>: {<values_key>: [v1, v2, ...], every: N}: a value stepped every N
+    iterations (continuation), or None."""
+    from .design_map import Schedule
+    if o.get(key) is None:
+        return None
+    prefix = f"optimiser.{key}"
+    sec = r.section(o[key], prefix, (values_key, "every", "eta") if key == "projection"
+                    else (values_key, "every"), required=(values_key,))
+    values = sec[values_key]
+    values = values if isinstance(values, list) else [values]
+    if not values:
+        r.fail(f"{prefix}.{values_key}", "a non-empty list of numbers", values)
+    values = tuple(r.number({values_key: v}, values_key, prefix, lo=lo, hi=hi) for v in values)
+    if list(values) != sorted(values):
+        r.fail(f"{prefix}.{values_key}", "values in increasing order (a continuation)",
+               list(values))
+    return Schedule(values, r.number(sec, "every", prefix, 20, integer=True, lo=1))
+
+
+def _constraints(r, o, method, sims):
+    """optimiser.constraints: [{simulation: name, max: value}], each a simulation's objective
+    value bounded from above (besides the volume); MMA handles them, OC cannot."""
+    items = o.get("constraints") or []
+    if not isinstance(items, list):
+        r.fail("optimiser.constraints", "a list of {simulation: name, max: value}", items)
+    if items and method != "mma":
+        r.fail("optimiser.method", "mma: OC handles the volume constraint only, not "
+               "optimiser.constraints", method)
+    names = {s.name: s for s in sims}
+    out = []
+    for i, c in enumerate(items):
+        key = f"optimiser.constraints[{i}]"
+        r.section(c, key, ("simulation", "max"), required=("simulation", "max"))
+        if c["simulation"] not in names:
+            r.fail(key + ".simulation", f"the name of a simulation ({sorted(names)})",
+                   c["simulation"])
+        out.append(Constraint(c["simulation"], r.number(c, "max", key, positive=True)))
+    return out
 
 
 def _output_section(r, data, name):
@@ -549,8 +678,11 @@ def parse_case(data, path=None, overrides=None):
     interaction = _interaction_section(r, data)
     design = _design_section(r, data, base, dim)
     flt = data.get("filter") or {}
-    r.section(flt, "filter", ("radius",))
+    r.section(flt, "filter", ("radius", "type"))
     filter_radius = r.number(flt, "radius", "filter", 0.0, lo=0.0, allow_none=True)
+    filter_type = r.choice(flt, "type", "filter", ("sensitivity", "density"), "sensitivity")
+    simulations = _simulations_section(r, data, dim, interaction)
     return Case(name, path, engine, engine_options, geometry, interaction, design, filter_radius,
-                _supports_section(r, data, dim), _simulations_section(r, data, dim, interaction),
-                _optimiser_section(r, data), _output_section(r, data, name), raw=data)
+                _supports_section(r, data, dim), simulations,
+                _optimiser_section(r, data, simulations, design), _output_section(r, data, name),
+                raw=data, warnings=r.warnings, filter_type=filter_type)

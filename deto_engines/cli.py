@@ -1,6 +1,7 @@
 """The `deto` command line: run, evaluate, compare, study, engines."""
 import argparse
 import json
+import logging
 import os
 import signal
 import sys
@@ -71,8 +72,11 @@ def cmd_run(args):
             print(f"\ninterrupted: continue with  deto run {args.case} --resume"
                   + (f" --out {args.out}" if args.out else ""), file=sys.stderr)
             return 130
+    t = result.thresholded or {}
+    binary = (f"; 0-1 design {t['objective']:.6g}" if "objective" in t else
+              f"; 0-1 design not carried: {t['error']}" if "error" in t else "")
     print(f"{case.name} on {name}: {result.iterations} iterations, stopped by "
-          f"{result.stopped_by}, objective {result.final_objective:.6g}, "
+          f"{result.stopped_by}, objective {result.final_objective:.6g}{binary}, "
           f"{result.wall_seconds:.1f} s -> {out}")
     for w in result_warnings(result.evaluation):
         print(f"warning: {w}", file=sys.stderr)
@@ -141,7 +145,7 @@ def cmd_compare(args):
     from .compare import compare
     case = load_case(args.case)
     model = Model.from_case(case)
-    engines = [e.strip() for e in args.engines.split(",") if e.strip()]
+    engines = [e.strip() for e in (args.engines or "").split(",") if e.strip()]
     out = Path(args.out) if args.out else case.output.directory / "compare"
     report = compare(case, model, engines, out, args.evaluate_only, args.max_iter)
     print((out / "compare.md").read_text())
@@ -181,31 +185,26 @@ def cmd_engines(args):
     return 0
 
 
-def build_parser():
-    p = argparse.ArgumentParser(prog="deto", description="Discrete Element Topology Optimisation")
-    from . import __version__
-    p.add_argument("--version", action="version", version=f"deto-engines {__version__}")
-    p.add_argument("--allow-engine-programs", action="store_true",
-                   help="let case files set engine options that run programs or raw engine "
-                   "commands (commands, executable, python, yade_path): such a case is code")
-    sub = p.add_subparsers(dest="command", required=True)
+def _engine_args(sp):
+    sp.add_argument("case", help="case file (YAML)")
+    sp.add_argument("--engine", help="engine name (overrides the case's engine)")
+    sp.add_argument("--engine-option", action="append", metavar="KEY=VALUE",
+                    help="engine option (repeatable; VALUE parsed as YAML)")
 
-    def engine_args(sp):
-        sp.add_argument("case", help="case file (YAML)")
-        sp.add_argument("--engine", help="engine name (overrides the case's engine)")
-        sp.add_argument("--engine-option", action="append", metavar="KEY=VALUE",
-                        help="engine option (repeatable; VALUE parsed as YAML)")
 
+def _add_run(sub):
     r = sub.add_parser("run", help="optimise a case")
-    engine_args(r)
+    _engine_args(r)
     r.add_argument("--out", help="output directory (default: the case's output.directory)")
     r.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
     r.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 
+
+def _add_evaluate(sub):
     e = sub.add_parser("evaluate", help="evaluate one design")
-    engine_args(e)
+    _engine_args(e)
     e.add_argument("--chi", help="design as a .npy array (default: the initial design)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--no-sensitivity", action="store_true",
@@ -213,16 +212,20 @@ def build_parser():
     e.add_argument("--workers", type=int, default=1, help="processes for finite differences")
     e.set_defaults(func=cmd_evaluate)
 
+
+def _add_compare(sub):
     c = sub.add_parser("compare", help="run a case on several engines and compare them")
     c.add_argument("case", help="case file (YAML)")
-    c.add_argument("--engines", default="reference,lammps,yade,liggghts",
-                   help="comma-separated engine names")
+    c.add_argument("--engines", help="comma-separated engine names (default: every registered "
+                   "engine; those not installed are reported as missing)")
     c.add_argument("--out", help="output directory (default: <output.directory>/compare)")
     c.add_argument("--evaluate-only", action="store_true",
                    help="compare one evaluation of the initial design, no optimisation")
     c.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
     c.set_defaults(func=cmd_compare)
 
+
+def _add_study(sub):
     s = sub.add_parser("study", help="run a parametric study (a sweep of case keys)")
     s.add_argument("study", help="study file (YAML)")
     s.add_argument("--engine", help="engine for every variant (overrides the study and cases)")
@@ -231,6 +234,8 @@ def build_parser():
     s.add_argument("--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_study)
 
+
+def _add_sensitivity_check(sub):
     k = sub.add_parser("sensitivity-check",
                        help="full (finite-difference) vs partial (direct) sensitivities, Eq. 4.2")
     k.add_argument("case", help="case file (YAML)")
@@ -245,9 +250,27 @@ def build_parser():
     k.add_argument("--out", help="output directory")
     k.set_defaults(func=cmd_sensitivity_check)
 
+
+def _add_engines(sub):
     g = sub.add_parser("engines", help="list registered engines")
-    g.add_argument("--json", action="store_true")
+    g.add_argument("--json", action="store_true", help="print one JSON object")
     g.set_defaults(func=cmd_engines)
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="deto", description="Discrete Element Topology Optimisation")
+    from . import __version__
+    p.add_argument("--version", action="version", version=f"deto-engines {__version__}")
+    p.add_argument("-v", "--verbose", action="count", default=0,
+                   help="log what the optimiser and the engines' solvers do on stderr "
+                   "(-v each iteration and solve, -vv every solver iteration)")
+    p.add_argument("--allow-engine-programs", action="store_true",
+                   help="let case files set engine options that run programs or raw engine "
+                   "commands (commands, executable, python, yade_path): such a case is code")
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in (_add_run, _add_evaluate, _add_compare, _add_study, _add_sensitivity_check,
+                _add_engines):
+        add(sub)
     return p
 
 
@@ -255,6 +278,10 @@ def main(argv=None):
     """Under `mpirun -n K`, rank 0 runs the command and the other ranks serve its
     finite-difference runs (deto_engines.pools)."""
     args = build_parser().parse_args(argv)
+    if args.verbose:
+        logging.basicConfig(format="%(name)s: %(message)s", stream=sys.stderr)
+        logging.getLogger("deto_engines").setLevel(logging.DEBUG if args.verbose > 1
+                                                   else logging.INFO)
     if args.allow_engine_programs:
         os.environ[ALLOW_PROGRAMS] = "1"          # also for worker processes
     try:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .binary import solid
 from .errors import DetoError
 from .objectives import combine
 from .optimiser import Optimiser
@@ -16,13 +17,6 @@ SAME_CLASS = 0.95
 OBJECTIVE_REL = 0.02
 INITIAL_OBJECTIVE_REL = 1e-3
 INITIAL_SENSITIVITY_REL = 1e-2
-
-
-def solid(model, chi):
-    """Particles classified solid after thresholding at the volume fraction (design ones)."""
-    d = model.design_mask
-    cut = np.quantile(chi[d], 1.0 - model.volume_fraction)
-    return chi[d] >= cut
 
 
 def run_engine(name, case, model, evaluate_only, max_iterations=None):
@@ -74,7 +68,9 @@ def pair_metrics(model, a, b):
 
 
 def compare(case, model, engines, out_dir, evaluate_only=False, max_iterations=None):
-    """Run every engine, write compare.json / compare.md / designs.png; return the report."""
+    """Run every engine (default: every registered one, the reference first), write
+    compare.json / compare.md / designs.png; return the report."""
+    engines = engines or sorted(engine_names(), key=lambda n: (n != "reference", n))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     known = set(engine_names())

@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from .engine import Engine, static_result
+from .errors import EngineError
 from .equilibrium import NewtonCorrector, NewtonOptions
 from .scaling import InternalUnits
 
@@ -60,7 +61,7 @@ class DemEngine(Engine):
                 # the coordinates the engine stores are the centred units.x0 (+ u): their
                 # largest size sets the round-off floor
                 u, info = self.corrector.solve(
-                    sim, state.stiffness, state.net_force, start,
+                    sim, state.stiffness, self._in_box(state.net_force), start,
                     float(np.abs(self.units.x0).max()) * self.units.L0)
             else:
                 u, info = self._minimise(sim, chi, start)
@@ -68,6 +69,22 @@ class DemEngine(Engine):
         self._warm[sim.name] = u
         info["seconds"] = time.perf_counter() - t0
         return static_result(self.model, sim, chi, u, info, quantities)
+
+    def _in_box(self, net_force):
+        """net_force refusing displacements that would carry particles out of the engine's
+        fixed box (the model's extent plus 10 D on every side, lammps_family.box), where the
+        engine would lose them: the corrector takes the refusal as a call for a shorter step."""
+        model = self.model
+        reach = float(np.ptp(model.positions, axis=0).max()) + 5.0 * model.length_scale
+
+        def checked(u):
+            largest = float(np.abs(u).max())
+            if not largest <= reach:
+                raise EngineError(self.name, f"a trial displacement of {largest:.3g} would "
+                                  f"leave the engine's box (reach {reach:.3g})",
+                                  "the design is close to a mechanism under this load")
+            return net_force(u)
+        return checked
 
     def _start(self, sim, start):
         """Start positions of a minimisation in internal units: `start` (case units) or rest,

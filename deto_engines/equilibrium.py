@@ -14,6 +14,7 @@ at the engine's residual r is a first-order estimate of the displacement error, 
 `accuracy`, or below what the precision of the positions allows (eps |x| / |u|, `floor`). A
 target that the floor rules out fails at once with that explanation.
 """
+import logging
 import time
 from dataclasses import dataclass
 
@@ -24,6 +25,7 @@ from .mechanics import bond_energy, internal_force
 from .scaling import jacobi_masses
 from .tangent import Tangent
 
+log = logging.getLogger(__name__)
 EPS = np.finfo(float).eps
 FLOOR_FACTOR = 10.0     # how far above eps |x| / |u| the displacement error can be pushed
 
@@ -92,6 +94,9 @@ class NewtonCorrector:
                 "the design may be close to a mechanism or the load beyond what the potential "
                 "carries; engine option static_solver selects the engine's own minimiser")
         last = history[-1]
+        log.info("%s: '%s' in equilibrium after %d force evaluations (%d load step%s), "
+                 "displacement error %.1e", self.engine, sim.name, evaluations, n_steps,
+                 "" if n_steps == 1 else "s", last["error"])
         return u, {"solver": "newton", "iterations": evaluations, "load_steps": n_steps,
                    "residual": last["residual"], "displacement_error": last["error"],
                    "objective_error": last["objective_error"], "floor": last["floor"],
@@ -119,7 +124,6 @@ class NewtonCorrector:
             with np.errstate(over="ignore", invalid="ignore"):
                 return float(bond_energy(model, k, uu).sum()) - load_work(uu)
         for _ in range(opt.max_iterations + 1):
-            u_free = u.ravel()[free]
             u_scale = max(np.abs(u).max(), tiny)
             with np.errstate(over="ignore"):
                 floor = FLOOR_FACTOR * EPS * extent / u_scale
@@ -143,43 +147,20 @@ class NewtonCorrector:
                              max(float(np.linalg.norm(f_int)), tiny),
                              objective_error=(abs(float(sim.force.ravel()[free] @ du)) +
                                               abs(float(du @ r))) / strain)
-            if error <= opt.accuracy:
-                return True, state
-            if error > 0.5 * previous:
-                # no longer contracting with a fresh tangent: round-off is what is left
-                if error <= opt.max_error:
-                    state["why"] = "round-off floor reached"
-                    return True, state
-                if fresh and error <= 100 * floor:
-                    state["why"] = (f"the positions' round-off (eps x {extent:.3g} of extent) "
-                                    f"limits the displacements (largest {u_scale:.3g}) to a "
-                                    f"relative error near {error:.1e} > {opt.max_error:.0e}: "
-                                    "the loads are too small for double precision at this size")
-                    return False, state
+            log.debug("%s: '%s' correction %d: displacement error %.2e, force residual %.2e%s",
+                      self.engine, sim.name, state["evaluations"], error,
+                      state["residual"], " (new tangent)" if fresh else "")
+            verdict = self._verdict(error, previous, fresh, floor, extent, u_scale)
+            if verdict is not None:
+                state["why"] = verdict[1]
+                return verdict[0], state
             previous = error
             best = float(np.linalg.norm(r))
             pi = float(energy.sum()) - load_work(u)
-            engine_error = None
-            alpha = min(1.0, opt.max_step * model.length_scale / max(np.abs(du).max(), tiny))
-            accepted = False
-            for _ in range(12):
-                trial = u.copy()
-                trial.ravel()[free] = u_free + alpha * du
-                state["evaluations"] += 1
-                try:
-                    with np.errstate(over="ignore", invalid="ignore"):
-                        r_trial = f_net(trial)
-                except EngineError as e:       # e.g. a trial past a tabulated law's range:
-                    engine_error = e.message   # a shorter step may stay inside it
-                    alpha *= 0.5
-                    continue
-                norm = float(np.linalg.norm(r_trial))
-                if np.isfinite(norm) and (norm < best or norm <= 10 * noise or
-                                          potential(trial) < pi - 1e-4 * alpha * abs(r @ du)):
-                    accepted = True
-                    break
-                alpha *= 0.5
-            if not accepted:
+            trial, r_trial, norm, alpha, engine_error = self._line_search(
+                u, du, free, f_net,
+                lambda uu, a: potential(uu) < pi - 1e-4 * a * abs(r @ du), best, noise, state)
+            if trial is None:
                 if not fresh:
                     lu = None      # a stale tangent: try once more with a fresh one
                     continue
@@ -194,3 +175,50 @@ class NewtonCorrector:
                 lu = None          # the tangent no longer contracts fast: refactor
         state["why"] = f"{opt.max_iterations} corrections"
         return False, state
+
+    def _verdict(self, error, previous, fresh, floor, extent, u_scale):
+        """(converged, why) once the estimated displacement error settles the solve, else
+        None: at `accuracy`; or no longer contracting (round-off is what is left), accepted
+        up to `max_error` and refused, with the reason, when a fresh tangent cannot beat the
+        positions' round-off floor."""
+        opt = self.options
+        if error <= opt.accuracy:
+            return True, ""
+        if error > 0.5 * previous:
+            if error <= opt.max_error:
+                return True, "round-off floor reached"
+            if fresh and error <= 100 * floor:
+                return False, (f"the positions' round-off (eps x {extent:.3g} of extent) "
+                               f"limits the displacements (largest {u_scale:.3g}) to a "
+                               f"relative error near {error:.1e} > {opt.max_error:.0e}: "
+                               "the loads are too small for double precision at this size")
+        return None
+
+    def _line_search(self, u, du, free, f_net, descends, best, noise, state):
+        """Backtracking along du from u (steps capped at `max_step` diameters): the first trial
+        that lowers the residual norm below `best`, reaches the force noise, or passes
+        `descends(trial, alpha)` (an Armijo test on the potential). Returns (trial, r_trial,
+        |r_trial|, alpha, None), or (None, None, None, None, why the engine refused the last
+        trial) when no trial is accepted."""
+        model, tiny = self.model, np.finfo(float).tiny
+        u_free = u.ravel()[free]
+        alpha = min(1.0, self.options.max_step * model.length_scale /
+                    max(np.abs(du).max(), tiny))
+        engine_error = None
+        for _ in range(12):
+            trial = u.copy()
+            trial.ravel()[free] = u_free + alpha * du
+            state["evaluations"] += 1
+            try:
+                with np.errstate(over="ignore", invalid="ignore"):
+                    r_trial = f_net(trial)
+            except EngineError as e:       # e.g. a trial past a tabulated law's range:
+                engine_error = e.message   # a shorter step may stay inside it
+                alpha *= 0.5
+                continue
+            norm = float(np.linalg.norm(r_trial))
+            if np.isfinite(norm) and (norm < best or norm <= 10 * noise or
+                                          descends(trial, alpha)):
+                return trial, r_trial, norm, alpha, None
+            alpha *= 0.5
+        return None, None, None, None, engine_error

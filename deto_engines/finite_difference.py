@@ -4,13 +4,24 @@ Each design particle's chi is stepped, the simulation re-run and its objective d
 forward  dC/dchi_i = (C(chi + h e_i) - C(chi)) / h, stepping down instead where chi_i + h > 1;
 central  dC/dchi_i = (C(chi + h e_i) - C(chi - h e_i)) / 2h, one-sided at the bounds.
 With a chi map of levels the step is one level, so every perturbed design is one the engine can
-represent. The perturbed runs are independent: a pools.PerturbationPool runs them on the ranks
+represent.
+
+Default steps. A static objective is a smooth function of chi computed to near round-off (the
+compliance is stationary at equilibrium, so solver errors enter it squared); its default is a
+central difference with a step relative to chi, h_i = 1e-3 chi_i: the truncation error is
+~(h/chi)^2 for every particle, void or solid. A fixed step h = 0.01 errs like p h / chi at low
+chi: 18 % in norm on a cantilever with chi in [0.05, 1] (forward), where the default is within
+0.01 %. A dynamic objective carries the noise of a chaotic trajectory, so its default is the
+thesis's forward difference with h = 0.01 (set fd_step from the noise measured: a step whose
+change of C stands well above the change between two nearby steps). `fd_step`, when given, is
+an absolute step, as in the thesis. The perturbed runs are independent: a pools.PerturbationPool runs them on the ranks
 of an mpirun launch or on local worker processes, each with its own engine, every run from
 rest, so the gradient has the same bits for any number of workers.
 """
 import numpy as np
 
-DEFAULT_STEP = 0.01
+DEFAULT_STEP = 0.01             # absolute, dynamic simulations (the thesis's delta)
+RELATIVE_STEP = 1e-3            # h_i / chi_i, static simulations
 
 
 def step_bounds(model, sim, chi):
@@ -27,7 +38,10 @@ def step_bounds(model, sim, chi):
             down = np.where(idx < top, base, down)
             up = np.where(idx < top, up, base)
         return down, up
-    h = sim.fd_step or DEFAULT_STEP
+    if sim.fd_step is not None:
+        h = sim.fd_step
+    else:
+        h = DEFAULT_STEP if sim.type == "dynamic" else RELATIVE_STEP * chi
     if sim.fd_scheme == "forward":
         over = chi + h > 1.0
         return np.where(over, chi - h, chi), np.where(over, chi, chi + h)

@@ -2,6 +2,7 @@
 
 All arrays are in particle order (0-based index i; dumps and `ids` selections use id = i + 1).
 """
+import logging
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 
@@ -12,6 +13,8 @@ from .chimap import ChiMap
 from .errors import CaseError
 from .geometry import find_bonds, hcp3d, hex2d, lattice_volume, read_particles, select
 from .potentials import make_potential
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -29,13 +32,14 @@ class SimulationModel:
     timestep: float | None = None
     steps: int | None = None
     fd_step: float | None = None
-    fd_scheme: str = "forward"
+    fd_scheme: str = "central"
     record_every: int | None = None
     statistic: str = "final"
     expression: str | None = None
     maximise: bool = False
     quantities: dict = field(default_factory=dict)   # name -> (engine expression, dimension)
     damping: float = 0.0                              # dynamic: F = -damping m v
+    output: np.ndarray | None = None  # objective work / displacement: C = sum(output * u)
 
     @property
     def load_scale(self):
@@ -78,6 +82,12 @@ class Model:
         """Initial bond vectors x_j - x_i, (m, dim); their norms are the rest lengths."""
         return self.positions[self.bonds[:, 1]] - self.positions[self.bonds[:, 0]]
 
+    @cached_property
+    def tangent(self):
+        """The model's tangent assembler (its sparse patterns kept), for adjoint solves."""
+        from .tangent import Tangent
+        return Tangent(self)
+
     @property
     def length_scale(self):
         return float(np.median(self.diameters))
@@ -115,7 +125,7 @@ class Model:
                 supported[idx, AXES.index(a)] = True
         sims = [_simulation_arrays(case, i, s, n, dim, supported, pick)
                 for i, s in enumerate(case.simulations)]
-        return cls(name=case.name, dim=dim, positions=pos, diameters=diam, bonds=bonds,
+        model = cls(name=case.name, dim=dim, positions=pos, diameters=diam, bonds=bonds,
                    rest_length=r0, potential=make_potential(it.potential, it.a), k0=it.k0,
                    penalty=design.penalty, chi_min=design.chi_min, chi_map=_chi_map(case),
                    design_mask=design_mask, fixed_chi=fixed_chi, supported=supported,
@@ -124,6 +134,8 @@ class Model:
                    break_strain=it.break_strain, contact=it.contact,
                    volume_fraction=design.volume_fraction, initial_chi=design.initial,
                    filter_radius=case.filter_radius, case=case)
+        _check_start_volume(model)
+        return model
 
 
 def _particles(case):
@@ -199,6 +211,23 @@ def _design_arrays(case, n, pick):
     return design_mask, fixed_chi
 
 
+def _check_start_volume(model):
+    """A level chi map rounds the uniform start to its nearest level: with sparse levels the
+    engines would start from another volume than the case's (e.g. 0.5 onto the void level of
+    {0.001, 1}). Said once, with the volume they get."""
+    if model.chi_map.continuous:
+        return
+    d = model.design_mask
+    start = model.initial_design()
+    got = float(model.chi_map.quantise(start)[d].mean())
+    if abs(got - start[d].mean()) > 0.01 * start[d].mean():
+        text = (f"{model.case.path or '(case)'}: design.chi_map: its levels turn the uniform "
+                f"start {start[d].mean():g} into {got:g} (the nearest level); give design.initial "
+                "a level, or levels near the volume fraction")
+        model.case.warnings.append(text)
+        log.warning(text)
+
+
 def _simulation_arrays(case, i, s, n, dim, supported, pick):
     """SimulationModel of case simulation i: its loads as (n, dim) arrays, everything else
     copied by field name."""
@@ -227,7 +256,18 @@ def _simulation_arrays(case, i, s, n, dim, supported, pick):
                 vel[idx, d] = vec[d]
     if s.type == "static" and not (force.any() or (imposed & (disp != 0)).any()):
         raise CaseError(path, f"simulations[{i}].loads", "a non-zero force or displacement")
+    output = None
+    if s.objective == "work":
+        if not force.any():
+            raise CaseError(path, f"simulations[{i}].objective", "a simulation with force "
+                            "loads for objective work (F.u)", "work")
+        output = force.copy()
+    elif s.objective == "displacement":
+        idx = pick(s.output[0], f"simulations[{i}].output.select")
+        output = np.zeros((n, dim))
+        output[idx] = np.asarray(s.output[1]) / len(idx)      # the mean over the selection
     shared = {f.name for f in fields(SimulationModel)} & {f.name for f in fields(s)}
-    return SimulationModel(**{k: getattr(s, k) for k in shared if k != "quantities"},
+    return SimulationModel(**{k: getattr(s, k) for k in shared
+                              if k not in ("quantities", "output")},
                            quantities=dict(s.quantities), force=force, imposed=imposed,
-                           displacement=disp, velocity=vel)
+                           displacement=disp, velocity=vel, output=output)

@@ -8,15 +8,19 @@ quantities to minimise and -1 for those to maximise.
   potential and with geometric nonlinearity.
 - strain_energy: U_tot, maximised (imposed-displacement cases, Ch. 4.4). Its direct sensitivity
   dU_tot/dchi at fixed positions is exact when only displacements are imposed.
+- work (F.u, the end compliance) and displacement (an output selection's mean u.direction,
+  compliant mechanisms): linear in u; their direct sensitivity is the adjoint one (adjoint.py),
+  exact with geometric nonlinearity.
 - expression: a user formula over a run's quantities (`expression.py`), e.g.
   `max(kinetic) + 0.1 * broken` or a LAMMPS variable declared in `quantities`; finite
   differences only.
 Partial derivative (Eq. 3.9 / 3.13): dU_tot/dchi_i = (p / chi_i) sum over i's bonds of U_ij.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from .adjoint import linear_sensitivity
 from .errors import DetoError, UnsupportedCase
 from .expression import evaluate, run_quantities
 
@@ -64,10 +68,24 @@ class ExpressionObjective:
         return value
 
 
+@dataclass(frozen=True)
+class LinearObjective:
+    """C = sum(output * u) of the final displacements: the work F.u, or an output
+    displacement (sim.output). Its direct sensitivity is the adjoint one."""
+    name: str
+    output: np.ndarray = field(repr=False)
+    sense: int = +1
+
+    def value(self, result, statistic="final"):
+        return float(np.sum(self.output * result.displacement))
+
+
 def objective_of(sim):
-    """The objective of a simulation (built-in, or its expression)."""
+    """The objective of a simulation (built-in, linear in u, or its expression)."""
     if sim.objective == "expression":
         return ExpressionObjective(sim.expression, -1 if sim.maximise else +1)
+    if sim.objective in ("work", "displacement"):
+        return LinearObjective(sim.objective, sim.output, -1 if sim.maximise else +1)
     return OBJECTIVES[sim.objective]
 
 
@@ -86,6 +104,24 @@ def energy_sensitivity(model, chi, bond_energy):
     return model.penalty / chi * per_particle
 
 
+def simulation_sensitivity(model, sim, evaluation, gradients=None):
+    """dC_s/dchi of one simulation's objective value: direct from its bond energies, or the
+    finite-difference gradient in `gradients[name]`."""
+    if sim.sensitivity == "direct" and sim.objective in ("work", "displacement"):
+        return linear_sensitivity(model, sim, evaluation.chi,
+                                  evaluation.results[sim.name].displacement)
+    if sim.sensitivity == "direct":
+        # energy objectives: sense * dC/dchi = -dU_tot/dchi
+        res = evaluation.results[sim.name]
+        return -objective_of(sim).sense * energy_sensitivity(model, evaluation.chi,
+                                                             res.bond_energy)
+    if gradients is None or sim.name not in gradients:
+        raise UnsupportedCase(f"simulation '{sim.name}' asks for finite-difference "
+                              "sensitivities: pass its gradient (deto_engines."
+                              "finite_difference.fd_gradient) or run it through the Optimiser")
+    return gradients[sim.name]
+
+
 def combine(model, evaluation, gradients=None, sensitivities=True):
     """(J, dJ/dchi, {simulation: C_s}) for an engine evaluation.
 
@@ -97,18 +133,11 @@ def combine(model, evaluation, gradients=None, sensitivities=True):
         if sim.name not in evaluation.results:      # not run: a weight-0 simulation
             continue
         obj = objective_of(sim)
-        res = evaluation.results[sim.name]
-        values[sim.name] = obj.value(res, sim.statistic)
-        total += sim.weight * obj.sense * values[sim.name]
-        if not sensitivities:
+        values[sim.name] = obj.value(evaluation.results[sim.name], sim.statistic)
+        if sim.weight == 0:                         # run for a constraint: not in J
             continue
-        if sim.sensitivity == "direct":
-            # both objectives: sense * dC/dchi = -dU_tot/dchi
-            grad -= sim.weight * energy_sensitivity(model, evaluation.chi, res.bond_energy)
-        elif gradients is None or sim.name not in gradients:
-            raise UnsupportedCase(f"simulation '{sim.name}' asks for finite-difference "
-                                  "sensitivities: pass its gradient (deto_engines."
-                                  "finite_difference.fd_gradient) or run it through the Optimiser")
-        else:
-            grad += sim.weight * obj.sense * gradients[sim.name]
+        total += sim.weight * obj.sense * values[sim.name]
+        if sensitivities:
+            grad += sim.weight * obj.sense * simulation_sensitivity(model, sim, evaluation,
+                                                                    gradients)
     return total, grad if sensitivities else None, values

@@ -1,6 +1,8 @@
-"""The one generic optimiser: OC with a filtered direct sensitivity, checkpointed every step.
+"""The one generic optimiser: OC or MMA on a filtered sensitivity, checkpointed every step.
 
 It talks to an Engine only through `evaluate(chi)` and never knows which engine it is.
+OC (Eq. 2.5 / 3.8) handles the volume constraint; MMA (deto_engines.mma) the volume and any
+`constraints` on simulations' objectives (C_s <= max), with J scaled by its first value.
 Iteration k evaluates design chi_k; its history row holds J(chi_k), the design's volume and the
 change max |chi_k - chi_(k-1)| that produced it. Stop rules (any may be enabled):
   change    — max change <= tolerance (the strict rule),
@@ -12,6 +14,7 @@ import dataclasses
 import functools
 import hashlib
 import json
+import logging
 import os
 import time
 from dataclasses import dataclass, field
@@ -19,12 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
+from .binary import evaluate_threshold
+from .design_map import DesignMap
 from .errors import DetoError
 from .filter import SensitivityFilter
 from .finite_difference import fd_gradient
+from .mma import MmaState, mma_update
 from .oc import oc_update
-from .objectives import combine
+from .objectives import combine, simulation_sensitivity
 from .pools import PerturbationPool
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -37,6 +45,7 @@ class OptimisationResult:
     history: list
     wall_seconds: float
     evaluation: object = field(repr=False, default=None)
+    thresholded: dict = field(repr=False, default=None)   # the 0-1 design, evaluated (binary)
 
 
 def _flatten(data, prefix=""):
@@ -49,6 +58,13 @@ def _flatten(data, prefix=""):
             out.update(_flatten(v, key))
         else:
             out[key] = json.dumps(v)
+    return out
+
+
+def _with(x, design, values):
+    """x with its design entries replaced."""
+    out = x.copy()
+    out[design] = values
     return out
 
 
@@ -87,6 +103,11 @@ class Optimiser:
         self.model, self.engine, self.settings = model, engine, settings
         self.workers = workers or settings.workers
         self.filter = SensitivityFilter(model.positions, model.filter_radius)
+        density = model.case is not None and model.case.filter_type == "density"
+        self.map = DesignMap(model, self.filter.weights if density else None,
+                             settings.projection, settings.continuation, settings.eta)
+        if density:                  # the filter acts on x; sensitivities go through its chain
+            self.filter = lambda chi, dc: dc
         self.checkpoint = Checkpoint(checkpoint) if checkpoint else None
         self.observers = list(observers)
 
@@ -134,7 +155,7 @@ class Optimiser:
 
     def run(self, max_iterations=None, resume=False):
         fd_sims = [s for s in self.model.simulations
-                   if s.sensitivity == "finite_difference" and s.weight > 0]
+                   if s.sensitivity == "finite_difference" and s.name in self._weighted]
         if not fd_sims:
             return self._run(max_iterations, resume, None, [])
         with PerturbationPool(self.engine.name, self.engine.options, self.model,
@@ -143,52 +164,88 @@ class Optimiser:
 
     @property
     def _weighted(self):
-        return [s.name for s in self.model.simulations if s.weight > 0]
+        """The simulations that are run: those in J and those a constraint bounds."""
+        bounded = {c.simulation for c in self.settings.constraints}
+        return [s.name for s in self.model.simulations if s.weight > 0 or s.name in bounded]
 
     def _run(self, max_iterations, resume, pool, fd_sims):
         model, st = self.model, self.settings
         max_it = st.max_iterations if max_iterations is None else max_iterations
         design = model.design_mask
-        chi, it, history, recent = model.initial_design(), 0, [], np.zeros((0, model.n))
+        x, it, history, recent = model.initial_design(), 0, [], np.zeros((0, model.n))
+        self._mma = MmaState()
         if resume and self.checkpoint and self.checkpoint.exists():
             state = self.checkpoint.load()
             self._check_resumable(state["meta"])
-            chi, it, history, recent = state["chi"], int(state["iteration"]), state["history"], \
+            x, it, history, recent = state["chi"], int(state["iteration"]), state["history"], \
                 state["recent"]
+            self._mma = MmaState(**{k[4:]: state[k] for k in state if k.startswith("mma_")})
         self._notify("on_start", model, history, max_it)
         t_start = time.perf_counter()
         wall0 = sum(r["seconds"] for r in history)
         change = history[-1]["next_change"] if history else np.nan
         while True:
             t0 = time.perf_counter()
-            # weight-0 simulations do not enter J: not run (a design they cannot carry, e.g. a
-            # disconnected one, must not stop the optimisation)
+            # the engine evaluates chi(x) (x itself unless a density filter, projection or
+            # continuation is asked for); weight-0 simulations do not enter J: not run (a
+            # design they cannot carry, e.g. a disconnected one, must not stop the run)
+            chi, material = self.map.chi(x, it), self.map.material(x, it)
             ev = self.engine.evaluate(chi, self._weighted)
             gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd_sims}
             J, dJ, values = combine(model, ev, gradients)
-            recent = np.vstack([recent, chi[None]])[-2 * st.window:]
-            row = {"iteration": it, "objective": J, "volume_fraction": float(chi[design].mean()),
+            recent = np.vstack([recent, material[None]])[-2 * st.window:]
+            row = {"iteration": it, "objective": J,
+                   "volume_fraction": float(material[design].mean()),
                    "change": float(change), "seconds": 0.0, "simulations": values}
             history.append(row)
-            stopped_by = self._stop_rule(history, recent) or ("max_iterations" if it >= max_it
-                                                              else None)
+            stopped_by = (self._stop_rule(history, recent) if self.map.settled(it) else None) \
+                or ("max_iterations" if it >= max_it else None)
             if stopped_by is None:
-                new = oc_update(chi, self.filter(chi, dJ), design, model.volume_fraction,
-                                st.move_limit, model.chi_min)
-                change = float(np.abs(new - chi).max())
+                new = self._update(x, it, dJ, ev, gradients, history)
+                change = float(np.abs(new - x).max())
                 row["next_change"] = change
             row["seconds"] = time.perf_counter() - t0
-            self._notify("on_iteration", it, chi, ev, row)
+            log.info("%s iteration %d: J %.6g, volume fraction %.4f, change %.3g, %.2f s",
+                     model.name, it, J, row["volume_fraction"], change, row["seconds"])
+            self._notify("on_iteration", it, material, ev, row)
             if stopped_by is not None:
                 break
-            chi, it = new, it + 1
+            x, it = new, it + 1
             if self.checkpoint:
-                self.checkpoint.save(chi=chi, iteration=it, history=history, recent=recent,
-                                     meta=self._meta)
-        result = OptimisationResult(chi, it, stopped_by != "max_iterations", stopped_by, J,
-                                    history, wall0 + time.perf_counter() - t_start, ev)
+                self.checkpoint.save(chi=x, iteration=it, history=history, recent=recent,
+                                     meta=self._meta, **{f"mma_{k}": v for k, v in
+                                                         self._mma.arrays().items()})
+        result = OptimisationResult(material, it, stopped_by != "max_iterations", stopped_by, J,
+                                    history, wall0 + time.perf_counter() - t_start, ev,
+                                    evaluate_threshold(model, self.engine, material)
+                                    if st.threshold else None)
         self._notify("on_finish", result)
         return result
+
+    def _update(self, x, it, dJ, ev, gradients, history):
+        """The next design variables from the filtered sensitivities, pulled back to x: OC, or
+        MMA with the volume and the case's constraints (each C_s / max - 1 <= 0, J over |J| of
+        iteration 0)."""
+        model, st, design, dmap = self.model, self.settings, self.model.design_mask, self.map
+        dJx = self.filter(x, dmap.pullback(x, dJ, it))
+        f = model.volume_fraction
+        if st.method == "oc":
+            volume = None if dmap.identity else \
+                (lambda xd: dmap.material(_with(x, design, xd), it)[design].mean())
+            return oc_update(x, dJx, design, f, st.move_limit, model.chi_min, volume)
+        xd = x[design]
+        dV = dmap.pullback(x, design / (f * design.sum()), it, through_penalty=False)
+        fc = [dmap.material(x, it)[design].mean() / f - 1.0]
+        dfc = [dV[design]]
+        sims = {s.name: s for s in model.simulations}
+        for c in st.constraints:
+            grad = simulation_sensitivity(model, sims[c.simulation], ev, gradients)
+            fc.append(history[-1]["simulations"][c.simulation] / c.max - 1.0)
+            dfc.append(self.filter(x, dmap.pullback(x, grad, it))[design] / c.max)
+        scale = max(abs(history[0]["objective"]), np.finfo(float).tiny)
+        return _with(x, design, mma_update(self._mma, xd, dJx[design] / scale, np.array(fc),
+                                           np.array(dfc), np.full(len(xd), model.chi_min),
+                                           np.ones(len(xd)), st.move_limit))
 
     def _stop_rule(self, history, recent):
         st, it = self.settings, len(history) - 1

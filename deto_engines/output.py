@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .binary import grey_level
 from .mechanics import particle_stress
 
 
@@ -15,12 +16,6 @@ def result_warnings(evaluation):
     if evaluation is None:
         return []
     return [w for r in evaluation.results.values() for w in r.info.get("warnings", [])]
-
-
-def grey_level(model, chi):
-    """Mean of 4 chi (1 - chi) over the design particles: 0 for a 0-1 design, 1 all grey."""
-    c = np.asarray(chi)[model.design_mask]
-    return float(np.mean(4.0 * c * (1.0 - c)))
 
 
 SOLVER_KEYS = ("solver", "iterations", "steps", "load_steps", "residual", "displacement_error",
@@ -153,6 +148,14 @@ def plot_convergence(path, history):
     plt.close(fig)
 
 
+def _thresholded_summary(thresholded):
+    """The 0-1 design's figures for result.json (its objective, or why the engine could not
+    carry it)."""
+    if thresholded is None:
+        return None
+    return {k: v for k, v in thresholded.items() if k not in ("chi", "evaluation")}
+
+
 class RunWriter:
     """Optimiser observer that writes everything under one output directory."""
 
@@ -162,7 +165,9 @@ class RunWriter:
         (self.dir / "dumps").mkdir(exist_ok=True)
         self.model, self.engine_name, self.dump_every = model, engine_name, dump_every
         self.provenance = dict(provenance or {})     # versions, options, case, fingerprint
-        self.sim_names = [s.name for s in model.simulations if s.weight > 0]
+        case = model.case
+        bounded = {c.simulation for c in case.optimiser.constraints} if case else set()
+        self.sim_names = [s.name for s in model.simulations if s.weight > 0 or s.name in bounded]
 
     def _row(self, r):
         return [r["iteration"], f"{r['objective']:.12g}", f"{r['volume_fraction']:.12g}",
@@ -202,10 +207,17 @@ class RunWriter:
                    "wall_seconds": result.wall_seconds, "n_particles": model.n,
                    "n_bonds": len(model.bonds), "warnings": result_warnings(result.evaluation),
                    "grey_level": grey_level(model, result.chi),
+                   "thresholded": _thresholded_summary(result.thresholded),
+                   "constraints": [{"simulation": c.simulation, "max": c.max,
+                                    "value": result.history[-1]["simulations"][c.simulation]}
+                                   for c in (model.case.optimiser.constraints
+                                             if model.case else [])],
                    "solver": solver_summary(result.evaluation),
                    "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                    **self.provenance}
         atomic_write_text(self.dir / "result.json", json.dumps(summary, indent=2) + "\n")
+        if result.thresholded is not None:
+            np.save(self.dir / "chi_thresholded.npy", result.thresholded["chi"])
         plot_design(self.dir / "design.png", model, result.chi,
                     f"{model.name} ({self.engine_name}): J = {result.final_objective:.4g}")
         plot_convergence(self.dir / "convergence.png", result.history)

@@ -28,6 +28,7 @@ from .optimiser import Optimiser
 from .output import RunWriter, draw_design
 from .registry import engine_for_case
 
+STUDY_KEYS = {"name", "case", "engine", "output", "parameter", "values", "variants", "fit"}
 _ITEM = re.compile(r"^(\w+)\[(\d+)\]$")
 
 
@@ -71,6 +72,10 @@ def load_study(path):
     data = read_yaml(path, "a readable YAML study file")
     if not isinstance(data, dict) or "case" not in data:
         raise CaseError(path, "case", "the path of the base case file")
+    unknown = sorted(set(data) - STUDY_KEYS)
+    if unknown:
+        raise CaseError(path, unknown[0], f"one of the known keys {sorted(STUDY_KEYS)}",
+                        "unknown key")
     if "variants" in data:
         variants = data["variants"]
         if not isinstance(variants, list) or not all(isinstance(v, dict) and "label" in v

@@ -31,3 +31,22 @@ def test_deto_chimap_file_round_trip(tmp_path):
     again = ChiMap.read(tmp_path / "out.dat")
     assert np.allclose(again.levels, cm.levels)
     assert np.allclose(again.properties["mass"], cm.properties["mass"])
+
+
+def test_sparse_levels_that_move_the_start_volume_are_reported(tmp_path, caplog):
+    import logging
+    from deto_engines.case import parse_case
+    from deto_engines.model import Model
+    from conftest import beam_dict
+    data = beam_dict()
+    (tmp_path / "chimap_sparse.dat").write_text(     # DETO_3D's test map: void and solid
+        "num_mat 1\nPROPERTIES: chi material type\n0.001 homo 1\n1.0 homo 2\n")
+    data["design"]["chi_map"] = {"file": "chimap_sparse.dat"}
+    case = parse_case(data, tmp_path / "c.yaml")
+    with caplog.at_level(logging.WARNING, logger="deto_engines"):
+        Model.from_case(case)
+    assert len(case.warnings) == 1 and "turn the uniform start 0.5 into 0.001" in case.warnings[0]
+    data["design"]["chi_map"] = {"levels": 11}          # 0.5 is (near) a level: no warning
+    case = parse_case(data, tmp_path / "c.yaml")
+    Model.from_case(case)
+    assert case.warnings == []

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 from deto_engines.case import parse_case
-from deto_engines.errors import CaseError
+from deto_engines.errors import CaseError, UnsupportedCase
+from deto_engines.finite_difference import fd_gradient
+from deto_engines.objectives import objective_of
+from deto_engines.pools import PerturbationPool
 from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_engines.registry import describe_engines, engine_class
@@ -100,8 +103,10 @@ def test_dynamic_cases_need_density_and_differences():
 
 
 def test_optimisation_with_a_dynamic_objective():
-    """The peak strain energy of an impact as objective, by finite differences: two workers
-    give the same designs as one."""
+    """The peak strain energy of an impact as objective (maximised), by finite differences:
+    two workers give the same designs as one, and the finite-difference sensitivity is a
+    descent direction of J = -max(U). (OC's 0.2 moves do not lower this J: its sensitivity
+    changes sign across the design and J is far from linear over such steps.)"""
     engine = "lammps" if "lammps" in DYNAMIC else DYNAMIC[0]
     data = impact_beam(nelx=10, nely=4, steps=1000)
     data["simulations"][0].update(objective="strain_energy", statistic="max")
@@ -117,7 +122,18 @@ def test_optimisation_with_a_dynamic_objective():
             runs.append(Optimiser(model, eng, case.optimiser).run())
     a, b = runs
     assert np.array_equal(a.chi, b.chi)
-    assert len(a.history) == 3 and np.isfinite([r["objective"] for r in a.history]).all()
+    J = [r["objective"] for r in a.history]
+    U = [r["simulations"]["impact"] for r in a.history]
+    assert len(J) == 3 and J == pytest.approx([-u for u in U]) and min(U) > 0
+    model = Model.from_case(parse_case(copy.deepcopy(data)))
+    sim, chi, d = model.simulations[0], model.initial_design(), model.design_mask
+    with engine_class(engine)() as eng, PerturbationPool(engine, eng.options, model, 1) as pool:
+        eng.setup(model)
+        dU, _ = fd_gradient(pool, model, sim, chi)
+        step = chi.copy()
+        step[d] += 0.01 * dU[d] / np.abs(dU[d]).max()      # up the gradient of max(U)
+        U1 = objective_of(sim).value(eng.evaluate(step).results[sim.name], sim.statistic)
+    assert U1 > U[0]
 
 
 def pair_case(tmp_path, v0, break_strain):
@@ -171,7 +187,7 @@ def test_engines_without_breakable_bonds_refuse_them():
             continue
         data = impact_beam()
         data["interaction"]["break_strain"] = 0.1
-        with pytest.raises(Exception, match="breakable bonds"):
+        with pytest.raises(UnsupportedCase, match=f"engine '{e}'.*breakable bonds"):
             engine_class(e)().setup(model_of(data))
 
 

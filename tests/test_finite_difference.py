@@ -237,3 +237,34 @@ def test_process_pool_raises_the_engine_error_of_a_worker():
     with PerturbationPool("reference", {}, m, workers=2) as pool, \
             pytest.raises(EngineError, match=r"\[reference\].*mechanism"):
         pool.values(m.simulations[0], [bad, m.initial_design()])
+
+
+def test_default_differences_are_within_one_percent_of_the_direct_sensitivity():
+    """A cantilever in mm / N under a small (linear) tip load, chi in [0.05, 1] with void
+    patches: the default (central, h = 1e-3 chi) against the exact direct sensitivity, particle
+    by particle (those that carry load). The old default (forward, h = 0.01) misses by far
+    more at low chi."""
+    D = 1.0
+    data = beam_dict(nelx=14, nely=5, D=D, k0=1.0e3, force=-1.0e-3)
+    data["geometry"] = {"lattice": "hex2d", "nelx": 14, "nely": 5, "diameter": D}
+    data["supports"] = [{"select": {"box": [[None, 0.6 * D], [None, None]]}, "fix": ["x", "y"]}]
+    data["simulations"][0]["loads"][0]["select"] = {"nearest": [13.5 * D, 0.0]}
+    data["simulations"][0]["sensitivity"] = "finite_difference"
+    m = model_of(data)
+    assert m.simulations[0].fd_scheme == "central" and m.simulations[0].fd_step is None
+    rng = np.random.default_rng(7)
+    chi = rng.uniform(0.05, 1.0, m.n)
+    chi[rng.random(m.n) < 0.2] = 0.05
+    exact = direct_gradient(m, chi)
+    d = m.design_mask
+    with PerturbationPool("reference", {}, m) as pool:
+        grad, _ = fd_gradient(pool, m, m.simulations[0], chi)
+        old = copy.deepcopy(m.simulations[0])
+        old.fd_scheme, old.fd_step = "forward", 0.01
+        coarse, _ = fd_gradient(pool, m, old, chi)
+    carries = d & (np.abs(exact) > 1e-12 * np.abs(exact).max())   # not a dangling particle
+    assert carries.sum() > 0.9 * d.sum() and chi[carries].min() == 0.05
+    err = np.abs(grad[carries] - exact[carries]) / np.abs(exact[carries])
+    assert err.max() < 1e-2, err.max()
+    assert np.linalg.norm(grad[d] - exact[d]) / np.linalg.norm(exact[d]) < 1e-3
+    assert np.linalg.norm(coarse[d] - exact[d]) / np.linalg.norm(exact[d]) > 0.05

@@ -56,8 +56,8 @@ def test_objective_decreases_and_volume_holds():
     J = [r["objective"] for r in res.history]
     assert J[-1] < 0.5 * J[0]
     assert all(abs(r["volume_fraction"] - 0.5) < 1e-9 for r in res.history)
-    assert set(np.unique(np.round(res.chi, 6))) - {0.001, 1.0}   # still some grey is fine
-    assert ((res.chi > 0.9) | (res.chi < 0.1)).mean() > 0.6      # but mostly 0-1 already
+    assert ((res.chi > 0.9) | (res.chi < 0.1)).mean() > 0.6      # mostly 0-1 already
+    assert np.all((res.chi >= 0.001 - 1e-15) & (res.chi <= 1.0))
 
 
 def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
@@ -88,6 +88,10 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     assert len(grid.points) == 117 and grid.point_data["u_load"].shape == (117, 3)
     assert np.allclose(grid.point_data["chi"], np.load(out / "chi.npy"))
     assert result["fingerprint"] and result["deto_version"] and result["solver"]["load"]
+    # the 0-1 design after 4 iterations drops the grey load point: reported, not a failure
+    assert "not reach equilibrium" in result["thresholded"]["error"]
+    assert (out / "chi_thresholded.npy").is_file()
+    assert "0-1 design not carried" in capsys.readouterr().out
     # resume continues to a larger iteration budget from the checkpoint
     assert main(["run", str(case), "--quiet", "--resume", "--max-iter", "6"]) == 0
     rows2 = list(csv.DictReader(open(out / "history.csv")))

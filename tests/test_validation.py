@@ -95,6 +95,7 @@ def test_shipped_cases_run_on_the_reference_engine(path):
     """Every case written for the reference engine runs an iteration on it (the impact case
     names LAMMPS and has its own test below)."""
     case = load_case(path)
+    case.optimiser.threshold = False    # one iteration's 0-1 design is not the point here
     model = Model.from_case(case)
     with engine_class("reference")() as eng:
         eng.setup(model)
@@ -127,6 +128,7 @@ def test_two_load_cantilever_is_symmetric():
     assert np.ptp(chi) > 0.9                                   # a real 0-1 design
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not engine_class("lammps").availability()[0], reason="LAMMPS is not installed")
 def test_impact_fracture_case_runs_end_to_end():
     """Ch. 5.5 on LAMMPS: breakable bonds, Hertz contact, finite differences for the impact and
@@ -180,6 +182,7 @@ def test_doubly_fixed_beam_follows_its_loading_path():
     assert energies[0] < 0.1                 # J; the single-step state holds 8.56 J
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine", ["lammps", "yade", "liggghts"])
 def test_deto_l_shape_runs_to_the_end_on_every_engine(engine):
     """DETO_3D's documented L-shape (1892 particles from a file, DETO's chi map): the DEM
@@ -198,4 +201,6 @@ def test_deto_l_shape_runs_to_the_end_on_every_engine(engine):
     ref, dem = results["reference"], results[engine]
     assert dem.converged and dem.iterations == ref.iterations
     assert abs(dem.final_objective - ref.final_objective) <= 1e-6 * ref.final_objective
+    J01 = ref.thresholded["objective"]                  # the 0-1 design, on both engines
+    assert abs(dem.thresholded["objective"] - J01) <= 1e-6 * J01
     assert np.array_equal(dem.chi > 0.5, ref.chi > 0.5)

@@ -308,7 +308,22 @@ class LammpsEngine(DemEngine):
 
     def _run_dynamic(self, sim, chi):
         """Velocity Verlet (fix nve) with physical masses, constant loads and held DOFs."""
-        model, units, t0 = self.model, self.units, time.perf_counter()
+        t0 = time.perf_counter()
+        self._place_dynamic_state(sim, chi)
+        with self._dynamic_fixes(sim):
+            trajectory, records, intact = self._integrate(sim)
+        model = self.model
+        result = dynamic_result(model, sim, chi, trajectory,
+                                {"steps": sim.steps, "broken": int((~intact).sum()),
+                                 "broken_bonds": np.flatnonzero(~intact).tolist(),
+                                 "seconds": time.perf_counter() - t0})
+        if sim.quantities:
+            result.quantities = {k: np.array([r[k] for r in records]) for k in sim.quantities}
+        return result
+
+    def _place_dynamic_state(self, sim, chi):
+        """The design, physical masses and the simulation's initial displacements and velocities."""
+        model, units = self.model, self.units
         T0, M0 = units.time_and_mass(sim)
         self._apply_design(chi)
         order = self._ids - 1
@@ -318,13 +333,35 @@ class LammpsEngine(DemEngine):
         u0, v0 = initial_state(model, sim)
         self.lmp.numpy.extract_atom("x")[:, :model.dim] = (self.x0 + u0 / self.L0)[order]
         self.lmp.numpy.extract_atom("v")[:, :model.dim] = (v0 * T0 / self.L0)[order]
+
+    @contextmanager
+    def _dynamic_fixes(self, sim):
+        """The integrator, damping, loads and held DOFs of one dynamic run, removed afterwards
+        (with contacts between all particles switched on for the run only)."""
+        model, units = self.model, self.units
         fixes = self._simulation_fixes(sim)
         if model.contact is not None:
             self._cmd("neigh_modify exclude none")
         self._cmd("fix integrate all nve", "timestep 1.0", "reset_timestep 0")
         if sim.damping:
             self._cmd(f"fix damp all viscous {units.viscous_coefficient(model, sim):.17g}")
-        back = np.argsort(order)
+        try:
+            yield
+        finally:
+            if model.contact is not None:
+                self._cmd("neigh_modify exclude group all all")
+            self._cmd("unfix integrate", *(["unfix damp"] if sim.damping else []),
+                      *[f"unfix {f}" for f in fixes],
+                      *[f"group {f} delete" for f in fixes], "reset_timestep 0")
+
+    def _integrate(self, sim):
+        """Run the steps, recording every `record_every` and breaking bonds every `break_every`.
+
+        Returns the trajectory, the recorded quantities and the mask of bonds left intact.
+        """
+        model = self.model
+        T0, _ = self.units.time_and_mass(sim)
+        back = np.argsort(self._ids - 1)
         breakable = model.break_strain is not None
         intact = np.ones(len(model.bonds), dtype=bool)
         slot_types = self._btype[self._slot_of_bond].copy()
@@ -360,20 +397,9 @@ class LammpsEngine(DemEngine):
                 done, fresh = done + n, False
         finally:
             self._btype[self._slot_of_bond] = slot_types
-            if model.contact is not None:
-                self._cmd("neigh_modify exclude group all all")
-            self._cmd("unfix integrate", *(["unfix damp"] if sim.damping else []),
-                      *[f"unfix {f}" for f in fixes],
-                      *[f"group {f} delete" for f in fixes], "reset_timestep 0")
-        result = dynamic_result(model, sim, chi,
-                                Trajectory(np.array(steps), np.array(us), np.array(vs),
-                                           np.array(alive) if breakable else None),
-                                {"steps": sim.steps, "broken": int((~intact).sum()),
-                                 "broken_bonds": np.flatnonzero(~intact).tolist(),
-                                 "seconds": time.perf_counter() - t0})
-        if sim.quantities:
-            result.quantities = {k: np.array([r[k] for r in records]) for k in sim.quantities}
-        return result
+        trajectory = Trajectory(np.array(steps), np.array(us), np.array(vs),
+                                np.array(alive) if breakable else None)
+        return trajectory, records, intact
 
     def _quantities(self, sim):
         """The simulation's engine quantities now, in case units: {name: value}. Each is an

@@ -4,6 +4,7 @@ The PyPI `lammps` wheel links against libmpi.so.12, which the `mpich` wheel inst
 <prefix>/lib — not on the loader path. Loading it first with RTLD_GLOBAL fixes that.
 """
 import ctypes
+import functools
 import glob
 import os
 import sys
@@ -40,8 +41,10 @@ def load_lammps():
     return lammps
 
 
+@functools.lru_cache(maxsize=None)
 def probe():
-    """(available, version, reason, installed packages) without keeping an instance."""
+    """(available, version, reason, installed packages) without keeping an instance; found
+    once per process (test collection and `deto engines` ask many times)."""
     try:
         lammps = load_lammps()
         lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"],

@@ -5,6 +5,7 @@ forces in the deformed configuration, sparse direct solves (SuperLU) of the tang
 search on the total potential energy, the factorisation reused while it still contracts, load
 stepping when a full step fails, and warm starts from the previous design's equilibrium.
 """
+import logging
 import time
 
 import numpy as np
@@ -14,6 +15,8 @@ from deto_engines.errors import ConvergenceError
 from deto_engines.mechanics import internal_force
 from deto_engines.potentials import POTENTIALS
 from deto_engines.tangent import Tangent
+
+log = logging.getLogger("deto_engines.reference")
 
 
 class ReferenceEngine(Engine):
@@ -25,6 +28,8 @@ class ReferenceEngine(Engine):
     default_options = {
         "force_tolerance": 1e-10,     # |R|_inf / force scale on free DOFs
         "step_tolerance": 1e-10,      # |du|_inf / |u|_inf of the last Newton correction
+        "floor_tolerance": 1e-8,      # residual accepted where no Newton step lowers it any
+                                      # more (round-off of 0-1 designs, stiffness ratio 1e-12)
         "max_iterations": 60,         # Newton iterations per load step
         "max_load_steps": 256,
         "min_load_steps": 1,          # load steps from the undeformed state when not warm
@@ -83,6 +88,9 @@ class ReferenceEngine(Engine):
                 "the design may be close to a mechanism or the load too large for the potential; "
                 "reduce the load or raise engine option max_load_steps")
         self._warm[sim.name] = u.copy()
+        log.info("reference: '%s' in equilibrium after %d Newton iterations (%d load step%s), "
+                 "relative force residual %.1e", sim.name, total_iters, n_steps,
+                 "" if n_steps == 1 else "s", residual)
         f_int, energy = internal_force(model, k, u)
         return SimulationResult(
             bond_energy=energy, displacement=u,
@@ -122,7 +130,8 @@ class ReferenceEngine(Engine):
                     break
                 alpha *= 0.5
             else:   # no step improves: converged only if already at the round-off floor
-                return res_rel <= opt["force_tolerance"], it, res_rel
+                return res_rel <= max(opt["force_tolerance"], opt["floor_tolerance"]), it, \
+                    res_rel
             contraction = norm1 / max(norm0, tiny)
             u[...] = trial
             R, scale, Pi = R1, scale1, Pi1

@@ -1,0 +1,46 @@
+"""The 0-1 design a run ends with: the final chi thresholded at the volume fraction and
+evaluated again, so a grey optimum is reported beside the manufacturable design it stands for.
+"""
+import numpy as np
+
+from .errors import DetoError
+from .objectives import combine
+
+
+def grey_level(model, chi):
+    """Mean of 4 chi (1 - chi) over the design particles: 0 for a 0-1 design, 1 all grey."""
+    c = np.asarray(chi)[model.design_mask]
+    return float(np.mean(4.0 * c * (1.0 - c)))
+
+
+def solid(model, chi):
+    """Design particles classified solid: the round(f N) with the largest chi (ties broken by
+    particle order, so exactly that many)."""
+    c = np.asarray(chi)[model.design_mask]
+    n_solid = int(round(model.volume_fraction * len(c)))
+    out = np.zeros(len(c), dtype=bool)
+    out[np.argsort(-c, kind="stable")[:n_solid]] = True
+    return out
+
+
+def threshold(model, chi):
+    """The 0-1 design of chi: solid design particles at 1, the others at chi_min; non-design
+    particles keep their chi."""
+    out = np.array(chi, dtype=float)
+    out[model.design_mask] = np.where(solid(model, chi), 1.0, model.chi_min)
+    return out
+
+
+def evaluate_threshold(model, engine, chi):
+    """{'chi', 'objective', 'simulations', 'volume_fraction', 'grey_level'} of the thresholded
+    design on `engine`, or {'error': ...} where the engine cannot carry it (a 0-1 design may
+    cut the load path that grey particles kept)."""
+    binary = threshold(model, chi)
+    out = {"volume_fraction": float(binary[model.design_mask].mean()),
+           "grey_level": grey_level(model, binary), "chi": binary}
+    try:
+        ev = engine.evaluate(binary, [s.name for s in model.simulations if s.weight > 0])
+        J, _, values = combine(model, ev, sensitivities=False)
+    except DetoError as e:
+        return {**out, "error": str(e).splitlines()[0]}
+    return {**out, "objective": J, "simulations": values, "evaluation": ev}
