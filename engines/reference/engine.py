@@ -111,7 +111,7 @@ class ReferenceEngine(Engine):
             return (f_int - force).ravel()[free], scale, energy.sum() - np.sum(force * uu)
 
         R, scale, Pi = residual(u)
-        lu, res_rel, step = None, np.abs(R).max() / scale, np.inf
+        lu, res_rel, step, previous = None, np.abs(R).max() / scale, np.inf, np.inf
         for it in range(1, opt["max_iterations"] + 1):
             if lu is None:
                 lu = self._tangent.solver(self.name, sim.name, opt["linear_solver"],
@@ -119,7 +119,12 @@ class ReferenceEngine(Engine):
             du = -lu.solve(R)
             if not np.all(np.isfinite(du)):
                 return False, it, np.inf
-            norm0, alpha = np.abs(R).max(), 1.0
+            # steps capped at one diameter or twice the largest displacement: a near-void
+            # cluster's linearised correction can be hundreds of diameters, which the line
+            # search would only halve away; the cap still grows fast for large motions
+            norm0 = np.abs(R).max()
+            cap = max(model.length_scale, 2.0 * np.abs(u).max())
+            alpha = min(1.0, cap / max(np.abs(du).max(), tiny))
             for _ in range(30):
                 trial = u.copy()
                 trial.ravel()[free] += alpha * du
@@ -136,8 +141,12 @@ class ReferenceEngine(Engine):
             u[...] = trial
             R, scale, Pi = R1, scale1, Pi1
             res_rel = norm1 / scale
-            step = alpha * np.abs(du).max() / max(np.abs(u).max(), tiny)
-            if res_rel <= opt["force_tolerance"] and step <= opt["step_tolerance"]:
+            step, previous = alpha * np.abs(du).max() / max(np.abs(u).max(), tiny), step
+            if res_rel <= opt["force_tolerance"] and (step <= opt["step_tolerance"] or
+                                                      step > 0.5 * previous):
+                # the step criterion is met, or the corrections stopped contracting at a
+                # converged residual: round-off in near-void particles (bond stiffness 1e-12
+                # k0 leaves their positions to eps / 1e-12) is all that is left
                 return True, it, res_rel
             if alpha < 1.0 or contraction > 0.1:
                 lu = None      # the old tangent no longer contracts fast: refactor
