@@ -68,6 +68,23 @@ def main():
                     writer.writerow(row)
                     fh.flush()
                     print(" ".join(f"{k}={row.get(k, '')}" for k in FIELDS), flush=True)
+    print(markdown(list(csv.DictReader(open(path)))))
+
+
+def markdown(rows):
+    """The docs table: per case and engine, OC beside MMA."""
+    lines = ["| case | engine | OC: J / 0-1 J / iterations / s | MMA: J / 0-1 J / iterations / s |",
+             "|---|---|---|---|"]
+    by = {(r["case"], r["engine"], r["method"]): r for r in rows}
+    for case, engine in dict.fromkeys((r["case"], r["engine"]) for r in rows):
+        cells = []
+        for method in ("oc", "mma"):
+            r = by.get((case, engine, method))
+            cells.append("not run" if r is None else r["error"][:60] if not r["final_objective"]
+                         else f"{r['final_objective']} / {r['thresholded_objective'] or '-'} / "
+                              f"{r['iterations']} ({r['stopped_by']}) / {r['seconds']}")
+        lines.append(f"| {case} | {engine} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -527,20 +527,9 @@ def _simulation(r, s, i, dim, interaction):
         r.fail(key + ".objective", "compliance or strain_energy for a static simulation",
                sim.objective)
     _expression_objective(r, s, key, sim, dim)
-    loads = s.get("loads") or []
-    if not isinstance(loads, list):
-        r.fail(key + ".loads", "a list of loads", loads)
-    for j, ld in enumerate(loads):
-        lkey = f"{key}.loads[{j}]"
-        r.section(ld, lkey, ("select",) + LOAD_KINDS, required=("select",))
-        kinds = [k for k in LOAD_KINDS if k in ld]
-        if len(kinds) != 1:
-            r.fail(lkey, "exactly one of force / displacement / velocity", sorted(ld))
-        kind = kinds[0]
-        vec = r.vector(ld[kind], f"{lkey}.{kind}", dim, allow_none=(kind == "displacement"))
-        sim.loads.append(Load(r.selection(ld["select"], lkey + ".select", dim), kind, vec))
+    sim.loads = _loads(r, s, key, dim)
     if not sim.loads:
-        r.fail(key + ".loads", "at least one load (force, displacement or velocity)", loads)
+        r.fail(key + ".loads", "at least one load (force, displacement or velocity)", s.get("loads"))
     if sim.type == "static" and any(ld.kind == "velocity" for ld in sim.loads):
         r.fail(key + ".loads", "force or displacement loads in a static simulation", "velocity")
     if sim.type == "static" and sim.objective == "strain_energy" and \
@@ -552,6 +541,24 @@ def _simulation(r, s, i, dim, interaction):
                "loads in the linear range the complementary energy U* equals the bond "
                "energy U that DETO_3D's ebond minimises)", "strain_energy")
     return sim
+
+
+def _loads(r, s, key, dim):
+    """simulations[i].loads: each one selection and one of force / displacement / velocity."""
+    loads = s.get("loads") or []
+    out = []
+    if not isinstance(loads, list):
+        r.fail(key + ".loads", "a list of loads", loads)
+    for j, ld in enumerate(loads):
+        lkey = f"{key}.loads[{j}]"
+        r.section(ld, lkey, ("select",) + LOAD_KINDS, required=("select",))
+        kinds = [k for k in LOAD_KINDS if k in ld]
+        if len(kinds) != 1:
+            r.fail(lkey, "exactly one of force / displacement / velocity", sorted(ld))
+        kind = kinds[0]
+        vec = r.vector(ld[kind], f"{lkey}.{kind}", dim, allow_none=(kind == "displacement"))
+        out.append(Load(r.selection(ld["select"], lkey + ".select", dim), kind, vec))
+    return out
 
 
 def _simulations_section(r, data, dim, interaction):

@@ -10,6 +10,7 @@ from .binary import solid
 from .errors import DetoError
 from .objectives import combine
 from .optimiser import Optimiser
+from .output import draw_design, pyplot
 from .registry import engine_for_case, engine_names
 
 # agreement thresholds of the verdict (the cross-engine tests use the same)
@@ -98,10 +99,7 @@ def compare(case, model, engines, out_dir, evaluate_only=False, max_iterations=N
 
 
 def _plot_designs(path, model, runs):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from .output import draw_design
+    plt = pyplot()
     fig = plt.figure(figsize=(8, 3 * len(runs)))
     for i, (name, r) in enumerate(runs.items()):
         ax = fig.add_subplot(len(runs), 1, i + 1, **({"projection": "3d"} if model.dim == 3 else {}))

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import EngineError, UnsupportedCase
-from .mechanics import bond_geometry
+from .mechanics import above_rest, bond_geometry
 from .supports import check_supported
 
 
@@ -259,16 +259,15 @@ class Engine(ABC):
             raise EngineError(self.name, f"simulation '{sim.name}' of case '{self.model.name}':"
                               " the engine returned non-finite displacements or energies",
                               "check the loads and supports; the design may be a mechanism")
-        if not (sim.imposed & (sim.displacement != 0)).any():
-            potential = result.strain_energy - result.external_work
-            if potential > 1e-8 * (result.strain_energy + abs(result.external_work)):
-                raise EngineError(
-                    self.name, f"simulation '{sim.name}' of case '{self.model.name}': total "
-                    f"potential U - F.u = {potential:.3e} is above the undeformed state's 0 "
-                    f"(U = {result.strain_energy:.3e}, F.u = {result.external_work:.3e}): a "
-                    "saddle or spurious equilibrium, not a stable one",
-                    "follow the loading path (reference engine option min_load_steps) or "
-                    "lower the load")
+        potential = above_rest(sim, result.strain_energy, result.external_work)
+        if potential is not None:
+            raise EngineError(
+                self.name, f"simulation '{sim.name}' of case '{self.model.name}': total "
+                f"potential U - F.u = {potential:.3e} is above the undeformed state's 0 "
+                f"(U = {result.strain_energy:.3e}, F.u = {result.external_work:.3e}): a "
+                "saddle or spurious equilibrium, not a stable one",
+                "follow the loading path (reference engine option min_load_steps) or "
+                "lower the load")
         _, _, _, stretch = bond_geometry(self.model, u)
         strain = float(np.abs(stretch / self.model.rest_length).max(initial=0.0))
         result.info["max_bond_strain"] = strain

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConvergenceError, EngineError, MechanismError
-from .mechanics import bond_energy, internal_force
+from .mechanics import above_rest, bond_energy, internal_force
 from .scaling import jacobi_masses
 from .tangent import Tangent
 
@@ -81,6 +81,12 @@ class NewtonCorrector:
                 history.append(state)
                 if not ok:
                     break
+            if ok and u0 is not None and above_rest(
+                    sim, float(bond_energy(model, k, u).sum()),
+                    float(np.sum(sim.force * u))) is not None:
+                ok = False      # the previous design's equilibrium led to a saddle: from rest
+                history[-1]["why"] = "the warm start reached a saddle"
+                continue
             if ok:
                 break
         else:
@@ -104,7 +110,9 @@ class NewtonCorrector:
 
     def _newton(self, sim, k, u, f_net, load, free, free_map, extent):
         """Newton corrections in place; (converged, state). `load` is the flat external force of
-        this load step."""
+        this load step. (One loop, longer than most here: the tangent's reuse, the error
+        estimates and the retry with a fresh tangent share its state; what stands alone is in
+        _verdict and _line_search.)"""
         model, opt = self.model, self.options
         tiny = np.finfo(float).tiny
         # position round-off eps |x| in every bond: force noise kdiag eps |x| per DOF

@@ -78,3 +78,13 @@ def contact_energy(model, chi, u):
     overlap = np.maximum(D - np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1), 0.0)
     scale = hertz_scale(model, chi[pairs[:, 0]], chi[pairs[:, 1]])
     return float(np.sum(0.4 * scale * overlap ** 2.5))
+
+
+def above_rest(sim, strain_energy, external_work):
+    """Under dead loads only, the total potential U - F.u when it is above the undeformed
+    state's 0 (a stable equilibrium minimises it: above is a saddle or a spurious state), else
+    None. With imposed displacements the undeformed state is not admissible: None."""
+    if (sim.imposed & (sim.displacement != 0)).any():
+        return None
+    potential = strain_energy - external_work
+    return potential if potential > 1e-8 * (strain_energy + abs(external_work)) else None

@@ -115,10 +115,17 @@ def draw_design(fig, ax, model, chi):
         ax.set_box_aspect(np.ptp(p, axis=0) + d)
 
 
-def plot_design(path, model, chi, title=""):
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (no display needed), imported when a
+    picture is drawn: the package itself does not need matplotlib to load."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_design(path, model, chi, title=""):
+    plt = pyplot()
     p, d = model.positions, float(np.median(model.diameters))
     if model.dim == 2:
         span = p.max(0) - p.min(0) + d
@@ -133,9 +140,7 @@ def plot_design(path, model, chi, title=""):
 
 
 def plot_convergence(path, history):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     it = [r["iteration"] for r in history]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     a1.plot(it, [r["objective"] for r in history], "-k")

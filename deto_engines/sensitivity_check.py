@@ -18,7 +18,7 @@ from .pools import PerturbationPool
 from .model import Model
 from .objectives import energy_sensitivity, objective_of
 from .optimiser import Optimiser
-from .output import draw_design
+from .output import draw_design, pyplot
 from .registry import engine_for_case
 
 
@@ -32,9 +32,7 @@ def scaled(case_data, factor):
 
 
 def check(case, engine_name, factors, iterations, out, workers=1, scheme=None):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []

@@ -25,7 +25,7 @@ from .case import CaseError, parse_case, read_yaml
 from .errors import DetoError
 from .model import Model
 from .optimiser import Optimiser
-from .output import RunWriter, draw_design
+from .output import RunWriter, draw_design, pyplot
 from .registry import engine_for_case
 
 STUDY_KEYS = {"name", "case", "engine", "output", "parameter", "values", "variants", "fit"}
@@ -140,9 +140,7 @@ def _slug(label):
 
 
 def _write_summary(out, name, rows, designs):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     keys = list(dict.fromkeys(k for r in rows for k in r))
     with open(out / "summary.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, keys)

@@ -159,3 +159,35 @@ def test_weighted_simulations_match_central_differences():
         e[i] = h
         fd[i] = (combine(m, solve(m, chi + e))[0] - combine(m, solve(m, chi - e))[0]) / (2 * h)
     assert np.linalg.norm(fd - dJ) / np.linalg.norm(fd) < 1e-4
+
+
+@pytest.mark.parametrize("engine", ["reference", "lammps"])
+def test_a_warm_start_that_reaches_a_saddle_is_solved_again_from_rest(engine):
+    """The pinned beam of Fig. 4.10 (10 kN, geometric nonlinearity): after the rollers'
+    optimised design and the pins' OC design, Newton warm-started on the pins' MMA design lands
+    on a saddle (U - F.u = +46 J, measured); the engine must notice and solve from rest, as a
+    cold engine does. (LAMMPS's corrector, with its one-diameter steps, does not land there;
+    it is held to the same answer.)"""
+    import copy
+    from pathlib import Path
+    from deto_engines.case import load_case, parse_case
+    from deto_engines.model import Model
+    from deto_engines.registry import engine_class
+    if not engine_class(engine).availability()[0]:
+        pytest.skip(f"{engine} is not installed here")
+    root = Path(__file__).resolve().parent
+    raw = copy.deepcopy(load_case(root.parent / "cases/geometric_nonlinearity.yaml").raw)
+    raw["supports"][0]["fix"] = raw["supports"][1]["fix"] = ["x", "y"]
+    m = Model.from_case(parse_case(raw))
+    *before, second = (np.load(root / "data" / f"gnl_{d}.npy")
+                       for d in ("rollers_oc", "pins_oc", "pins_mma"))
+    with engine_class(engine)() as warm, engine_class(engine)() as cold:
+        warm.setup(m)
+        cold.setup(m)
+        for chi in before:
+            warm.evaluate(chi)
+        a = warm.evaluate(second).results["load"]
+        b = cold.evaluate(second).results["load"]
+    assert a.strain_energy - a.external_work < 0
+    assert a.external_work - a.strain_energy == pytest.approx(
+        b.external_work - b.strain_energy, rel=1e-8)
