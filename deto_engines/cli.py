@@ -141,6 +141,37 @@ def cmd_evaluate(args):
     return 0
 
 
+def cmd_curve(args):
+    from .curve import load_path
+    from .output import write_curve
+    case = load_case(args.case)
+    model = Model.from_case(case)
+    static = [s.name for s in model.simulations if s.type == "static"]
+    name = args.simulation or (static[0] if static else model.simulations[0].name)
+    if name not in {s.name for s in model.simulations}:
+        raise DetoError(f"{case.path}: no simulation '{name}' (simulations: "
+                        f"{[s.name for s in model.simulations]})")
+    if args.steps < 1 or not args.to > 0:
+        raise DetoError("--steps must be at least 1 and --to positive")
+    chi = np.load(args.chi) if args.chi else model.initial_design()
+    if chi.shape != (model.n,):
+        raise DetoError(f"{args.chi}: a design of {model.n} values, not shape {chi.shape}")
+    engine_name, engine = _engine_for(case, args)
+    out = Path(args.out) if args.out else case.output.directory / "curve"
+
+    def progress(k, n, row):
+        print(f"step {k}/{n}: drive {row['drive']:.6g}, response {row['response']:.6g}",
+              file=sys.stderr)
+    with engine:
+        engine.setup(model)
+        curve = load_path(engine, model, name, chi, args.steps, args.to, progress)
+    write_curve(out, f"{case.name} ({engine_name}), {name}", curve)
+    print(f"{case.name} on {engine_name}, '{name}': stiffness {curve['stiffness']:.6g}, "
+          f"maximum force {curve['max_force']:.6g}, work {curve['work']:.6g}, strain energy at "
+          f"the end {curve['strain_energy']:.6g} -> {out}")
+    return 0
+
+
 def cmd_compare(args):
     from .compare import compare
     case = load_case(args.case)
@@ -251,6 +282,19 @@ def _add_sensitivity_check(sub):
     k.set_defaults(func=cmd_sensitivity_check)
 
 
+def _add_curve(sub):
+    c = sub.add_parser("curve", help="load-path curve of one design: force against imposed "
+                       "displacement (or displacement against force), step by step")
+    _engine_args(c)
+    c.add_argument("--chi", help="design as a .npy array (default: the initial design)")
+    c.add_argument("--simulation", help="static simulation to follow (default: the first)")
+    c.add_argument("--steps", type=int, default=20, help="load increments (default 20)")
+    c.add_argument("--to", type=float, default=1.0,
+                   help="final load as a multiple of the case's (default 1)")
+    c.add_argument("--out", help="output directory (default: <output.directory>/curve)")
+    c.set_defaults(func=cmd_curve)
+
+
 def _add_engines(sub):
     g = sub.add_parser("engines", help="list registered engines")
     g.add_argument("--json", action="store_true", help="print one JSON object")
@@ -269,7 +313,7 @@ def build_parser():
                    "commands (commands, executable, python, yade_path): such a case is code")
     sub = p.add_subparsers(dest="command", required=True)
     for add in (_add_run, _add_evaluate, _add_compare, _add_study, _add_sensitivity_check,
-                _add_engines):
+                _add_curve, _add_engines):
         add(sub)
     return p
 

@@ -246,6 +246,18 @@ class Engine(ABC):
         return self._checked(sim, self._run(sim, self.model.chi_map.quantise(
             np.asarray(chi, dtype=float))))
 
+    def solve_static(self, sim, chi):
+        """One static solve of a SimulationModel that keeps a simulation's name and supports
+        but may scale its loads (a point of a loading path): uncached, and warm-started from
+        the previous solve of that name, so a path is followed step by step."""
+        if self.model is None:
+            raise RuntimeError(f"engine '{self.name}': call setup(model) before solve_static()")
+        if sim.type != "static":
+            raise UnsupportedCase(f"simulation '{sim.name}' is {sim.type}: a loading path is "
+                                  "a sequence of static solves")
+        return self._checked(sim, self._run(sim, self.model.chi_map.quantise(
+            np.asarray(chi, dtype=float))))
+
     def _checked(self, sim, result):
         """What every static result must satisfy, whatever the engine: finite values, and under
         dead loads a total potential U - F.u at or below the undeformed state's (a stable

@@ -153,6 +153,37 @@ def plot_convergence(path, history):
     plt.close(fig)
 
 
+def write_curve(directory, title, curve):
+    """curve.csv (one row per load step), curve.json (the figures) and curve.png."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    rows = curve["rows"]
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with open(directory / "curve.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, keys)
+        w.writeheader()
+        w.writerows(rows)
+    figures = {k: v for k, v in curve.items() if k != "rows"}
+    atomic_write_text(directory / "curve.json", json.dumps(figures, indent=2) + "\n")
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    d = [r["drive"] for r in rows]
+    y = [r["response"] for r in rows]
+    if curve["kind"] == "displacement":
+        ax.plot(d, y, "o-", ms=3)
+        ax.set_xlabel("imposed displacement")
+        ax.set_ylabel("force")
+    else:
+        ax.plot(y, d, "o-", ms=3)
+        ax.set_xlabel("displacement (work-conjugate to the load)")
+        ax.set_ylabel("load")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(directory / "curve.png", dpi=120)
+    plt.close(fig)
+
+
 def _thresholded_summary(thresholded):
     """The 0-1 design's figures for result.json (its objective, or why the engine could not
     carry it)."""

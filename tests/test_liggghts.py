@@ -33,9 +33,12 @@ def test_pair_table_equals_per_bond_types():
     assert abs(J_table - J_ref) / J_ref < 1e-5 and rel(d_table, d_ref) < 1e-3
 
 
-def test_void_design_with_chi_min_1e_3():
-    """An optimised design with voids at chi_min = 1e-3 (stiffness contrast 1e12): the engine's
-    chi floor keeps the solid within 1e-3 of the reference; energies use the true stiffness."""
+@pytest.mark.parametrize("options", [{}, {"static_solver": "minimize"}],
+                         ids=["newton", "minimize-chi-floor"])
+def test_void_design_with_chi_min_1e_3(options):
+    """An optimised design with voids at chi_min = 1e-3 (stiffness contrast 1e12), with the
+    Newton corrector and with LIGGGHTS's CG, which solves at the chi floor 0.02: the solid
+    stays within 1e-3 of the reference; energies use the true stiffness."""
     data = beam_dict(nelx=30, nely=10, force=-100.0)
     data["optimiser"] = {"max_iterations": 30}
     case = parse_case(data)
@@ -44,7 +47,7 @@ def test_void_design_with_chi_min_1e_3():
         ref.setup(m)
         chi = Optimiser(m, ref, case.optimiser).run().chi
     assert (chi < 2e-3).mean() > 0.15            # many particles at chi_min
-    ev, (J, dJ, _) = evaluate(LiggghtsEngine(), m, chi)
+    ev, (J, dJ, _) = evaluate(LiggghtsEngine(**options), m, chi)
     ev_r, (J_ref, dJ_ref, _) = evaluate(ReferenceEngine(), m, chi)
     assert abs(J - J_ref) / J_ref < 1e-4
     assert rel(dJ, dJ_ref) < 1e-3
