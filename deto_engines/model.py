@@ -195,7 +195,26 @@ def _chi_map(case):
                         f"({design.chi_min:g}); write the void level as {design.chi_min:g} "
                         "(DETO_3D's L-shape map uses 0.001) or lower design.chi_min",
                         f"lowest level {chi_map.levels[0]:g}")
+    _check_level_properties(case, chi_map)
     return chi_map
+
+
+def _check_level_properties(case, chi_map):
+    """DETO's chimap.dat may give each level properties (mass, diameter, ...) that DETO_3D
+    applies with LAMMPS `set`. Here a level is a bond stiffness only: static designs do not
+    depend on such columns (reported, kept), a dynamic run would (refused, not ignored)."""
+    extra = sorted(c for c in chi_map.properties if c != "type")
+    if not extra:
+        return
+    dynamic = [s.name for s in case.simulations if s.type == "dynamic"]
+    if dynamic:
+        raise CaseError(case.path, "design.chi_map", "a chi map without per-level property "
+                        f"columns for the dynamic simulation(s) {dynamic} (masses come from "
+                        "interaction.density; per-level values are not applied)", extra)
+    text = (f"{case.path or '(case)'}: design.chi_map: per-level columns {extra} are not "
+            "used (static solves depend on the bond stiffness only)")
+    case.warnings.append(text)
+    log.warning(text)
 
 
 def _design_arrays(case, n, pick):

@@ -50,3 +50,25 @@ def test_sparse_levels_that_move_the_start_volume_are_reported(tmp_path, caplog)
     case = parse_case(data, tmp_path / "c.yaml")
     Model.from_case(case)
     assert case.warnings == []
+
+
+def test_per_level_property_columns_are_reported_or_refused(tmp_path):
+    """DETO_3D's Appendix A map carries a mass column: kept with a warning for static cases,
+    refused for dynamic ones (where it would matter and is not applied)."""
+    import pytest
+    from deto_engines import CaseError
+    from deto_engines.case import parse_case
+    from deto_engines.model import Model
+    from conftest import beam_dict
+    text = "num_mat 1\nPROPERTIES: chi material type mass\n" + "".join(
+        f"{c:g} homo {t} {c * 1e-7:g}\n" for t, c in enumerate([0.001, 0.5, 1.0], start=1))
+    (tmp_path / "chimap.dat").write_text(text)
+    data = beam_dict()
+    data["design"]["chi_map"] = {"file": "chimap.dat"}
+    case = parse_case(data, tmp_path / "c.yaml")
+    Model.from_case(case)
+    assert any("per-level columns ['mass'] are not used" in w for w in case.warnings)
+    data["interaction"]["density"] = 2500.0
+    data["simulations"][0].update(type="dynamic", timestep=1e-8, steps=10)
+    with pytest.raises(CaseError, match=r"design.chi_map'.*dynamic simulation.*\['mass'\]"):
+        Model.from_case(parse_case(data, tmp_path / "c.yaml"))
