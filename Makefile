@@ -33,3 +33,5 @@ validate: validate-fast
 	$(DETO) study studies/penalty.yaml --quiet --engine lammps --out runs/studies/penalty-lammps
 	$(DETO) study studies/material_nonlinearity_lammps.yaml --quiet
 	$(PYTHON) validation/cross_material.py studies/material_nonlinearity_lammps.yaml
+	$(DETO) run cases/force_inverter.yaml --quiet
+	$(PYTHON) bench/oc_vs_mma.py --engines reference,lammps --csv validation/results/oc_vs_mma.csv

@@ -65,3 +65,29 @@ def test_study_unknown_key_is_an_error(tmp_path):
                                      "values": [0.0], "fitt": "exponential"}))
     with pytest.raises(CaseError, match=r"s\.yaml.*fitt.*known keys"):
         load_study(study)
+
+
+def test_validation_tables_are_the_committed_summaries():
+    """docs/validation.md shows what validation/results holds: the OC / MMA table is the one
+    bench/oc_vs_mma.py makes from its CSV, and the geometric-nonlinearity figures are those of
+    its summary file."""
+    import csv
+    import importlib.util
+    import json
+    root = DOCS.parent
+    spec = importlib.util.spec_from_file_location("oc_vs_mma", root / "bench/oc_vs_mma.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    text = (DOCS / "validation.md").read_text()
+    rows = list(csv.DictReader(open(root / "validation/results/oc_vs_mma.csv")))
+    assert bench.markdown(rows) in text
+    gnl = json.loads((root / "validation/results/geometric_nonlinearity.json").read_text())
+    for value in (*gnl["final_objective_J"].values(), *gnl["cross_evaluation_J"].values()):
+        assert f"{value:.3f}" in text or f"{value:.4g}" in text, value
+    inverter = json.loads((root / "validation/results/force_inverter.json").read_text())
+
+    def short(v):                                  # 3.67e-5 as the docs write it
+        return f"{v:.3g}".replace("e-0", "e-")
+    assert f"{short(-inverter['output_displacement_mm'])} mm" in text
+    assert f"{short(-inverter['thresholded']['objective'])} mm" in text
+    assert f"{short(inverter['input_displacement_mm'])} mm" in text
