@@ -124,17 +124,48 @@ def pyplot():
     return plt
 
 
+def projection(model, chi, axis):
+    """(image, extent) of chi averaged along `axis` over a grid of one diameter: an X-ray of a
+    3D design, in which members show without hiding one another."""
+    p, d = model.positions, float(np.median(model.diameters))
+    a, b = [k for k in range(3) if k != axis]
+    lo = p.min(0)
+    i = np.floor((p[:, a] - lo[a]) / d + 0.5).astype(int)
+    j = np.floor((p[:, b] - lo[b]) / d + 0.5).astype(int)
+    total = np.zeros((j.max() + 1, i.max() + 1))
+    count = np.zeros_like(total)
+    np.add.at(total, (j, i), chi)
+    np.add.at(count, (j, i), 1.0)
+    image = np.where(count > 0, total / np.maximum(count, 1.0), 0.0)
+    extent = (lo[a] - d / 2, lo[a] + (i.max() + 0.5) * d, lo[b] - d / 2, lo[b] + (j.max() + 0.5) * d)
+    return image, extent
+
+
 def plot_design(path, model, chi, title=""):
+    """design.png: 2D, the particles to scale; 3D, the solid particles in perspective and the
+    mean chi along each axis (three projections)."""
     plt = pyplot()
     p, d = model.positions, float(np.median(model.diameters))
     if model.dim == 2:
         span = p.max(0) - p.min(0) + d
         fig, ax = plt.subplots(figsize=(8, max(2.0, 8 * span[1] / span[0])))
+        draw_design(fig, ax, model, chi)
+        ax.set_title(title)
     else:
-        fig = plt.figure(figsize=(8, 6))
-        ax = fig.add_subplot(projection="3d")
-    draw_design(fig, ax, model, chi)
-    ax.set_title(title)
+        fig = plt.figure(figsize=(11, 8))
+        ax = fig.add_subplot(2, 2, 1, projection="3d")
+        draw_design(fig, ax, model, chi)
+        ax.set_title("solid particles (chi > 0.5)", fontsize=9)
+        for k, (axis, name) in enumerate(((2, "along z (x-y)"), (1, "along y (x-z)"),
+                                          (0, "along x (y-z)"))):
+            image, extent = projection(model, np.asarray(chi, dtype=float), axis)
+            a2 = fig.add_subplot(2, 2, k + 2)
+            a2.imshow(image, origin="lower", extent=extent, cmap="gray_r", vmin=0, vmax=1,
+                      interpolation="nearest")
+            a2.set_title(f"mean chi {name}", fontsize=9)
+            a2.set_aspect("equal")
+        fig.suptitle(title)
+        fig.tight_layout()
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
 

@@ -205,3 +205,21 @@ def test_lammps_stiffness_floor_solves_with_floored_voids_but_reports_true_energ
     assert void.any()
     # energies from the true stiffness: a void bond's energy is k (stretch)^2 / 2, not floored
     assert np.all(b.bond_energy[void] <= a.bond_energy.max() * 1e-6)
+
+
+def test_3d_design_pictures_project_the_mean_chi(tmp_path):
+    from conftest import block_dict
+    from deto_engines.output import plot_design, projection
+    model = model_of(block_dict(nelx=12, nely=6, nelz=4))
+    chi = np.full(model.n, 0.3)
+    image, extent = projection(model, chi, 2)
+    assert np.allclose(image[image > 0], 0.3)
+    assert extent[0] < model.positions[:, 0].min() < model.positions[:, 0].max() < extent[1]
+    high = model.positions[:, 2] > np.median(model.positions[:, 2])     # solid upper half
+    chi = np.where(high, 1.0, 0.05)
+    side, _ = projection(model, chi, 1)                                  # x-z: rows are z
+    assert side[0].max() == pytest.approx(0.05) and side[-1].min() == pytest.approx(1.0)
+    top, _ = projection(model, chi, 2)                                   # along z: mixed
+    assert 0.05 < top[top > 0].mean() < 1.0
+    plot_design(tmp_path / "d.png", model, chi, "block")
+    assert (tmp_path / "d.png").stat().st_size > 10_000
