@@ -117,15 +117,17 @@ class Optimiser:
 
     @functools.cached_property
     def _meta(self):
-        """What a checkpoint belongs to (found once; every checkpoint carries it): the case as read (less its output folder and
-        iteration limit, which a resumed run may change), the particles and the engine."""
+        """What a checkpoint belongs to (found once; every checkpoint carries it): the case as
+        read (less what a resumed run may change: its output folder, iteration limit, workers,
+        the final 0-1 evaluation, and the read-time warnings, which name the file), the
+        particles and the engine."""
         problem = {}
         case = self.model.case
         if case is not None:
             data = dataclasses.asdict(case)
-            for k in ("path", "raw", "output", "engine", "engine_options"):
+            for k in ("path", "raw", "output", "engine", "engine_options", "warnings"):
                 data.pop(k, None)
-            for k in ("max_iterations", "workers"):
+            for k in ("max_iterations", "workers", "threshold"):
                 data["optimiser"].pop(k, None)
             problem = _flatten(json.loads(json.dumps(data, default=str)))
         problem["particles"] = hashlib.sha1(np.ascontiguousarray(self.model.positions)).hexdigest()
