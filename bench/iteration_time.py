@@ -9,10 +9,14 @@ inside their solver loop (LIGGGHTS, YADE) the mean time outside it per iteration
 start-up, input and output files, protocol. For LAMMPS it also compares continuous
 chi with a 20-level chi map; for LAMMPS, YADE and LIGGGHTS the default static solver (Newton
 corrections of the engine's forces, warm started) with the engine's own minimiser.
-`l-shape-deto` runs cases/l_shape_deto.yaml as shipped.
+`l-shape-deto` runs cases/l_shape_deto.yaml as shipped. Each row runs in a fresh process, so
+its peak memory (resident set, MB) is its own: the larger of that process and of the engine
+processes it started (YADE's session, LIGGGHTS).
 """
 import argparse
 import copy
+import multiprocessing
+import resource
 import time
 from pathlib import Path
 
@@ -83,6 +87,24 @@ def measure(engine_name, data, iterations, options):
     return model.n, setup, timer.t[0], float(np.mean(timer.t[1:])), outside
 
 
+def _row(queue, engine_name, data, iterations, options):
+    result = measure(engine_name, data, iterations, options)
+    peak_kb = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+    queue.put((*result, peak_kb / 1024.0))
+
+
+def measure_apart(engine_name, data, iterations, options):
+    """measure() in a fresh process, with that process's peak memory."""
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_row, args=(queue, engine_name, data, iterations, options))
+    proc.start()
+    result = queue.get()
+    proc.join()
+    return result
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--engines", default="reference,lammps")
@@ -90,7 +112,8 @@ def main():
     ap.add_argument("--iterations", type=int, default=5)
     args = ap.parse_args()
     print(f"{'engine':<10} {'chi map':<11} {'solver':<18} {'lattice':<12} {'particles':>9} "
-          f"{'setup s':>8} {'first s/it':>10} {'later s/it':>10} {'outside s/it':>12}")
+          f"{'setup s':>8} {'first s/it':>10} {'later s/it':>10} {'outside s/it':>12} "
+          f"{'peak MB':>8}")
     for size in args.sizes.split(","):
         for engine in args.engines.split(","):
             for chi_map, options in VARIANTS.get(engine, [("continuous", {})]):
@@ -101,12 +124,12 @@ def main():
                 else:
                     data = case_dict(*SIZES[size], chi_map)
                     label = chi_map if isinstance(chi_map, str) else f"{chi_map['levels']} levels"
-                n, setup, first, later, outside = measure(engine, data, args.iterations,
-                                                          dict(options))
+                n, setup, first, later, outside, peak = measure_apart(
+                    engine, data, args.iterations, dict(options))
                 solver = options.get("static_solver", "default") + \
                     (" cold" if options.get("warm_start") is False else "")
                 print(f"{engine:<10} {label:<11} {solver:<18} {size:<12} {n:>9} {setup:>8.2f} "
-                      f"{first:>10.3f} {later:>10.3f} {outside:>12.3f}", flush=True)
+                      f"{first:>10.3f} {later:>10.3f} {outside:>12.3f} {peak:>8.0f}", flush=True)
 
 
 if __name__ == "__main__":
