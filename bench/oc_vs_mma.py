@@ -20,7 +20,8 @@ from deto_engines.registry import engine_for_case
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ("beam_60x20", "simply_supported_beam", "penalty_75x25", "l_shape_deto",
-         "two_load_cantilever", "pinned_beam", "geometric_nonlinearity")
+         "two_load_cantilever", "pinned_beam", "geometric_nonlinearity", "beam_45x15", "l_shape",
+         "three_supports", "settlement", "doubly_fixed_beam")
 FIELDS = ("case", "engine", "method", "final_objective", "thresholded_objective", "iterations",
           "stopped_by", "volume_fraction", "seconds", "error")
 
