@@ -31,15 +31,15 @@ def threshold(model, chi):
     return out
 
 
-def evaluate_threshold(model, engine, chi):
+def evaluate_threshold(model, engine, chi, names):
     """{'chi', 'objective', 'simulations', 'volume_fraction', 'grey_level'} of the thresholded
-    design on `engine`, or {'error': ...} where the engine cannot carry it (a 0-1 design may
-    cut the load path that grey particles kept)."""
+    design on `engine` (simulations `names`), or {'error': ...} where the engine cannot carry it
+    (a 0-1 design may cut the load path that grey particles kept)."""
     binary = threshold(model, chi)
     out = {"volume_fraction": float(binary[model.design_mask].mean()),
            "grey_level": grey_level(model, binary), "chi": binary}
     try:
-        ev = engine.evaluate(binary, [s.name for s in model.simulations if s.weight > 0])
+        ev = engine.evaluate(binary, names)
         J, _, values = combine(model, ev, sensitivities=False)
     except DetoError as e:
         return {**out, "error": str(e).splitlines()[0]}

@@ -216,6 +216,12 @@ class _Reader:
             self.fail(full, f"{kind} in [{lo}, {hi}]", v)
         return int(v) if integer else float(v)
 
+    def flag(self, data, key, prefix, default=False):
+        value = data.get(key, default)
+        if not isinstance(value, bool):
+            self.fail(f"{prefix}.{key}", "true or false", value)
+        return value
+
     def choice(self, data, key, prefix, choices, default=REQUIRED):
         full = f"{prefix}.{key}" if prefix else key
         if key not in data:
@@ -314,10 +320,11 @@ def _expression_objective(r, s, key, sim, dim):
         _linear_objective(r, s, key, sim, dim)
         return
     if sim.objective != "expression":
-        for k in ("expression", "maximise", "output"):
+        goes_with = {"expression": "expression", "maximise": "expression, work or displacement",
+                     "output": "displacement"}
+        for k, objectives in goes_with.items():
             if k in s:
-                r.fail(f"{key}.{k}", f"objective: expression{' or displacement' * (k != 'expression')} "
-                       "to go with it", sim.objective)
+                r.fail(f"{key}.{k}", f"objective: {objectives} to go with it", sim.objective)
         return
     if "expression" not in s:
         r.fail(key + ".expression", "the objective's formula, e.g. 'max(kinetic)'")
@@ -325,9 +332,7 @@ def _expression_objective(r, s, key, sim, dim):
     why = check(sim.expression, set(builtin) | set(sim.quantities))
     if why:
         r.fail(key + ".expression", why, sim.expression)
-    sim.maximise = s.get("maximise", False)
-    if not isinstance(sim.maximise, bool):
-        r.fail(key + ".maximise", "true or false", sim.maximise)
+    sim.maximise = r.flag(s, "maximise", key)
     if sim.sensitivity == "direct":
         r.fail(key + ".sensitivity", "finite_difference: an expression has no direct "
                "sensitivity", "direct")
@@ -338,9 +343,7 @@ def _linear_objective(r, s, key, sim, dim):
     an output selection, e.g. a compliant mechanism's output port): minimised, or maximised."""
     if "expression" in s:
         r.fail(key + ".expression", "objective: expression to go with it", sim.objective)
-    sim.maximise = s.get("maximise", False)
-    if not isinstance(sim.maximise, bool):
-        r.fail(key + ".maximise", "true or false", sim.maximise)
+    sim.maximise = r.flag(s, "maximise", key)
     if sim.type == "dynamic" and sim.statistic != "final":
         r.fail(key + ".statistic", f"final: objective {sim.objective} is of the final state",
                sim.statistic)
@@ -609,9 +612,7 @@ def _optimiser_section(r, data, sims, design):
     if optimiser.continuation is not None and design.chi_map.kind != "continuous":
         r.fail("optimiser.continuation", "a continuous chi map (continuation runs the engine "
                "at chi^(p_k / p), which levels would round)", design.chi_map.kind)
-    optimiser.threshold = o.get("threshold", True)
-    if not isinstance(optimiser.threshold, bool):
-        r.fail("optimiser.threshold", "true or false", optimiser.threshold)
+    optimiser.threshold = r.flag(o, "threshold", "optimiser", True)
     return optimiser
 
 

@@ -153,9 +153,7 @@ def cmd_curve(args):
                         f"{[s.name for s in model.simulations]})")
     if args.steps < 1 or not args.to > 0:
         raise DetoError("--steps must be at least 1 and --to positive")
-    chi = np.load(args.chi) if args.chi else model.initial_design()
-    if chi.shape != (model.n,):
-        raise DetoError(f"{args.chi}: a design of {model.n} values, not shape {chi.shape}")
+    chi = _read_design(args.chi, model) if args.chi else model.initial_design()
     engine_name, engine = _engine_for(case, args)
     out = Path(args.out) if args.out else case.output.directory / "curve"
 

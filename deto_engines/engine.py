@@ -222,8 +222,7 @@ class Engine(ABC):
     def evaluate(self, chi, names=None):
         """Run the case's simulations (or those in `names`) on design chi, cached on the chi the
         engine uses and the simulations asked for."""
-        if self.model is None:
-            raise RuntimeError(f"engine '{self.name}': call setup(model) before evaluate()")
+        self._require_setup("evaluate")
         chi = np.asarray(chi, dtype=float)
         if chi.shape != (self.model.n,):
             raise ValueError(f"chi has shape {chi.shape}, expected ({self.model.n},)")
@@ -238,23 +237,28 @@ class Engine(ABC):
 
     def simulate(self, name, chi):
         """One simulation on design chi, uncached: what finite differences perturb."""
-        if self.model is None:
-            raise RuntimeError(f"engine '{self.name}': call setup(model) before simulate()")
+        self._require_setup("simulate")
         sim = next((s for s in self.model.simulations if s.name == name), None)
         if sim is None:
             raise KeyError(f"case '{self.model.name}' has no simulation '{name}'")
-        return self._checked(sim, self._run(sim, self.model.chi_map.quantise(
-            np.asarray(chi, dtype=float))))
+        return self._solve(sim, chi)
 
     def solve_static(self, sim, chi):
         """One static solve of a SimulationModel that keeps a simulation's name and supports
         but may scale its loads (a point of a loading path): uncached, and warm-started from
         the previous solve of that name, so a path is followed step by step."""
-        if self.model is None:
-            raise RuntimeError(f"engine '{self.name}': call setup(model) before solve_static()")
+        self._require_setup("solve_static")
         if sim.type != "static":
             raise UnsupportedCase(f"simulation '{sim.name}' is {sim.type}: a loading path is "
                                   "a sequence of static solves")
+        return self._solve(sim, chi)
+
+    def _require_setup(self, caller):
+        if self.model is None:
+            raise RuntimeError(f"engine '{self.name}': call setup(model) before {caller}()")
+
+    def _solve(self, sim, chi):
+        """One checked, uncached run of `sim` on chi (after the chi map)."""
         return self._checked(sim, self._run(sim, self.model.chi_map.quantise(
             np.asarray(chi, dtype=float))))
 

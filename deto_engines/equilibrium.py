@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConvergenceError, EngineError, MechanismError
-from .mechanics import above_rest, bond_energy, internal_force
+from .mechanics import bond_energy, internal_force, saddle
 from .scaling import jacobi_masses
 from .tangent import Tangent
 
@@ -81,9 +81,7 @@ class NewtonCorrector:
                 history.append(state)
                 if not ok:
                     break
-            if ok and u0 is not None and above_rest(
-                    sim, float(bond_energy(model, k, u).sum()),
-                    float(np.sum(sim.force * u))) is not None:
+            if ok and u0 is not None and saddle(model, sim, k, u):
                 ok = False      # the previous design's equilibrium led to a saddle: from rest
                 history[-1]["why"] = "the warm start reached a saddle"
                 continue

@@ -88,3 +88,11 @@ def above_rest(sim, strain_energy, external_work):
         return None
     potential = strain_energy - external_work
     return potential if potential > 1e-8 * (strain_energy + abs(external_work)) else None
+
+
+def saddle(model, sim, k, u):
+    """Whether the equilibrium u with bond stiffness k sits above the undeformed state's
+    potential under dead loads (above_rest): what a warm start from another design's
+    equilibrium can land on, and a solve from rest then has to replace."""
+    return above_rest(sim, float(bond_energy(model, k, u).sum()),
+                      float(np.sum(sim.force * u))) is not None

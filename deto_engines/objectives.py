@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .adjoint import linear_sensitivity
+from .case import LINEAR_OBJECTIVES
 from .errors import DetoError, UnsupportedCase
 from .expression import evaluate, run_quantities
 
@@ -84,7 +85,7 @@ def objective_of(sim):
     """The objective of a simulation (built-in, linear in u, or its expression)."""
     if sim.objective == "expression":
         return ExpressionObjective(sim.expression, -1 if sim.maximise else +1)
-    if sim.objective in ("work", "displacement"):
+    if sim.objective in LINEAR_OBJECTIVES:
         return LinearObjective(sim.objective, sim.output, -1 if sim.maximise else +1)
     return OBJECTIVES[sim.objective]
 
@@ -107,7 +108,7 @@ def energy_sensitivity(model, chi, bond_energy):
 def simulation_sensitivity(model, sim, evaluation, gradients=None):
     """dC_s/dchi of one simulation's objective value: direct from its bond energies, or the
     finite-difference gradient in `gradients[name]`."""
-    if sim.sensitivity == "direct" and sim.objective in ("work", "displacement"):
+    if sim.sensitivity == "direct" and sim.objective in LINEAR_OBJECTIVES:
         return linear_sensitivity(model, sim, evaluation.chi,
                                   evaluation.results[sim.name].displacement)
     if sim.sensitivity == "direct":
@@ -120,6 +121,14 @@ def simulation_sensitivity(model, sim, evaluation, gradients=None):
                               "sensitivities: pass its gradient (deto_engines."
                               "finite_difference.fd_gradient) or run it through the Optimiser")
     return gradients[sim.name]
+
+
+def simulations_run(model, constraints=()):
+    """The simulations an optimisation runs: those in J (weight > 0) and those a constraint
+    bounds (weight 0 allowed); the others are not run (a design they cannot carry must not stop
+    the optimisation)."""
+    bounded = {c.simulation for c in constraints}
+    return [s.name for s in model.simulations if s.weight > 0 or s.name in bounded]
 
 
 def combine(model, evaluation, gradients=None, sensitivities=True):

@@ -29,7 +29,7 @@ from .filter import SensitivityFilter
 from .finite_difference import fd_gradient
 from .mma import MmaState, mma_update
 from .oc import oc_update
-from .objectives import combine, simulation_sensitivity
+from .objectives import combine, simulation_sensitivity, simulations_run
 from .pools import PerturbationPool
 
 log = logging.getLogger(__name__)
@@ -157,18 +157,16 @@ class Optimiser:
 
     def run(self, max_iterations=None, resume=False):
         fd_sims = [s for s in self.model.simulations
-                   if s.sensitivity == "finite_difference" and s.name in self._weighted]
+                   if s.sensitivity == "finite_difference" and s.name in self._simulations_run]
         if not fd_sims:
             return self._run(max_iterations, resume, None, [])
         with PerturbationPool(self.engine.name, self.engine.options, self.model,
                               self.workers) as pool:
             return self._run(max_iterations, resume, pool, fd_sims)
 
-    @property
-    def _weighted(self):
-        """The simulations that are run: those in J and those a constraint bounds."""
-        bounded = {c.simulation for c in self.settings.constraints}
-        return [s.name for s in self.model.simulations if s.weight > 0 or s.name in bounded]
+    @functools.cached_property
+    def _simulations_run(self):
+        return simulations_run(self.model, self.settings.constraints)
 
     def _run(self, max_iterations, resume, pool, fd_sims):
         model, st = self.model, self.settings
@@ -189,10 +187,9 @@ class Optimiser:
         while True:
             t0 = time.perf_counter()
             # the engine evaluates chi(x) (x itself unless a density filter, projection or
-            # continuation is asked for); weight-0 simulations do not enter J: not run (a
-            # design they cannot carry, e.g. a disconnected one, must not stop the run)
+            # continuation is asked for)
             chi, material = self.map.chi(x, it), self.map.material(x, it)
-            ev = self.engine.evaluate(chi, self._weighted)
+            ev = self.engine.evaluate(chi, self._simulations_run)
             gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd_sims}
             J, dJ, values = combine(model, ev, gradients)
             recent = np.vstack([recent, material[None]])[-2 * st.window:]
@@ -219,7 +216,8 @@ class Optimiser:
                                                          self._mma.arrays().items()})
         result = OptimisationResult(material, it, stopped_by != "max_iterations", stopped_by, J,
                                     history, wall0 + time.perf_counter() - t_start, ev,
-                                    evaluate_threshold(model, self.engine, material)
+                                    evaluate_threshold(model, self.engine, material,
+                                                       self._simulations_run)
                                     if st.threshold else None)
         self._notify("on_finish", result)
         return result

@@ -9,6 +9,7 @@ import numpy as np
 
 from .binary import grey_level
 from .mechanics import particle_stress
+from .objectives import simulations_run
 
 
 def result_warnings(evaluation):
@@ -184,16 +185,22 @@ def plot_convergence(path, history):
     plt.close(fig)
 
 
+def write_rows(path, rows):
+    """A CSV of dict rows, the columns every key in order of first appearance; returns them."""
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, keys)
+        w.writeheader()
+        w.writerows(rows)
+    return keys
+
+
 def write_curve(directory, title, curve):
     """curve.csv (one row per load step), curve.json (the figures) and curve.png."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     rows = curve["rows"]
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(directory / "curve.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, keys)
-        w.writeheader()
-        w.writerows(rows)
+    write_rows(directory / "curve.csv", rows)
     figures = {k: v for k, v in curve.items() if k != "rows"}
     atomic_write_text(directory / "curve.json", json.dumps(figures, indent=2) + "\n")
     plt = pyplot()
@@ -232,9 +239,8 @@ class RunWriter:
         (self.dir / "dumps").mkdir(exist_ok=True)
         self.model, self.engine_name, self.dump_every = model, engine_name, dump_every
         self.provenance = dict(provenance or {})     # versions, options, case, fingerprint
-        case = model.case
-        bounded = {c.simulation for c in case.optimiser.constraints} if case else set()
-        self.sim_names = [s.name for s in model.simulations if s.weight > 0 or s.name in bounded]
+        self.sim_names = simulations_run(model, model.case.optimiser.constraints
+                                         if model.case else ())
 
     def _row(self, r):
         return [r["iteration"], f"{r['objective']:.12g}", f"{r['volume_fraction']:.12g}",

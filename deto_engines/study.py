@@ -14,7 +14,6 @@ Each variant is a full optimisation written like `deto run` (its own folder); th
 summary.csv, summary.md, designs.png and convergence.png.
 """
 import copy
-import csv
 import json
 import re
 from pathlib import Path
@@ -25,7 +24,7 @@ from .case import CaseError, parse_case, read_yaml
 from .errors import DetoError
 from .model import Model
 from .optimiser import Optimiser
-from .output import RunWriter, draw_design, pyplot
+from .output import RunWriter, draw_design, pyplot, write_rows
 from .registry import engine_for_case
 
 STUDY_KEYS = {"name", "case", "engine", "output", "parameter", "values", "variants", "fit"}
@@ -141,11 +140,7 @@ def _slug(label):
 
 def _write_summary(out, name, rows, designs):
     plt = pyplot()
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(out / "summary.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, keys)
-        w.writeheader()
-        w.writerows(rows)
+    keys = write_rows(out / "summary.csv", rows)
     fmt = lambda x: f"{x:.6g}" if isinstance(x, float) else str(x)  # noqa: E731
     md = [f"# Study {name}", "", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     md += ["| " + " | ".join(fmt(r.get(k, "")) for k in keys) + " |" for r in rows]

@@ -70,7 +70,7 @@ def test_maximised_displacement_flips_the_sense():
     (lambda s: s.pop("output"), r"simulations\[0\].output'"),
     (lambda s: s["output"].update(direction=[0.0, 0.0]), r"output.direction'.*non-zero"),
     (lambda s: s["output"].update(direction=[1.0, 0.0, 0.0]), r"output.direction'.*2 numbers"),
-    (lambda s: s.update(objective="compliance"), r"output'.*objective: expression or disp"),
+    (lambda s: s.update(objective="compliance"), r"output'.*objective: displacement to go with it"),
 ])
 def test_bad_displacement_objectives_are_refused(change, key):
     data = lever(-1e-3)

@@ -12,7 +12,7 @@ import numpy as np
 
 from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError
-from deto_engines.mechanics import above_rest, internal_force
+from deto_engines.mechanics import internal_force, saddle
 from deto_engines.potentials import POTENTIALS
 from deto_engines.tangent import Tangent
 
@@ -77,7 +77,7 @@ class ReferenceEngine(Engine):
                 if not ok:
                     last_error = (n_steps, step, residual)
                     break
-            if ok and u0 is not None and self._spurious(sim, k, u):
+            if ok and u0 is not None and saddle(model, sim, k, u):
                 ok = False      # the previous design's equilibrium led to a saddle: from rest
                 continue
             if ok:
@@ -101,11 +101,6 @@ class ReferenceEngine(Engine):
             reaction=np.where(fixed.reshape(u.shape), f_int, 0.0),
             info={"iterations": total_iters, "load_steps": n_steps, "residual": residual,
                   "warm_start": u0 is not None, "seconds": time.perf_counter() - t0})
-
-    def _spurious(self, sim, k, u):
-        """A dead-load equilibrium above the undeformed state's potential (not stable)."""
-        _, energy = internal_force(self.model, k, u)
-        return above_rest(sim, float(energy.sum()), float(np.sum(sim.force * u))) is not None
 
     def _newton(self, sim, k, u, force, fixed, free_map):
         """Solve R(u) = f_int(u) - force = 0 on the free DOFs in place; returns (ok, iters, res)."""
