@@ -14,13 +14,15 @@ def grey_level(model, chi):
 
 
 def solid(model, chi):
-    """Design particles classified solid: the round(f N) with the largest chi (ties broken by
-    particle order, so exactly that many)."""
-    c = np.asarray(chi)[model.design_mask]
-    n_solid = int(round(model.volume_fraction * len(c)))
-    out = np.zeros(len(c), dtype=bool)
-    out[np.argsort(-c, kind="stable")[:n_solid]] = True
-    return out
+    """Design particles classified solid: in each volume group (material) the round(f N) with
+    the largest chi (ties broken by particle order, so exactly that many)."""
+    chi = np.asarray(chi)
+    out = np.zeros(model.n, dtype=bool)
+    for g in model.groups:
+        idx = np.flatnonzero(g.mask)
+        n_solid = int(round(g.fraction * len(idx)))
+        out[idx[np.argsort(-chi[idx], kind="stable")[:n_solid]]] = True
+    return out[model.design_mask]
 
 
 def threshold(model, chi):

@@ -66,6 +66,18 @@ class ChiMapSpec:
 
 
 @dataclass
+class Material:
+    """One material of a multi-material design: its particles, volume, k0 and, optionally, a
+    local volume limit (mean chi within `local_radius` of every particle at most `local_max`)."""
+    name: str
+    select: dict | None              # None: the design particles no other material selects
+    volume_fraction: float
+    k0: float
+    local_radius: float | None = None
+    local_max: float | None = None
+
+
+@dataclass
 class Design:
     volume_fraction: float
     penalty: float = 2.0
@@ -73,6 +85,7 @@ class Design:
     chi_map: ChiMapSpec = field(default_factory=lambda: ChiMapSpec("continuous"))
     fixed: list = field(default_factory=list)     # [(selection, chi)]
     initial: float | None = None
+    materials: list = field(default_factory=list)  # [Material]; empty: one material, k0
 
 
 @dataclass
@@ -436,10 +449,11 @@ def _interaction_section(r, data):
     return interaction
 
 
-def _design_section(r, data, base, dim):
-    """design: volume fraction, penalty, chi_min, chi map, fixed particles."""
+def _design_section(r, data, base, dim, k0):
+    """design: volume fraction, penalty, chi_min, chi map, fixed particles, materials."""
     d = r.section(data["design"], "design",
-                  ("volume_fraction", "penalty", "chi_min", "chi_map", "fixed", "initial"),
+                  ("volume_fraction", "penalty", "chi_min", "chi_map", "fixed", "initial",
+                   "materials"),
                   required=("volume_fraction",))
     design = Design(r.number(d, "volume_fraction", "design", lo=0.0, hi=1.0),
                     r.number(d, "penalty", "design", 2.0, lo=1.0, hi=10.0),
@@ -469,7 +483,44 @@ def _design_section(r, data, base, dim):
         r.section(f, key, ("select", "chi"), required=("select",))
         design.fixed.append((r.selection(f["select"], key + ".select", dim),
                              r.number(f, "chi", key, 1.0, lo=design.chi_min, hi=1.0)))
+    design.materials = _materials(r, d, dim, design, k0)
     return design
+
+
+def _materials(r, d, dim, design, k0):
+    """design.materials: [{name, select, volume_fraction, k0, local: {radius, max}}]; at most
+    one entry without select (it takes the design particles the others leave)."""
+    items = d.get("materials") or []
+    if not isinstance(items, list):
+        r.fail("design.materials", "a list of {name, select, volume_fraction, k0}", items)
+    out = []
+    for i, m in enumerate(items):
+        key = f"design.materials[{i}]"
+        r.section(m, key, ("name", "select", "volume_fraction", "k0", "local"),
+                  required=("name",))
+        if not isinstance(m["name"], str) or not m["name"] or " " in m["name"]:
+            r.fail(key + ".name", "a name without spaces", m["name"])
+        mat = Material(m["name"], None if m.get("select") is None else
+                       r.selection(m["select"], key + ".select", dim),
+                       r.number(m, "volume_fraction", key, design.volume_fraction,
+                                lo=design.chi_min, hi=1.0),
+                       r.number(m, "k0", key, k0, positive=True))
+        if m.get("local") is not None:
+            loc = r.section(m["local"], key + ".local", ("radius", "max"),
+                            required=("radius", "max"))
+            mat.local_radius = r.number(loc, "radius", key + ".local", positive=True)
+            mat.local_max = r.number(loc, "max", key + ".local", lo=design.chi_min, hi=1.0)
+        out.append(mat)
+    names = [m.name for m in out]
+    if len(set(names)) != len(names):
+        r.fail("design.materials", "distinct names", names)
+    if sum(m.select is None for m in out) > 1:
+        r.fail("design.materials", "a select for every material but at most one",
+               [m.name for m in out if m.select is None])
+    if len(out) == 1:
+        r.fail("design.materials", "two or more materials (one material is the plain design "
+               "with interaction.k0)", names)
+    return out
 
 
 def _supports_section(r, data, dim):
@@ -613,6 +664,10 @@ def _optimiser_section(r, data, sims, design):
         r.fail("optimiser.continuation", "a continuous chi map (continuation runs the engine "
                "at chi^(p_k / p), which levels would round)", design.chi_map.kind)
     optimiser.threshold = r.flag(o, "threshold", "optimiser", True)
+    local = [m.name for m in design.materials if m.local_radius is not None]
+    if local and optimiser.method != "mma":
+        r.fail("optimiser.method", f"mma: the local volume limits of materials {local} are "
+               "constraints OC cannot hold", optimiser.method)
     return optimiser
 
 
@@ -684,7 +739,7 @@ def parse_case(data, path=None, overrides=None):
     engine, engine_options = _engine_section(r, data)
     geometry, dim = _geometry_section(r, data, base)
     interaction = _interaction_section(r, data)
-    design = _design_section(r, data, base, dim)
+    design = _design_section(r, data, base, dim, interaction.k0)
     flt = data.get("filter") or {}
     r.section(flt, "filter", ("radius", "type"))
     filter_radius = r.number(flt, "radius", "filter", 0.0, lo=0.0, allow_none=True)

@@ -7,15 +7,18 @@ from scipy.spatial import cKDTree
 class SensitivityFilter:
     """dc_hat_i = sum_k W_ik chi_k dc_k / (chi_i sum_k W_ik), W_ik = max(1 - r_ik / r_min, 0).
 
-    The neighbourhood includes i itself; r_min <= 0 (or no neighbour closer than r_min)
-    leaves sensitivities unchanged.
+    The neighbourhood includes i itself and, with several materials (groups), only particles
+    of i's material; r_min <= 0 (or no neighbour closer than r_min) leaves sensitivities
+    unchanged.
     """
 
-    def __init__(self, positions, radius):
+    def __init__(self, positions, radius, groups=None):
         n = len(positions)
         self.radius = radius
         if radius and radius > 0:
             pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
+            if groups is not None:       # several materials: each is filtered on its own
+                pairs = pairs[groups[pairs[:, 0]] == groups[pairs[:, 1]]]
             dist = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
             w = np.maximum(1.0 - dist / radius, 0.0)
             rows = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])

@@ -30,9 +30,9 @@ def step_bounds(model, sim, chi):
     cm, chi_min = model.chi_map, model.chi_min
     if cm.levels is not None:
         idx = cm.level_index(chi)
-        top = len(cm.levels) - 1
+        first, top = cm.level_range(idx)          # a particle moves within its material's levels
         up = cm.levels[np.minimum(idx + 1, top)]
-        down = cm.levels[np.maximum(idx - 1, 0)]
+        down = cm.levels[np.maximum(idx - 1, first)]
         base = cm.levels[idx]
         if sim.fd_scheme == "forward":
             down = np.where(idx < top, base, down)

@@ -9,7 +9,7 @@ from functools import cached_property
 import numpy as np
 
 from .case import AXES, Case
-from .chimap import ChiMap
+from .chimap import ChiMap, MaterialChiMap, read_materials
 from .errors import CaseError
 from .geometry import find_bonds, hcp3d, hex2d, lattice_volume, read_particles, select
 from .potentials import make_potential
@@ -48,6 +48,17 @@ class SimulationModel:
 
 
 @dataclass
+class VolumeGroup:
+    """Design particles that share one volume constraint: all of them, or one material's.
+    local_radius / local_max: the material's local volume limit (None: none)."""
+    name: str
+    mask: np.ndarray
+    fraction: float
+    local_radius: float | None = None
+    local_max: float | None = None
+
+
+@dataclass
 class Model:
     name: str
     dim: int
@@ -72,6 +83,7 @@ class Model:
     initial_chi: float
     filter_radius: float
     case: Case = field(repr=False, default=None)
+    groups: list = field(default_factory=list)   # [VolumeGroup]; one unless several materials
 
     @property
     def n(self):
@@ -92,15 +104,30 @@ class Model:
     def length_scale(self):
         return float(np.median(self.diameters))
 
+    @property
+    def materials(self):
+        """(material index per particle, material names), or None with one material."""
+        if not isinstance(self.chi_map, MaterialChiMap):
+            return None
+        return self.chi_map.material, [g.name for g in self.groups]
+
     def initial_design(self):
         chi = np.full(self.n, self.initial_chi)
+        if len(self.groups) > 1:
+            for g in self.groups:
+                chi[g.mask] = g.fraction
         chi[~self.design_mask] = self.fixed_chi[~self.design_mask]
         return chi
+
+    @cached_property
+    def bond_k0(self):
+        """k0 of every bond: the case's, or the pair of materials' (Eq. 3.6 per material)."""
+        return self.k0 * self.chi_map.bond_ratio(self.bonds) * np.ones(len(self.bonds))
 
     def bond_stiffness(self, chi):
         """k_ij = k0 chi_i^p chi_j^p for every bond (Eq. 3.6), with the chi the engine uses."""
         c = self.chi_map.quantise(chi) ** self.penalty
-        return self.k0 * c[self.bonds[:, 0]] * c[self.bonds[:, 1]]
+        return self.bond_k0 * c[self.bonds[:, 0]] * c[self.bonds[:, 1]]
 
     @classmethod
     def from_case(cls, case: Case):
@@ -118,6 +145,7 @@ class Model:
         if len(bonds) == 0:
             raise CaseError(path, "interaction.bond_cutoff", "a cutoff that creates bonds", 0)
         design_mask, fixed_chi = _design_arrays(case, n, pick)
+        chi_map, groups = _materials(case, design_mask, pick)
         supported = np.zeros((n, dim), dtype=bool)
         for i, (sel, axes) in enumerate(case.supports):
             idx = pick(sel, f"supports[{i}].select")
@@ -127,13 +155,13 @@ class Model:
                 for i, s in enumerate(case.simulations)]
         model = cls(name=case.name, dim=dim, positions=pos, diameters=diam, bonds=bonds,
                    rest_length=r0, potential=make_potential(it.potential, it.a), k0=it.k0,
-                   penalty=design.penalty, chi_min=design.chi_min, chi_map=_chi_map(case),
+                   penalty=design.penalty, chi_min=design.chi_min, chi_map=chi_map,
                    design_mask=design_mask, fixed_chi=fixed_chi, supported=supported,
                    simulations=sims, volume=volume,
                    masses=None if it.density is None else it.density * np.pi / 6 * diam ** 3,
                    break_strain=it.break_strain, contact=it.contact,
                    volume_fraction=design.volume_fraction, initial_chi=design.initial,
-                   filter_radius=case.filter_radius, case=case)
+                   filter_radius=case.filter_radius, case=case, groups=groups)
         _check_start_volume(model)
         return model
 
@@ -178,25 +206,95 @@ class _Picker:
         return idx
 
 
-def _chi_map(case):
+def _read_maps(case):
+    """{material name or None: ChiMap} of design.chi_map (None: every material shares it)."""
     path, design = case.path, case.design
     spec = design.chi_map
     try:
-        chi_map = {"continuous": lambda: ChiMap(),
-                   "levels": lambda: ChiMap.uniform(spec.levels, design.chi_min),
-                   "file": lambda: ChiMap.read(spec.file)}[spec.kind]()
+        if spec.kind == "file":
+            return read_materials(spec.file)
+        return {None: ChiMap() if spec.kind == "continuous" else
+                ChiMap.uniform(spec.levels, design.chi_min)}
     except (OSError, ValueError, IndexError) as e:
         raise CaseError(path, "design.chi_map", "a readable chi map (DETO chimap.dat: "
                         "'PROPERTIES: chi material type', one row per level)", str(e))
-    if chi_map.levels is not None and chi_map.levels[0] < design.chi_min * (1 - 1e-12):
-        # DETO reads 0.0 as a removed particle: no static solve can hold it, and engines
-        # would disagree on what it means
-        raise CaseError(path, "design.chi_map", f"levels at or above design.chi_min "
-                        f"({design.chi_min:g}); write the void level as {design.chi_min:g} "
-                        "(DETO_3D's L-shape map uses 0.001) or lower design.chi_min",
-                        f"lowest level {chi_map.levels[0]:g}")
-    _check_level_properties(case, chi_map)
+
+
+def _raised(case, chi_map, what):
+    """chi_map with a level below chi_min (DETO's 0.0) raised to chi_min, said once."""
+    try:
+        chi_map, low = chi_map.raised_to(case.design.chi_min)
+    except ValueError as e:
+        raise CaseError(case.path, "design.chi_map", "levels above design.chi_min but the lowest",
+                        f"{what}: {e}")
+    if low:
+        _warn(case, f"design.chi_map: {what} level {low[0]:g} is read as design.chi_min "
+                    f"{case.design.chi_min:g} (void; DETO floors void bonds in its potential "
+                    "file, here every engine solves void at chi_min)")
     return chi_map
+
+
+def _warn(case, text):
+    text = f"{case.path or '(case)'}: {text}"
+    case.warnings.append(text)
+    log.warning(text)
+
+
+def _materials(case, design_mask, pick):
+    """(chi map, volume groups): one material, or design.materials each with its particles,
+    levels (by name from a chimap file of several materials, or the shared map) and k0."""
+    design, path = case.design, case.path
+    maps = _read_maps(case)
+    if not design.materials:
+        if len(maps) > 1:
+            raise CaseError(path, "design.materials", f"one entry per material of the chi map "
+                            f"{sorted(maps)}, each with the particles it holds", "none")
+        chi_map = _raised(case, next(iter(maps.values())), "its")
+        _check_level_properties(case, chi_map)
+        return chi_map, [VolumeGroup("design", design_mask, design.volume_fraction)]
+    names = [m.name for m in design.materials]
+    if case.interaction.contact is not None:
+        raise CaseError(path, "interaction.contact", "no contacts with design.materials (the "
+                        "Hertz modulus is one for all particles)", "contact")
+    if None not in maps and set(maps) != set(names):
+        raise CaseError(path, "design.materials", f"the materials of the chi map "
+                        f"{sorted(maps)}", sorted(names))
+    n = len(design_mask)
+    material = np.full(n, -1)
+    for k, m in enumerate(design.materials):
+        if m.select is None:
+            continue
+        idx = pick(m.select, f"design.materials[{k}].select")
+        taken = material[idx] >= 0
+        if taken.any():
+            raise CaseError(path, f"design.materials[{k}].select", "particles no other "
+                            "material selects", f"{int(taken.sum())} also in "
+                            f"{names[material[idx][taken][0]]}")
+        material[idx] = k
+    rest = [k for k, m in enumerate(design.materials) if m.select is None]
+    if rest:
+        material[material < 0] = rest[0]
+    elif (material[design_mask] < 0).any():
+        raise CaseError(path, "design.materials", "a material for every design particle",
+                        f"{int((material[design_mask] < 0).sum())} design particles in none")
+    material[material < 0] = 0         # non-design particles outside every selection
+    k0 = np.array([m.k0 for m in design.materials]) / case.interaction.k0
+    # a bond of two materials: two half-bonds in series, 2 k_a k_b / (k_a + k_b)
+    ratio = 2 * np.outer(k0, k0) / np.add.outer(k0, k0)
+    try:
+        chi_map = MaterialChiMap([_raised(case, maps.get(m.name, maps.get(None)),
+                                          f"material {m.name}'s") for m in design.materials],
+                                 material, ratio)
+    except ValueError as e:
+        raise CaseError(path, "design.chi_map", "level maps for every material, or continuous "
+                        "for every material", str(e))
+    _check_level_properties(case, chi_map)
+    groups = [VolumeGroup(m.name, design_mask & (material == k), m.volume_fraction,
+                          m.local_radius, m.local_max) for k, m in enumerate(design.materials)]
+    empty = [g.name for g in groups if not g.mask.any()]
+    if empty:
+        raise CaseError(path, "design.materials", "design particles in every material", empty)
+    return chi_map, groups
 
 
 def _check_level_properties(case, chi_map):

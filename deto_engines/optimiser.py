@@ -27,6 +27,7 @@ from .design_map import DesignMap
 from .errors import DetoError
 from .filter import SensitivityFilter
 from .finite_difference import fd_gradient
+from .local_volume import LocalVolume
 from .mma import MmaState, mma_update
 from .oc import oc_update
 from .objectives import combine, simulation_sensitivity, simulations_run
@@ -102,7 +103,11 @@ class Optimiser:
     def __init__(self, model, engine, settings, checkpoint=None, observers=(), workers=None):
         self.model, self.engine, self.settings = model, engine, settings
         self.workers = workers or settings.workers
-        self.filter = SensitivityFilter(model.positions, model.filter_radius)
+        materials = model.materials
+        self.filter = SensitivityFilter(model.positions, model.filter_radius,
+                                        None if materials is None else materials[0])
+        self.local = [(g, LocalVolume(model.positions, g.mask, g.local_radius, g.local_max))
+                      for g in model.groups if g.local_radius is not None]
         density = model.case is not None and model.case.filter_type == "density"
         self.map = DesignMap(model, self.filter.weights if density else None,
                              settings.projection, settings.continuation, settings.eta)
@@ -228,15 +233,23 @@ class Optimiser:
         iteration 0)."""
         model, st, design, dmap = self.model, self.settings, self.model.design_mask, self.map
         dJx = self.filter(x, dmap.pullback(x, dJ, it))
-        f = model.volume_fraction
-        if st.method == "oc":
-            volume = None if dmap.identity else \
-                (lambda xd: dmap.material(_with(x, design, xd), it)[design].mean())
-            return oc_update(x, dJx, design, f, st.move_limit, model.chi_min, volume)
+        if st.method == "oc":       # one multiplier per volume group (material)
+            for g in model.groups:
+                volume = None if dmap.identity else \
+                    (lambda xg, g=g: dmap.material(_with(x, g.mask, xg), it)[g.mask].mean())
+                x = oc_update(x, dJx, g.mask, g.fraction, st.move_limit, model.chi_min, volume)
+            return x
         xd = x[design]
-        dV = dmap.pullback(x, design / (f * design.sum()), it, through_penalty=False)
-        fc = [dmap.material(x, it)[design].mean() / f - 1.0]
-        dfc = [dV[design]]
+        material = dmap.material(x, it)
+        fc, dfc = [], []
+        for g in model.groups:
+            fc.append(material[g.mask].mean() / g.fraction - 1.0)
+            dfc.append(dmap.pullback(x, g.mask / (g.fraction * g.mask.sum()), it,
+                                     through_penalty=False)[design])
+        for g, local in self.local:
+            G, dG = local.constraint(material)
+            fc.append(G)
+            dfc.append(dmap.pullback(x, dG, it, through_penalty=False)[design])
         sims = {s.name: s for s in model.simulations}
         for c in st.constraints:
             grad = simulation_sensitivity(model, sims[c.simulation], ev, gradients)

@@ -285,6 +285,7 @@ class RunWriter:
                                     "value": result.history[-1]["simulations"][c.simulation]}
                                    for c in (model.case.optimiser.constraints
                                              if model.case else [])],
+                   "materials": material_summary(model, result.chi),
                    "solver": solver_summary(result.evaluation),
                    "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                    **self.provenance}
@@ -294,3 +295,20 @@ class RunWriter:
         plot_design(self.dir / "design.png", model, result.chi,
                     f"{model.name} ({self.engine_name}): J = {result.final_objective:.4g}")
         plot_convergence(self.dir / "convergence.png", result.history)
+
+
+def material_summary(model, chi):
+    """Per material (several only): its volume fraction against the target and, with a local
+    limit, the largest local mean chi over it."""
+    from .local_volume import LocalVolume
+    if len(model.groups) < 2:
+        return {}
+    out = {}
+    for g in model.groups:
+        row = {"volume_fraction": float(np.asarray(chi)[g.mask].mean()), "target": g.fraction}
+        if g.local_radius is not None:
+            row["local_max"] = g.local_max
+            row["largest_local_mean_over_max"] = LocalVolume(
+                model.positions, g.mask, g.local_radius, g.local_max).largest(chi)
+        out[g.name] = row
+    return out

@@ -324,12 +324,12 @@ def test_case_names_are_short_printable_text(name):
 
 
 @pytest.mark.parametrize("text, expected", [
-    ("num_mat 1\nPROPERTIES: chi material type\n0.0 homo 1\n0.5 homo 2\n1.0 homo 3\n",
-     "levels at or above design.chi_min"),
-    ("num_mat 2\nPROPERTIES: chi material type\n0.001 alpha 1\n1.0 beta 2\n", "several materials"),
+    ("num_mat 1\nPROPERTIES: chi material type\n0.0 homo 1\n0.0005 homo 2\n1.0 homo 3\n",
+     "only the lowest level may be raised"),
+    ("num_mat 2\nPROPERTIES: chi material type\n0.001 alpha 1\n1.0 alpha 2\n", "num_mat 2"),
     ("num_mat 1\nchi material type\n0.1 homo 1\n", "PROPERTIES"),
     ("num_mat 1\nPROPERTIES: chi material type\n0.5 homo\n", "columns"),
-], ids=["zero-level", "multi-material", "no-header", "short-row"])
+], ids=["two-below-chi-min", "num-mat-mismatch", "no-header", "short-row"])
 def test_deto_chi_maps_that_cannot_be_honoured_are_refused_alike(tmp_path, text, expected):
     """One verdict for every engine: the chi map is checked when the model is built."""
     (tmp_path / "chimap.dat").write_text(text)

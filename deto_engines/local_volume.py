@@ -1,0 +1,45 @@
+"""Local volume limits (DETO_3D's `local_avgchi`; Wu, Aage, Westermann and Sigmund 2018,
+"Infill optimization for additive manufacturing"): the mean chi of a material's particles within
+a radius of each of them stays at most alpha, so the material spreads as an infill instead of
+gathering into solid members.
+
+The many local limits are aggregated into one constraint MMA holds,
+    G = (mean_i (xbar_i / alpha)^P)^(1/P) - 1 <= 0,    xbar = A chi,
+with A the row-normalised neighbourhood (uniform weights, the particle itself included) and
+P = 16 as Wu et al.; the p-mean lies below the largest xbar_i / alpha, so a design that meets G
+may exceed alpha at a few particles; `largest` reports by how much.
+"""
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+POWER = 16
+
+
+class LocalVolume:
+    def __init__(self, positions, mask, radius, limit, power=POWER):
+        self.index = np.flatnonzero(mask)
+        self.limit, self.power, self.n = limit, power, len(positions)
+        k = len(self.index)
+        pairs = cKDTree(positions[self.index]).query_pairs(radius, output_type="ndarray")
+        rows = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(k)])
+        cols = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(k)])
+        A = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(k, k))
+        self.A = sp.diags(1.0 / np.asarray(A.sum(axis=1)).ravel()) @ A
+
+    def local_means(self, chi):
+        return self.A @ np.asarray(chi)[self.index]
+
+    def largest(self, chi):
+        """Largest local mean chi over the limit (1: at the limit)."""
+        return float(self.local_means(chi).max() / self.limit)
+
+    def constraint(self, chi):
+        """(G, dG/dchi over all particles, zero outside the material)."""
+        r = self.local_means(chi) / self.limit
+        P = self.power
+        m = np.mean(r ** P)
+        dr = m ** (1.0 / P - 1.0) * r ** (P - 1) / (len(r) * self.limit)
+        grad = np.zeros(self.n)
+        grad[self.index] = self.A.T @ dr
+        return m ** (1.0 / P) - 1.0, grad
