@@ -214,6 +214,26 @@ def cmd_engines(args):
     return 0
 
 
+def cmd_import_deto(args):
+    from .deto_deck import import_deck
+    from .registry import engine_class
+    out = Path(args.out or Path(args.deck).with_suffix(".yaml").name)
+    data, untranslated = import_deck(args.deck, out, engine_class("lammps").run_script)
+    for no, text, why in untranslated:
+        print(f"not translated: {no}: {text}\n    ({why})")
+    print(f"-> {out} ({len(untranslated)} line(s) not translated, listed at its top)")
+    return 0
+
+
+def _add_import_deto(sub):
+    i = sub.add_parser("import-deto", help="turn a DETO_3D input deck into a case file (its "
+                       "geometry built by LAMMPS)")
+    i.add_argument("deck", help="DETO_3D input file")
+    i.add_argument("-o", "--out", help="case file to write (default: DECK.yaml here); its "
+                   "particle file and chi map are written beside it")
+    i.set_defaults(func=cmd_import_deto)
+
+
 def _engine_args(sp):
     sp.add_argument("case", help="case file (YAML)")
     sp.add_argument("--engine", help="engine name (overrides the case's engine)")
@@ -311,7 +331,7 @@ def build_parser():
                    "commands (commands, executable, python, yade_path): such a case is code")
     sub = p.add_subparsers(dest="command", required=True)
     for add in (_add_run, _add_evaluate, _add_compare, _add_study, _add_sensitivity_check,
-                _add_curve, _add_engines):
+                _add_curve, _add_engines, _add_import_deto):
         add(sub)
     return p
 

@@ -29,6 +29,7 @@ from deto_engines.potentials import POTENTIALS
 from deto_engines.scaling import jacobi_masses
 
 from . import library
+from .script import run_script
 
 TABLE_POINTS = 10000      # per tabulated bond law: force law to ~1e-8 (measured, a D = 400)
 EXP_SIDE = 30.0           # on an exponentially stiffening side the table ends at 30 / a
@@ -40,6 +41,7 @@ FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS l
 
 class LammpsEngine(DemEngine):
     name = "lammps"
+    run_script = staticmethod(run_script)      # deto import-deto builds a deck's geometry here
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset(POTENTIALS),
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),

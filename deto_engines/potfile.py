@@ -1,0 +1,124 @@
+"""DETO_3D's potential file (`read_potentials`): the LAMMPS commands that set the interactions
+of every pair of particle types, read as a table and matched against the law this package runs.
+
+A DETO potfile lists `pair_style`/`pair_coeff`, `group NAME type T` lines, `bond_style`, one
+`bond_coeff B K r0` per bond type, `create_bonds many G1 G2 B rmin rmax` per pair of groups and
+`group NAME delete`. DETO_3D applies it as given after every change of particle types. Here a
+case runs one law on every engine, so the file is read as a table K(type_a, type_b) and checked
+against harmonic bonds k = k0 chi_a^p chi_b^p (LAMMPS's harmonic energy is K (r - r0)^2, so
+k0 = 2 K0); bonds DETO floors (its generator writes max(0.001, K0 (chi_a chi_b)^p)) count as
+void. `law` says which law the table is, or why it is none this package can run.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class PotentialFile:
+    path: str
+    pair_style: str = ""
+    bond_style: str = ""
+    bond_coeffs: dict = field(default_factory=dict)     # bond type -> (K, r0)
+    pairs: dict = field(default_factory=dict)           # (type_a, type_b), a <= b -> bond type
+    cutoff: tuple | None = None                         # (rmin, rmax) of create_bonds
+    unread: list = field(default_factory=list)          # (line number, text, why)
+
+    def stiffness(self, a, b):
+        """K of the bond between types a and b (None: no bond)."""
+        bt = self.pairs.get((min(a, b), max(a, b)))
+        return None if bt is None else self.bond_coeffs[bt][0]
+
+
+def read_potfile(path):
+    """PotentialFile of DETO's potfile.dat; lines it cannot place are kept in `unread`."""
+    pot, groups = PotentialFile(str(path)), {}
+    for no, raw in enumerate(open(path), start=1):
+        words = raw.split("#")[0].split()
+        if not words:
+            continue
+        cmd, args = words[0], words[1:]
+        if cmd == "pair_style":
+            pot.pair_style = " ".join(args)
+        elif cmd == "pair_coeff":
+            if args[:2] != ["*", "*"] or len(args) > 2:
+                pot.unread.append((no, raw.strip(), "pair coefficients per type pair"))
+        elif cmd == "group" and len(args) >= 3 and args[1] == "type":
+            groups[args[0]] = [int(t) for t in args[2:]]
+        elif cmd == "group" and args[1:] == ["delete"]:
+            groups.pop(args[0], None)
+        elif cmd == "bond_style":
+            pot.bond_style = " ".join(args)
+        elif cmd == "bond_coeff" and len(args) == 3:
+            pot.bond_coeffs[int(args[0])] = (float(args[1]), float(args[2]))
+        elif cmd == "create_bonds" and args[:1] == ["many"] and len(args) == 6:
+            g1, g2, bt, rmin, rmax = args[1], args[2], int(args[3]), float(args[4]), \
+                float(args[5])
+            if g1 not in groups or g2 not in groups:
+                pot.unread.append((no, raw.strip(), "a group that is not a set of types"))
+                continue
+            for a in groups[g1]:
+                for b in groups[g2]:
+                    pot.pairs[(min(a, b), max(a, b))] = bt
+            pot.cutoff = (rmin, rmax)
+        else:
+            pot.unread.append((no, raw.strip(), "not a pair, group, bond or create_bonds line"))
+    missing = sorted({bt for bt in pot.pairs.values() if bt not in pot.bond_coeffs})
+    if missing:
+        raise ValueError(f"{path}: create_bonds uses bond types {missing} without bond_coeff")
+    return pot
+
+
+@dataclass
+class Law:
+    """What a potential file amounts to: k0 (= 2 K0), penalty p, the chi of each type that is
+    not in the chi map (non-design types, from their bonds), and the largest relative misfit."""
+    k0: float
+    penalty: float
+    fixed_chi: dict
+    misfit: float
+    floor: float
+
+
+def match_law(pot, type_chi, tolerance=0.02):
+    """Law of `pot` for the types of a chi map ({type: chi}), or ValueError saying why it is
+    not harmonic k0 chi_a^p chi_b^p. The 4-significant-digit coefficients of DETO's generator
+    fit to ~1e-3; tolerance 2 %."""
+    if pot.pair_style.split()[:1] not in (["zero"], ["none"], []):
+        raise ValueError(f"{pot.path}: pair_style {pot.pair_style}: contact forces between "
+                         "particles; only bonds (pair_style zero) map to this package's law")
+    if pot.bond_style.split() != ["harmonic"]:
+        raise ValueError(f"{pot.path}: bond_style {pot.bond_style or '(none)'}: only harmonic "
+                         "bonds map to this package's law")
+    top = max(type_chi, key=type_chi.get)
+    K0 = pot.stiffness(top, top)
+    if K0 is None:
+        raise ValueError(f"{pot.path}: no bond between two particles of type {top} "
+                         f"(chi {type_chi[top]:g})")
+    design = [t for t in type_chi if type_chi[t] > 0]
+    floor = min(k for k, _ in pot.bond_coeffs.values())
+    # p from the solid-against-half pair that is not floored
+    ratios = [(type_chi[t], pot.stiffness(t, top) / K0) for t in design
+              if pot.stiffness(t, top) is not None and 0 < type_chi[t] < 1
+              and pot.stiffness(t, top) > 1.5 * floor]
+    if not ratios:
+        raise ValueError(f"{pot.path}: no bond between a solid and a partly solid type to find "
+                         "the penalty from")
+    penalty = float(np.median([np.log(r) / np.log(c) for c, r in ratios]))
+    fixed = {}
+    others = sorted({t for pair in pot.pairs for t in pair} - set(type_chi))
+    for t in others:          # non-design types: chi from their bond to solid
+        k = pot.stiffness(t, top)
+        fixed[t] = 1.0 if k is None else float(min(1.0, (k / K0) ** (1.0 / penalty)))
+    chi = {**type_chi, **fixed}
+    misfit = 0.0
+    for (a, b), bt in pot.pairs.items():
+        if a not in chi or b not in chi:
+            continue
+        want = max(floor, K0 * (chi[a] * chi[b]) ** penalty)
+        misfit = max(misfit, abs(pot.bond_coeffs[bt][0] - want) / want)
+    if misfit > tolerance:
+        raise ValueError(f"{pot.path}: bond coefficients differ from K0 (chi_a chi_b)^p "
+                         f"(K0 {K0:g}, p {penalty:.3g}) by up to {100 * misfit:.0f} %: a table "
+                         "of its own, which only DETO_3D's own LAMMPS runs can apply")
+    return Law(2.0 * K0, penalty, fixed, misfit, floor)

@@ -1,0 +1,38 @@
+"""Run the geometry part of a LAMMPS input (a DETO_3D deck's `lammps` lines) in LAMMPS itself and
+read back what it built: positions, atom types and the members of every group."""
+import numpy as np
+
+from deto_engines.errors import EngineError
+from deto_engines.mpi import self_communicator
+
+from .library import load_lammps
+
+
+def run_script(commands, groups=()):
+    """(positions (n, dim), types (n,), {group: bool mask}, dimension) after the commands
+    [(line number, command)], atoms in id order. A command LAMMPS refuses raises an
+    EngineError naming its line."""
+    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"],
+                        comm=self_communicator())
+    try:
+        for no, cmd in commands:
+            try:
+                lmp.command(cmd)
+            except Exception as e:
+                raise EngineError("lammps", f"line {no}: '{cmd}': {e}",
+                                  "the deck's geometry lines must run in plain LAMMPS") from None
+        dim = int(lmp.extract_setting("dimension"))
+        n = int(lmp.get_natoms())
+        if n == 0:
+            raise EngineError("lammps", "the deck's LAMMPS lines create no atoms",
+                              "check its lattice, region and create_atoms lines")
+        order = np.argsort(lmp.numpy.extract_atom("id")[:n])
+        x = np.array(lmp.numpy.extract_atom("x")[:n, :dim])[order]
+        types = np.array(lmp.numpy.extract_atom("type")[:n])[order]
+        masks = {}
+        for g in groups:
+            lmp.command(f"variable deto_in_{g} atom gmask({g})")
+            masks[g] = np.array(lmp.numpy.extract_variable(f"deto_in_{g}", None, 1)[:n])[order] > 0
+        return x, types, masks, dim
+    finally:
+        lmp.close()
