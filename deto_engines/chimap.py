@@ -60,6 +60,15 @@ class ChiMap:
         n = len(self.levels)
         return n * (n + 1) // 2
 
+    def start(self, value):
+        """The start chi for a wanted `value`: itself, or where it is no level the nearest
+        level above it. A uniform start is a structure only if it is not void: {0.001, 1} at
+        0.5 starts solid (rounding down would start from void, a mixed start from isolated
+        solid particles, neither of which holds a load)."""
+        if self.continuous or np.any(np.isclose(self.levels, value)):
+            return float(value)
+        return float(self.levels[min(np.searchsorted(self.levels, value), len(self.levels) - 1)])
+
     def level_range(self, index):
         """(first, last) type of the levels a type's particle may move between: all of them
         here, its own material's in a MaterialChiMap."""

@@ -4,10 +4,13 @@ a radius of each of them stays at most alpha, so the material spreads as an infi
 gathering into solid members.
 
 The many local limits are aggregated into one constraint MMA holds,
-    G = (mean_i (xbar_i / alpha)^P)^(1/P) - 1 <= 0,    xbar = A chi,
-with A the row-normalised neighbourhood (uniform weights, the particle itself included) and
-P = 16 as Wu et al.; the p-mean lies below the largest xbar_i / alpha, so a design that meets G
-may exceed alpha at a few particles; `largest` reports by how much.
+    G = c (mean_i (xbar_i / alpha)^P)^(1/P) - 1 <= 0,    xbar = A chi,
+with A the row-normalised neighbourhood (uniform weights, the particle itself included),
+P = 16 as Wu et al., and c the ratio of the largest xbar_i / alpha to the p-mean at the current
+design (Le et al. 2010's adaptive normalisation, held constant in the gradient): G is then the
+true largest local excess, while its gradient is the smooth p-mean's. Without c the p-mean lies
+far below the maximum (measured: 0.02 over the limit while the largest local mean was 30 %
+over) and the limit hardly binds.
 """
 import numpy as np
 import scipy.sparse as sp
@@ -39,7 +42,8 @@ class LocalVolume:
         r = self.local_means(chi) / self.limit
         P = self.power
         m = np.mean(r ** P)
-        dr = m ** (1.0 / P - 1.0) * r ** (P - 1) / (len(r) * self.limit)
+        c = r.max() / m ** (1.0 / P)
+        dr = c * m ** (1.0 / P - 1.0) * r ** (P - 1) / (len(r) * self.limit)
         grad = np.zeros(self.n)
         grad[self.index] = self.A.T @ dr
-        return m ** (1.0 / P) - 1.0, grad
+        return r.max() - 1.0, grad

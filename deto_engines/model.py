@@ -112,10 +112,13 @@ class Model:
         return self.chi_map.material, [g.name for g in self.groups]
 
     def initial_design(self):
-        chi = np.full(self.n, self.initial_chi)
-        if len(self.groups) > 1:
-            for g in self.groups:
-                chi[g.mask] = g.fraction
+        """The start: each material's design particles at its volume fraction (design.initial
+        with one material), or the level above it where that is no level."""
+        chi = np.full(self.n, np.nan)
+        maps = getattr(self.chi_map, "maps", [self.chi_map])
+        for g, cm in zip(self.groups, maps):
+            start = g.fraction if len(self.groups) > 1 else self.initial_chi
+            chi[g.mask] = cm.start(start)
         chi[~self.design_mask] = self.fixed_chi[~self.design_mask]
         return chi
 
@@ -329,20 +332,18 @@ def _design_arrays(case, n, pick):
 
 
 def _check_start_volume(model):
-    """A level chi map rounds the uniform start to its nearest level: with sparse levels the
-    engines would start from another volume than the case's (e.g. 0.5 onto the void level of
-    {0.001, 1}). Said once, with the volume they get."""
+    """A level chi map whose levels miss the start (e.g. 0.5 with DETO_3D's {0.001, 1}) starts
+    from the level above it: said once, with the volume the engines start from."""
     if model.chi_map.continuous:
         return
     d = model.design_mask
-    start = model.initial_design()
-    got = float(model.chi_map.quantise(start)[d].mean())
-    if abs(got - start[d].mean()) > 0.01 * start[d].mean():
-        text = (f"{model.case.path or '(case)'}: design.chi_map: its levels turn the uniform "
-                f"start {start[d].mean():g} into {got:g} (the nearest level); give design.initial "
-                "a level, or levels near the volume fraction")
-        model.case.warnings.append(text)
-        log.warning(text)
+    got = float(model.chi_map.quantise(model.initial_design())[d].mean())
+    wanted = np.mean([g.fraction if len(model.groups) > 1 else model.initial_chi
+                      for g in model.groups])
+    if abs(got - wanted) > 0.01 * wanted:
+        _warn(model.case, f"design.chi_map: the start {wanted:g} is no level: the design starts "
+              f"from the level above it, volume {got:.4g} (the optimiser brings it to the volume "
+              "fraction within its move limit; give design.initial a level to choose)")
 
 
 def _simulation_arrays(case, i, s, n, dim, supported, pick):

@@ -33,7 +33,7 @@ def test_deto_chimap_file_round_trip(tmp_path):
     assert np.allclose(again.properties["mass"], cm.properties["mass"])
 
 
-def test_sparse_levels_that_move_the_start_volume_are_reported(tmp_path, caplog):
+def test_sparse_levels_start_from_the_level_above_and_say_so(tmp_path, caplog):
     import logging
     from deto_engines.case import parse_case
     from deto_engines.model import Model
@@ -45,7 +45,10 @@ def test_sparse_levels_that_move_the_start_volume_are_reported(tmp_path, caplog)
     case = parse_case(data, tmp_path / "c.yaml")
     with caplog.at_level(logging.WARNING, logger="deto_engines"):
         Model.from_case(case)
-    assert len(case.warnings) == 1 and "turn the uniform start 0.5 into 0.001" in case.warnings[0]
+    assert len(case.warnings) == 1 and "starts from the level above it, volume 1" in \
+        case.warnings[0]
+    start = Model.from_case(parse_case(data, tmp_path / "c.yaml")).initial_design()
+    assert set(start) == {1.0}             # solid, not void: a structure that holds the load
     data["design"]["chi_map"] = {"levels": 11}          # 0.5 is (near) a level: no warning
     case = parse_case(data, tmp_path / "c.yaml")
     Model.from_case(case)

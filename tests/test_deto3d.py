@@ -1,0 +1,215 @@
+"""Coming from DETO_3D: its chi maps, potential files and input decks (tests/data/deto3d) give
+one verdict on every engine, and several materials optimise alike on the reference engine and
+LAMMPS."""
+import copy
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import deto_engines as deto
+from deto_engines import CaseError
+from deto_engines.deto_deck import import_deck
+from deto_engines.potfile import match_law, read_potfile
+from deto_engines.registry import engine_class
+from conftest import beam_dict, evaluate
+
+DATA = Path(__file__).parent / "data" / "deto3d"
+ENGINES = ["reference", "lammps", "yade", "liggghts"]
+
+
+def objectives_on_engines(data, engines=ENGINES):
+    out = {}
+    for name in engines:
+        case = deto.parse_case(copy.deepcopy(data), DATA / "case.yaml")
+        model = deto.Model.from_case(case)
+        out[name] = evaluate(deto.create_engine(name, {}), model, model.initial_design())[1][0]
+    return out, case
+
+
+@pytest.mark.parametrize("chimap, warning", [
+    ("chimap_11.dat", "level 0 is read as design.chi_min"),       # DETO's standard 0.0 .. 1.0
+    ("chimap_sparse.dat", "the start 0.5 is no level: the design starts from the level above"),
+    ("chimap_appendix_a.dat", "per-level columns ['mass'] are not used"),
+])
+def test_deto_chi_maps_run_alike_on_every_engine(chimap, warning):
+    data = beam_dict()
+    data["design"]["chi_map"] = {"file": chimap}
+    J, case = objectives_on_engines(data)
+    assert any(warning in w for w in case.warnings), case.warnings
+    ref = J["reference"]
+    assert all(abs(v - ref) <= 1e-6 * ref for v in J.values()), J
+
+
+def test_a_chi_map_of_two_materials_needs_their_particles():
+    data = beam_dict()
+    data["design"]["chi_map"] = {"file": "chimap_two.dat"}
+    with pytest.raises(CaseError, match=r"design.materials'.*\['alpha', 'beta'\]"):
+        deto.Model.from_case(deto.parse_case(data, DATA / "case.yaml"))
+    data["design"]["materials"] = [{"name": "alpha", "select": {"box": [[None, 0.0095], [None, None]]}},
+                                   {"name": "beta", "k0": 5.0e7}]
+    data["design"]["initial"] = 1.0
+    J, _ = objectives_on_engines(data)
+    assert all(abs(v - J["reference"]) <= 1e-6 * J["reference"] for v in J.values()), J
+
+
+def two_material_beam(method="oc", local=None, levels=False):
+    data = beam_dict(nelx=30, nely=10)
+    data["design"]["materials"] = [
+        {"name": "alpha", "select": {"box": [[None, 0.0145], [None, None]]},
+         "volume_fraction": 0.6},
+        {"name": "beta", "volume_fraction": 0.3, "k0": 5.0e7, **({"local": local} if local else {})}]
+    if levels:
+        data["design"]["chi_map"] = {"levels": 11}
+    data["optimiser"] = {"method": method, "max_iterations": 25, "threshold": False}
+    return data
+
+
+def optimise(data, engine):
+    case = deto.parse_case(copy.deepcopy(data))
+    model = deto.Model.from_case(case)
+    with deto.engine_for_case(case, engine) as eng:
+        eng.setup(model)
+        return model, deto.Optimiser(model, eng, case.optimiser).run()
+
+
+@pytest.mark.parametrize("method, levels", [("oc", False), ("mma", False), ("oc", True)])
+def test_two_materials_optimise_to_the_same_design_on_reference_and_lammps(method, levels):
+    data = two_material_beam(method, levels=levels)
+    model, ref = optimise(data, "reference")
+    _, lmp = optimise(data, "lammps")
+    for g in model.groups:     # each material holds its own volume (OC: =, MMA: <=)
+        over = ref.chi[g.mask].mean() - g.fraction
+        assert over < 2e-3 and (method == "mma" or over > -2e-3), (g.name, over)
+    assert np.abs(ref.chi - lmp.chi).max() < 1e-4
+    assert abs(ref.final_objective - lmp.final_objective) < 1e-6 * ref.final_objective
+    assert ref.final_objective < 0.5 * ref.history[0]["objective"]
+    # bonds of alpha, of beta and between them (two half-bonds in series)
+    assert sorted(np.unique(model.bond_k0)) == pytest.approx([5e7, 2 * 1e8 * 5e7 / 1.5e8, 1e8])
+
+
+def test_a_local_volume_limit_spreads_a_material():
+    from deto_engines.local_volume import LocalVolume
+    local = {"radius": 2.6e-3, "max": 0.45}
+    model, free = optimise(two_material_beam("mma"), "reference")
+    _, held = optimise(two_material_beam("mma", local), "reference")
+    g = model.groups[1]
+    lv = LocalVolume(model.positions, g.mask, local["radius"], local["max"])
+    assert lv.largest(free.chi) > 1.3                 # unconstrained: solid clusters
+    assert lv.largest(held.chi) < 1.01                # held (measured 0.999 at 25 iterations)
+    assert abs(held.chi[g.mask].mean() - g.fraction) < 5e-3
+    assert held.final_objective > free.final_objective    # a constraint costs stiffness
+
+
+def test_local_limits_need_mma():
+    data = two_material_beam("oc", {"radius": 2.6e-3, "max": 0.45})
+    with pytest.raises(CaseError, match="optimiser.method.*mma"):
+        deto.parse_case(data)
+
+
+def test_potential_files_are_matched_against_the_law(tmp_path):
+    pot = read_potfile(DATA / "potfile_11.dat")
+    law = match_law(pot, {t + 1: t / 10 for t in range(11)})
+    assert law.k0 == pytest.approx(200.0) and law.penalty == pytest.approx(2.0, abs=1e-3)
+    assert law.fixed_chi == {12: 1.0} and law.misfit < 2e-3
+    off = (DATA / "potfile_11.dat").read_text().replace("bond_coeff 66 100 1",
+                                                        "bond_coeff 66 50 1")
+    (tmp_path / "off.dat").write_text(off)
+    with pytest.raises(ValueError, match="a table of its own"):
+        match_law(read_potfile(tmp_path / "off.dat"), {t + 1: t / 10 for t in range(11)})
+    (tmp_path / "granular.dat").write_text("pair_style granular\npair_coeff * * hertz 1 0\n"
+                                           "bond_style harmonic\n")
+    with pytest.raises(ValueError, match="pair_style granular"):
+        match_law(read_potfile(tmp_path / "granular.dat"), {1: 1.0})
+
+
+def imported(tmp_path, deck, text=None):
+    src = tmp_path / "deck"
+    shutil.copytree(DATA, src)
+    if text:
+        (src / deck).write_text(text)
+    return import_deck(src / deck, tmp_path / "case" / (Path(deck).stem + ".yaml"),
+                       engine_class("lammps").run_script)
+
+
+def test_the_l_shape_deck_imports_and_optimises_alike(tmp_path):
+    data, untranslated = imported(tmp_path, "lshape.dat")
+    assert {no for no, *_ in untranslated} == {"in.lshape_lmp:10", "in.lshape_lmp:24",
+                                               "in.lshape_lmp:32", "lshape.dat:6"}
+    assert data["optimiser"]["move_limit"] == 0.1 and data["design"]["volume_fraction"] == 0.5
+    assert data["interaction"]["k0"] == pytest.approx(200.0)
+    assert data["simulations"][0]["loads"][0]["force"] == [0.0, pytest.approx(-0.3)]
+    path = tmp_path / "case" / "lshape.yaml"
+    results = {}
+    for engine in ("reference", "lammps"):
+        case = deto.load_case(path, overrides={"optimiser": {"max_iterations": 5}})
+        model = deto.Model.from_case(case)
+        x = model.positions           # the deck's regions: top rows held, a pad loaded
+        held, pad = x[:, 1] >= 19, (x[:, 0] >= 19) & (x[:, 1] >= 3.2) & (x[:, 1] <= 4.8)
+        assert model.supported[:, 1].sum() == held.sum() > 0 and pad.sum() == 3
+        assert np.array_equal(~model.design_mask, held | pad)     # type 12: not designed
+        assert not ((x[:, 0] > 8 + 1e-9) & (x[:, 1] > 8 + 1e-9)).any()   # the cut corner
+        with deto.engine_for_case(case, engine) as eng:
+            eng.setup(model)
+            results[engine] = deto.Optimiser(model, eng, case.optimiser).run()
+    a, b = results["reference"], results["lammps"]
+    assert a.final_objective < a.history[0]["objective"]
+    assert np.array_equal(a.chi, b.chi) or np.abs(a.chi - b.chi).max() < 1e-6
+
+
+def test_the_sample_deck_lists_what_it_cannot_translate(tmp_path):
+    data, untranslated = imported(tmp_path, "sample_beam.dat")
+    lines = {}
+    for no, _, why in untranslated:
+        lines[no] = lines.get(no, "") + why + "; "
+    assert "genetic" not in str(data) and "gradient_descent" in lines["sample_beam.dat:6"]
+    assert "cstgs" in lines["sample_beam.dat:56"]
+    assert "repeat" in lines["sample_beam.dat:62"]
+    assert "no material steel" in lines["sample_beam.dat:43"]
+    assert "press" in lines["sample_beam.dat:54"] and "pe" in lines["sample_beam.dat:53"]
+    assert [s["name"] for s in data["simulations"]] == ["Sim1"]
+    assert data["optimiser"]["workers"] == 4
+    text = (tmp_path / "case" / "sample_beam.yaml").read_text()
+    assert text.count("# not translated:") == len(untranslated)
+    case = deto.load_case(tmp_path / "case" / "sample_beam.yaml")
+    model = deto.Model.from_case(case)
+    J = {e: evaluate(deto.create_engine(e, {}), model, model.initial_design())[1][0]
+         for e in ("reference", "lammps")}
+    assert J["lammps"] == pytest.approx(J["reference"], rel=1e-6)
+
+
+def test_the_appendix_a_deck_imports_at_full_size(tmp_path):
+    data, untranslated = imported(tmp_path, "appendix_a.dat")
+    assert all("output" in why or "diagnostic" in why or "own runs" in why
+               or "time step" in why for _, _, why in untranslated), untranslated
+    n = sum(1 for _ in open(tmp_path / "case" / "appendix_a_particles.csv")) - 1
+    assert n == 82_925                            # the thesis: "about 82,000 particles"
+    load = data["simulations"][0]["loads"][0]
+    assert len(load["select"]["ids"]) == 16 and load["force"] == [0.0, pytest.approx(1.6), 0.0]
+    assert len(data["supports"][0]["select"]["ids"]) == 1676
+    d = data["design"]
+    assert (d["volume_fraction"], d["chi_min"], d["initial"]) == (0.3, 0.05, 0.4)
+    assert data["optimiser"]["move_limit"] == 0.1
+
+
+@pytest.mark.slow
+def test_the_appendix_a_deck_at_reduced_size_optimises_alike(tmp_path):
+    text = (DATA / "appendix_a.dat").read_text()
+    for name, full, small in (("nelx", 75, 16), ("nely", 45, 9), ("nelz", 25, 7)):
+        text = text.replace(f"variable      {name} equal {full}", f"variable      {name} "
+                            f"equal {small}")
+    data, _ = imported(tmp_path, "appendix_a.dat", text)
+    chi = {}
+    for engine in ("reference", "lammps"):
+        case = deto.load_case(tmp_path / "case" / "appendix_a.yaml",
+                              overrides={"optimiser": {"max_iterations": 4, "threshold": False}})
+        model = deto.Model.from_case(case)
+        with deto.engine_for_case(case, engine) as eng:
+            eng.setup(model)
+            res = deto.Optimiser(model, eng, case.optimiser).run()
+        chi[engine] = res.chi
+        assert res.final_objective < res.history[0]["objective"]
+    assert np.mean(chi["reference"] == chi["lammps"]) > 0.99 or \
+        np.abs(chi["reference"] - chi["lammps"]).max() < 1e-6
