@@ -28,14 +28,14 @@ class Trajectory:
 
 
 def energy_series(model, sim, chi, trajectory):
-    k = model.bond_stiffness(chi)
+    k, m = model.bond_stiffness(chi), model.particle_masses(chi)
     strain, kinetic, work, contact = [], [], [], []
     intact = trajectory.intact
     if intact is None:
         intact = np.ones((len(trajectory.steps), len(model.bonds)), dtype=bool)
     for u, v, alive in zip(trajectory.displacement, trajectory.velocity, intact):
         strain.append(float(np.sum(bond_energy(model, k, u)[alive])))
-        kinetic.append(float(0.5 * np.sum(model.masses[:, None] * v * v)))
+        kinetic.append(float(0.5 * np.sum(m[:, None] * v * v)))
         work.append(float(np.sum(sim.force * u)))
         contact.append(contact_energy(model, chi, u) if model.contact else 0.0)
     strain, kinetic, work, contact = map(np.array, (strain, kinetic, work, contact))

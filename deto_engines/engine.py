@@ -50,6 +50,7 @@ class Capabilities:
     contacts: bool = False
     quantities: str | None = None        # the language of engine quantities, e.g. "LAMMPS variable"
     damping: bool = False                # viscous damping in dynamic runs (simulation.damping)
+    level_columns: frozenset = frozenset()   # chi-map columns applied per level in dynamic runs
 
     def problems(self, model):
         """Human-readable list of what `model` needs and these capabilities lack."""
@@ -67,6 +68,10 @@ class Capabilities:
         if model.contact is not None and not self.contacts and \
                 any(s.type == "dynamic" for s in model.simulations):
             out.append("contacts (interaction.contact)")
+        lacking = sorted(set(model.level_columns) - self.level_columns)
+        if lacking and any(s.type == "dynamic" for s in model.simulations):
+            out.append(f"per-level chi map columns {lacking} in dynamic runs (applies "
+                       f"{sorted(self.level_columns) or 'none'}; LAMMPS applies mass)")
         for s in model.simulations:
             if s.quantities and self.quantities is None:
                 out.append(f"engine quantities (simulation '{s.name}' quantities: "

@@ -122,6 +122,18 @@ class Model:
         chi[~self.design_mask] = self.fixed_chi[~self.design_mask]
         return chi
 
+    @property
+    def level_columns(self):
+        """The chi map's per-level property columns (DETO_3D applies them with LAMMPS `set`)."""
+        return sorted(c for c in self.chi_map.properties if c != "type")
+
+    def particle_masses(self, chi):
+        """Masses of a dynamic run: the chi map's `mass` column at each particle's level where
+        it has one (DETO_3D's per-type masses), else the spheres of interaction.density."""
+        if "mass" not in self.chi_map.properties:
+            return self.masses
+        return self.chi_map.properties["mass"][self.chi_map.level_index(chi)]
+
     @cached_property
     def bond_k0(self):
         """k0 of every bond: the case's, or the pair of materials' (Eq. 3.6 per material)."""
@@ -302,20 +314,13 @@ def _materials(case, design_mask, pick):
 
 def _check_level_properties(case, chi_map):
     """DETO's chimap.dat may give each level properties (mass, diameter, ...) that DETO_3D
-    applies with LAMMPS `set`. Here a level is a bond stiffness only: static designs do not
-    depend on such columns (reported, kept), a dynamic run would (refused, not ignored)."""
+    applies with LAMMPS `set`. A static solve depends on the bond stiffness only: such columns
+    are reported unused. Dynamic runs need an engine that applies them (Capabilities
+    level_columns: LAMMPS applies `mass`); others refuse the case."""
     extra = sorted(c for c in chi_map.properties if c != "type")
-    if not extra:
-        return
-    dynamic = [s.name for s in case.simulations if s.type == "dynamic"]
-    if dynamic:
-        raise CaseError(case.path, "design.chi_map", "a chi map without per-level property "
-                        f"columns for the dynamic simulation(s) {dynamic} (masses come from "
-                        "interaction.density; per-level values are not applied)", extra)
-    text = (f"{case.path or '(case)'}: design.chi_map: per-level columns {extra} are not "
-            "used (static solves depend on the bond stiffness only)")
-    case.warnings.append(text)
-    log.warning(text)
+    if extra and not any(s.type == "dynamic" for s in case.simulations):
+        _warn(case, f"design.chi_map: per-level columns {extra} are not used (static solves "
+                    "depend on the bond stiffness only)")
 
 
 def _design_arrays(case, n, pick):

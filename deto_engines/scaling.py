@@ -49,7 +49,8 @@ class InternalUnits:
     def viscous_coefficient(self, model, sim):
         """gamma of `fix viscous` (F = -gamma v, internal units) for damping F = -c m v; one
         gamma for all particles, so it needs equal masses."""
-        if np.ptp(model.masses) > 1e-12 * model.masses.mean():
+        if np.ptp(model.masses) > 1e-12 * model.masses.mean() or \
+                "mass" in model.chi_map.properties:
             raise UnsupportedCase(f"simulation '{sim.name}': viscous damping here needs equal "
                                   "particle masses (one fix viscous coefficient)")
         T0, M0 = self.time_and_mass(sim)

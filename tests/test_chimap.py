@@ -71,7 +71,44 @@ def test_per_level_property_columns_are_reported_or_refused(tmp_path):
     case = parse_case(data, tmp_path / "c.yaml")
     Model.from_case(case)
     assert any("per-level columns ['mass'] are not used" in w for w in case.warnings)
-    data["interaction"]["density"] = 2500.0
-    data["simulations"][0].update(type="dynamic", timestep=1e-8, steps=10)
-    with pytest.raises(CaseError, match=r"design.chi_map'.*dynamic simulation.*\['mass'\]"):
-        Model.from_case(parse_case(data, tmp_path / "c.yaml"))
+
+
+def test_per_level_masses_are_applied_by_lammps_and_refused_elsewhere(tmp_path):
+    """A dynamic run with a chi map's mass column: LAMMPS gives each particle its level's mass
+    (velocity Verlet depends on dt^2 / m only, so doubled masses at dt equal the plain masses
+    at dt / sqrt 2, record by record); an engine without per-level columns refuses the case."""
+    import pytest
+    from deto_engines import create_engine
+    from deto_engines.case import parse_case
+    from deto_engines.errors import UnsupportedCase
+    from deto_engines.model import Model
+    from conftest import beam_dict
+    D, rho = 1.0e-3, 2500.0
+    m = rho * np.pi / 6 * D ** 3                   # the density's sphere
+    levels = [0.001, 0.5, 1.0]
+
+    def model(mass_factor, dt):
+        rows = "".join(f"{c:g} homo {t} {mass_factor * m:.17g}\n" for t, c in
+                       enumerate(levels, start=1))
+        (tmp_path / "chimap.dat").write_text("num_mat 1\nPROPERTIES: chi material type mass\n"
+                                             + rows)
+        data = beam_dict()
+        data["design"].update(chi_map={"file": "chimap.dat"}, initial=1.0)
+        data["interaction"]["density"] = rho
+        data["simulations"][0].update(type="dynamic", timestep=dt, steps=400, record_every=50,
+                                      objective="kinetic_energy")
+        return Model.from_case(parse_case(data, tmp_path / "c.yaml"))
+
+    def run(mod):
+        with create_engine("lammps", {}) as eng:
+            eng.setup(mod)
+            return eng.evaluate(mod.initial_design()).results["load"]
+
+    dt = 2.0e-8
+    heavy, light = run(model(2.0, dt)), run(model(1.0, dt / np.sqrt(2.0)))
+    assert np.abs(heavy.series["strain"]).max() > 0
+    assert np.allclose(heavy.series["strain"], light.series["strain"], rtol=1e-9, atol=0)
+    assert np.allclose(heavy.series["kinetic"], light.series["kinetic"], rtol=1e-9, atol=0)
+    with pytest.raises(UnsupportedCase, match=r"per-level chi map columns \['mass'\]"):
+        with create_engine("reference", {}) as eng:
+            eng.setup(model(1.0, dt))

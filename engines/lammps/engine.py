@@ -47,7 +47,8 @@ class LammpsEngine(DemEngine):
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}),
                                 breakable_bonds=True, contacts=True,
-                                quantities="LAMMPS equal-style variable formula", damping=True)
+                                quantities="LAMMPS equal-style variable formula", damping=True,
+                                level_columns=frozenset({"mass"}))
     default_options = {
         **DemEngine.default_options,  # static_solver newton: LAMMPS's forces (run 0) driven
                                       # to zero by the core; minimize: LAMMPS's minimiser
@@ -330,7 +331,7 @@ class LammpsEngine(DemEngine):
         self._apply_design(chi)
         order = self._ids - 1
         np.ctypeslib.as_array(self.lmp.extract_atom("rmass"), shape=(model.n,))[:] = \
-            (model.masses / M0)[order]
+            (model.particle_masses(chi) / M0)[order]
         self._applied = None            # the next static solve restores the Jacobi masses
         u0, v0 = initial_state(model, sim)
         self.lmp.numpy.extract_atom("x")[:, :model.dim] = (self.x0 + u0 / self.L0)[order]
