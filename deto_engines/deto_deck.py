@@ -274,8 +274,8 @@ def import_deck(path, out, run_script):
         pot = read_potfile(deck.potfile)
         deck.untranslated += [(f"{deck.potfile.name}:{no}", t, why) for no, t, why in pot.unread]
         try:
-            law = match_law(pot, {t: c for t, (_, c) in type_of.items()})
-            interaction["k0"] = law.k0
+            law = match_law(pot, type_of)
+            interaction["k0"] = max(law.k0.values())
         except ValueError as e:
             deck.skip(deck.potfile.name, "read_potentials", f"{e}; k0 = 1 written")
         if pot.cutoff:
@@ -338,6 +338,8 @@ def _design(deck, maps, type_of, types, law, stem):
     for name in maps:
         entry = {"name": name, "select": {"ids": _ids(in_map & (material_of == name))},
                  "volume_fraction": fractions.get(name, design["volume_fraction"])}
+        if law:
+            entry["k0"] = law.k0[name]
         if name in limits:
             entry["local"] = {"radius": limits[name][1], "max": limits[name][0]}
         design["materials"].append(entry)

@@ -71,9 +71,10 @@ def read_potfile(path):
 
 @dataclass
 class Law:
-    """What a potential file amounts to: k0 (= 2 K0), penalty p, the chi of each type that is
-    not in the chi map (non-design types, from their bonds), and the largest relative misfit."""
-    k0: float
+    """What a potential file amounts to: k0 (= 2 K0) of each material, penalty p, the chi of
+    each type that is not in the chi map (non-design types, from their bonds), the largest
+    relative misfit and DETO's floor coefficient."""
+    k0: dict
     penalty: float
     fixed_chi: dict
     misfit: float
@@ -81,44 +82,51 @@ class Law:
 
 
 def match_law(pot, type_chi, tolerance=0.02):
-    """Law of `pot` for the types of a chi map ({type: chi}), or ValueError saying why it is
-    not harmonic k0 chi_a^p chi_b^p. The 4-significant-digit coefficients of DETO's generator
-    fit to ~1e-3; tolerance 2 %."""
+    """Law of `pot` for the types of a chi map ({type: (material, chi)}), or ValueError saying
+    why it is not harmonic k0_ab chi_a^p chi_b^p with k0_ab = 2 k_a k_b / (k_a + k_b) between
+    materials a and b (k0_aa = k_a). The 4-significant-digit coefficients of DETO's generator fit
+    to ~1e-3; tolerance 2 %."""
     if pot.pair_style.split()[:1] not in (["zero"], ["none"], []):
         raise ValueError(f"{pot.path}: pair_style {pot.pair_style}: contact forces between "
                          "particles; only bonds (pair_style zero) map to this package's law")
     if pot.bond_style.split() != ["harmonic"]:
         raise ValueError(f"{pot.path}: bond_style {pot.bond_style or '(none)'}: only harmonic "
                          "bonds map to this package's law")
-    top = max(type_chi, key=type_chi.get)
-    K0 = pot.stiffness(top, top)
-    if K0 is None:
-        raise ValueError(f"{pot.path}: no bond between two particles of type {top} "
-                         f"(chi {type_chi[top]:g})")
-    design = [t for t in type_chi if type_chi[t] > 0]
     floor = min(k for k, _ in pot.bond_coeffs.values())
-    # p from the solid-against-half pair that is not floored
-    ratios = [(type_chi[t], pot.stiffness(t, top) / K0) for t in design
-              if pot.stiffness(t, top) is not None and 0 < type_chi[t] < 1
-              and pot.stiffness(t, top) > 1.5 * floor]
+    materials = sorted({m for m, _ in type_chi.values()})
+    top = {m: max((t for t in type_chi if type_chi[t][0] == m), key=lambda t: type_chi[t][1])
+           for m in materials}
+    K0 = {}
+    for m, t in top.items():
+        K0[m] = pot.stiffness(t, t)
+        if K0[m] is None:
+            raise ValueError(f"{pot.path}: no bond between two particles of type {t} "
+                             f"({m}, chi {type_chi[t][1]:g})")
+    # p from each material's solid-against-partly-solid bonds that are not floored
+    ratios = [(c, pot.stiffness(t, top[m]) / K0[m]) for t, (m, c) in type_chi.items()
+              if 0 < c < 1 and pot.stiffness(t, top[m]) is not None
+              and pot.stiffness(t, top[m]) > 1.5 * floor]
     if not ratios:
         raise ValueError(f"{pot.path}: no bond between a solid and a partly solid type to find "
                          "the penalty from")
     penalty = float(np.median([np.log(r) / np.log(c) for c, r in ratios]))
+    first = materials[0]
     fixed = {}
-    others = sorted({t for pair in pot.pairs for t in pair} - set(type_chi))
-    for t in others:          # non-design types: chi from their bond to solid
-        k = pot.stiffness(t, top)
-        fixed[t] = 1.0 if k is None else float(min(1.0, (k / K0) ** (1.0 / penalty)))
-    chi = {**type_chi, **fixed}
+    for t in sorted({t for pair in pot.pairs for t in pair} - set(type_chi)):
+        k = pot.stiffness(t, top[first])     # non-design types: chi from their bond to solid
+        fixed[t] = 1.0 if k is None else float(min(1.0, (k / K0[first]) ** (1.0 / penalty)))
+    chi = {**{t: c for t, (_, c) in type_chi.items()}, **fixed}
+    mat = {**{t: m for t, (m, _) in type_chi.items()}, **{t: first for t in fixed}}
     misfit = 0.0
     for (a, b), bt in pot.pairs.items():
         if a not in chi or b not in chi:
             continue
-        want = max(floor, K0 * (chi[a] * chi[b]) ** penalty)
+        ka, kb = K0[mat[a]], K0[mat[b]]
+        want = max(floor, 2 * ka * kb / (ka + kb) * (chi[a] * chi[b]) ** penalty)
         misfit = max(misfit, abs(pot.bond_coeffs[bt][0] - want) / want)
     if misfit > tolerance:
         raise ValueError(f"{pot.path}: bond coefficients differ from K0 (chi_a chi_b)^p "
-                         f"(K0 {K0:g}, p {penalty:.3g}) by up to {100 * misfit:.0f} %: a table "
-                         "of its own, which only DETO_3D's own LAMMPS runs can apply")
-    return Law(2.0 * K0, penalty, fixed, misfit, floor)
+                         f"(K0 {K0}, p {penalty:.3g}, two materials in series) by up to "
+                         f"{100 * misfit:.0f} %: a table of its own, which only DETO_3D's own "
+                         "LAMMPS runs can apply")
+    return Law({m: 2.0 * k for m, k in K0.items()}, penalty, fixed, misfit, floor)

@@ -111,18 +111,19 @@ def test_local_limits_need_mma():
 
 def test_potential_files_are_matched_against_the_law(tmp_path):
     pot = read_potfile(DATA / "potfile_11.dat")
-    law = match_law(pot, {t + 1: t / 10 for t in range(11)})
-    assert law.k0 == pytest.approx(200.0) and law.penalty == pytest.approx(2.0, abs=1e-3)
+    homo = {t + 1: ("homo", t / 10) for t in range(11)}
+    law = match_law(pot, homo)
+    assert law.k0 == {"homo": pytest.approx(200.0)} and law.penalty == pytest.approx(2.0, abs=1e-3)
     assert law.fixed_chi == {12: 1.0} and law.misfit < 2e-3
     off = (DATA / "potfile_11.dat").read_text().replace("bond_coeff 66 100 1",
                                                         "bond_coeff 66 50 1")
     (tmp_path / "off.dat").write_text(off)
     with pytest.raises(ValueError, match="a table of its own"):
-        match_law(read_potfile(tmp_path / "off.dat"), {t + 1: t / 10 for t in range(11)})
+        match_law(read_potfile(tmp_path / "off.dat"), homo)
     (tmp_path / "granular.dat").write_text("pair_style granular\npair_coeff * * hertz 1 0\n"
                                            "bond_style harmonic\n")
     with pytest.raises(ValueError, match="pair_style granular"):
-        match_law(read_potfile(tmp_path / "granular.dat"), {1: 1.0})
+        match_law(read_potfile(tmp_path / "granular.dat"), {1: ("homo", 1.0)})
 
 
 def imported(tmp_path, deck, text=None):
@@ -213,3 +214,29 @@ def test_the_appendix_a_deck_at_reduced_size_optimises_alike(tmp_path):
         assert res.final_objective < res.history[0]["objective"]
     assert np.mean(chi["reference"] == chi["lammps"]) > 0.99 or \
         np.abs(chi["reference"] - chi["lammps"]).max() < 1e-6
+
+
+def test_a_two_material_deck_imports_with_its_constraints_and_optimises_alike(tmp_path):
+    """avgchi per material, local_avgchi on one, materials' K0 from the potential file; the
+    quantised designs (what the engines run) come out the same on both engines."""
+    data, untranslated = imported(tmp_path, "two_materials.dat")
+    assert untranslated == []
+    alpha, beta = data["design"]["materials"]
+    assert (alpha["k0"], beta["k0"]) == (pytest.approx(200.0), pytest.approx(100.0))
+    assert (alpha["volume_fraction"], beta["volume_fraction"]) == (0.5, 0.3)
+    assert beta["local"] == {"radius": 2.6, "max": 0.45} and data["optimiser"]["method"] == "mma"
+    runs = {}
+    for engine in ("reference", "lammps"):
+        case = deto.load_case(tmp_path / "case" / "two_materials.yaml",
+                              overrides={"optimiser": {"max_iterations": 20, "threshold": False}})
+        model = deto.Model.from_case(case)
+        with deto.engine_for_case(case, engine) as eng:
+            eng.setup(model)
+            runs[engine] = deto.Optimiser(model, eng, case.optimiser).run()
+    a, b = runs["reference"], runs["lammps"]
+    assert np.array_equal(model.chi_map.quantise(a.chi), model.chi_map.quantise(b.chi))
+    assert b.final_objective == pytest.approx(a.final_objective, rel=1e-9)
+    assert a.final_objective < 0.6 * a.history[0]["objective"]
+    g = model.groups[1]
+    from deto_engines.local_volume import LocalVolume
+    assert LocalVolume(model.positions, g.mask, 2.6, 0.45).largest(a.chi) < 1.01
