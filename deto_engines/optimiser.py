@@ -179,12 +179,16 @@ class Optimiser:
         design = model.design_mask
         x, it, history, recent = model.initial_design(), 0, [], np.zeros((0, model.n))
         self._mma = MmaState()
+        for _, local in self.local:
+            local.scale = None
         if resume and self.checkpoint and self.checkpoint.exists():
             state = self.checkpoint.load()
             self._check_resumable(state["meta"])
             x, it, history, recent = state["chi"], int(state["iteration"]), state["history"], \
                 state["recent"]
             self._mma = MmaState(**{k[4:]: state[k] for k in state if k.startswith("mma_")})
+            for (_, local), scale in zip(self.local, state.get("local_scale", [])):
+                local.scale = float(scale)
         self._notify("on_start", model, history, max_it)
         t_start = time.perf_counter()
         wall0 = sum(r["seconds"] for r in history)
@@ -217,8 +221,7 @@ class Optimiser:
             x, it = new, it + 1
             if self.checkpoint:
                 self.checkpoint.save(chi=x, iteration=it, history=history, recent=recent,
-                                     meta=self._meta, **{f"mma_{k}": v for k, v in
-                                                         self._mma.arrays().items()})
+                                     meta=self._meta, **self._method_state())
         result = OptimisationResult(material, it, stopped_by != "max_iterations", stopped_by, J,
                                     history, wall0 + time.perf_counter() - t_start, ev,
                                     evaluate_threshold(model, self.engine, material,
@@ -226,6 +229,13 @@ class Optimiser:
                                     if st.threshold else None)
         self._notify("on_finish", result)
         return result
+
+    def _method_state(self):
+        """MMA's asymptotes and the local limits' normalisations, for the checkpoint."""
+        state = {f"mma_{k}": v for k, v in self._mma.arrays().items()}
+        if self.local and self.local[0][1].scale is not None:
+            state["local_scale"] = np.array([lv.scale for _, lv in self.local])
+        return state
 
     def _update(self, x, it, dJ, ev, gradients, history):
         """The next design variables from the filtered sensitivities, pulled back to x: OC, or

@@ -240,3 +240,26 @@ def test_a_two_material_deck_imports_with_its_constraints_and_optimises_alike(tm
     g = model.groups[1]
     from deto_engines.local_volume import LocalVolume
     assert LocalVolume(model.positions, g.mask, 2.6, 0.45).largest(a.chi) < 1.01
+
+
+def test_a_resumed_run_with_a_local_limit_matches_the_uninterrupted_one(tmp_path):
+    """The local limit's damped normalisation is state: it goes into the checkpoint."""
+    data = two_material_beam("mma", {"radius": 2.6e-3, "max": 0.45})
+    data["optimiser"]["max_iterations"] = 12
+    ck = tmp_path / "ck.npz"
+
+    def run(**kw):                 # a fresh engine each time: no warm start carried over
+        case = deto.parse_case(copy.deepcopy(data))
+        model = deto.Model.from_case(case)
+        with deto.engine_for_case(case, "reference") as eng:
+            eng.setup(model)
+            return deto.Optimiser(model, eng, case.optimiser, checkpoint=ck).run(**kw)
+
+    whole = run()
+    ck.unlink()
+    run(max_iterations=5)
+    resumed = run(resume=True)
+    assert resumed.iterations == whole.iterations
+    # the resumed run's first solve starts from rest, not warm: 1e-12 in J, 4e-6 in chi after
+    # 7 MMA iterations (measured); resumed without the normalisation it differs by 0.11
+    assert np.abs(whole.chi - resumed.chi).max() < 1e-4
