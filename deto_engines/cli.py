@@ -19,7 +19,7 @@ from .model import Model
 from .objectives import combine
 from .optimiser import Optimiser
 from .output import RunWriter, result_warnings
-from .registry import ALLOW_PROGRAMS, describe_engines, engine_for_case
+from .registry import ALLOW_PROGRAMS, describe_engines, engine_class, engine_for_case
 
 
 def _engine_for(case, args):
@@ -216,7 +216,6 @@ def cmd_engines(args):
 
 def cmd_import_deto(args):
     from .deto_deck import import_deck
-    from .registry import engine_class
     out = Path(args.out or Path(args.deck).with_suffix(".yaml").name)
     data, untranslated = import_deck(args.deck, out, engine_class("lammps").run_script)
     for no, text, why in untranslated:
@@ -326,6 +325,9 @@ def build_parser():
     p.add_argument("-v", "--verbose", action="count", default=0,
                    help="log what the optimiser and the engines' solvers do on stderr "
                    "(-v each iteration and solve, -vv every solver iteration)")
+    p.add_argument("--ranks-per-engine", type=int, default=1, metavar="R",
+                   help="under mpirun: R ranks hold each LAMMPS instance together (LAMMPS's "
+                   "domain decomposition); the groups' first ranks share finite differences")
     p.add_argument("--allow-engine-programs", action="store_true",
                    help="let case files set engine options that run programs or raw engine "
                    "commands (commands, executable, python, yade_path): such a case is code")
@@ -347,13 +349,19 @@ def main(argv=None):
     if args.allow_engine_programs:
         os.environ[ALLOW_PROGRAMS] = "1"          # also for worker processes
     try:
-        comm = mpi.world()
+        group, _ = mpi.use_groups(args.ranks_per_engine)
+        comm = mpi.pool_communicator()
     except RuntimeError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     signal.signal(signal.SIGTERM, _terminate)     # what `timeout` and schedulers send
+    if group is not None and group.rank > 0:      # runs its leader's LAMMPS with it
+        return engine_class("lammps").follow(group)
     if comm is not None and comm.rank > 0:
-        return pools.serve(comm)
+        try:
+            return pools.serve(comm)
+        finally:
+            engine_class("lammps").stop_followers(group)
     try:
         return args.func(args)
     except DetoError as e:
@@ -376,6 +384,8 @@ def main(argv=None):
     finally:
         if comm is not None:
             pools.stop_workers(comm)
+        if group is not None:
+            engine_class("lammps").stop_followers(group)
 
 
 def _terminate(signum, frame):

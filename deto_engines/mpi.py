@@ -3,7 +3,10 @@ MPI_COMM_SELF when there are several, and child environments without mpirun's va
 
 `mpirun -n K deto run CASE` starts K copies of the command; pools.py gives rank 0 the command
 and the other ranks the designs to run. Each engine owns one rank (an in-process engine is
-handed MPI_COMM_SELF, so it never spans the world).
+handed MPI_COMM_SELF, so it never spans the world) unless `--ranks-per-engine R` groups the
+ranks: then ranks r .. r + R - 1 (r a multiple of R) hold one engine instance together, with
+the group's first rank (its leader) driving it and taking part in the pool, as DETO_3D's
+sub-communicators (`subcomm`). Only LAMMPS spans a group; other engines use its leader alone.
 """
 import os
 
@@ -49,3 +52,34 @@ def self_communicator():
         return None
     from mpi4py import MPI
     return MPI.COMM_SELF
+
+
+_groups = {"size": 1, "group": None, "leaders": None}
+
+
+def use_groups(ranks_per_engine):
+    """Split MPI_COMM_WORLD into groups of `ranks_per_engine` ranks (collective: every rank
+    calls it). Returns (group communicator, leaders' communicator or None on other ranks)."""
+    comm = world()
+    if comm is None or ranks_per_engine <= 1:
+        return None, comm
+    if comm.size % ranks_per_engine:
+        raise RuntimeError(f"mpirun started {comm.size} ranks, not a multiple of "
+                           f"--ranks-per-engine {ranks_per_engine}")
+    from mpi4py import MPI
+    group = comm.Split(comm.rank // ranks_per_engine, comm.rank)
+    leaders = comm.Split(0 if group.rank == 0 else MPI.UNDEFINED, comm.rank)
+    _groups.update(size=ranks_per_engine, group=group,
+                   leaders=None if leaders == MPI.COMM_NULL else leaders)
+    return group, _groups["leaders"]
+
+
+def group_communicator():
+    """The communicator an in-process engine that can span ranks (LAMMPS) runs on: its group
+    with --ranks-per-engine, else MPI_COMM_SELF under mpirun, else None (MPI of its own)."""
+    return _groups["group"] or self_communicator()
+
+
+def pool_communicator():
+    """The ranks that run finite-difference designs: every rank, or the groups' leaders."""
+    return _groups["leaders"] if _groups["group"] is not None else world()

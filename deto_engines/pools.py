@@ -12,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from .mpi import world
+from .mpi import pool_communicator
 from .objectives import objective_of
 from .registry import create_engine, engine_class
 
@@ -90,7 +90,7 @@ class PerturbationPool:
         options = dict(options)
         if "warm_start" in engine_class(engine_name).default_options:
             options["warm_start"] = False          # every run from rest: order-independent
-        comm = world() if use_mpi else None
+        comm = pool_communicator() if use_mpi else None
         if comm is not None:
             self._backend = MPIPool(comm, engine_name, options, model)
         elif workers > 1:

@@ -12,7 +12,6 @@ table per level pair. Static equilibrium: LAMMPS's forces (`run 0`) driven to ze
 Newton corrector (equilibrium.py), or LAMMPS's own minimiser (FIRE with Jacobi masses) judged
 by the force residual on free DOFs relative to the load, never by LAMMPS's stop message.
 """
-import ctypes
 import time
 from contextlib import contextmanager
 
@@ -24,11 +23,12 @@ from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
 from deto_backends.lammps_family import box, support_and_load_commands, write_data
 from deto_engines.mechanics import hertz_scale
-from deto_engines.mpi import self_communicator
+from deto_engines.mpi import group_communicator
 from deto_engines.potentials import POTENTIALS
 from deto_engines.scaling import jacobi_masses
 
 from . import library
+from .ranks import Instance, follow, stop_followers
 from .script import run_script
 
 TABLE_POINTS = 10000      # per tabulated bond law: force law to ~1e-8 (measured, a D = 400)
@@ -42,6 +42,8 @@ FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS l
 class LammpsEngine(DemEngine):
     name = "lammps"
     run_script = staticmethod(run_script)      # deto import-deto builds a deck's geometry here
+    follow = staticmethod(follow)              # the other ranks of a --ranks-per-engine group
+    stop_followers = staticmethod(stop_followers)
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset(POTENTIALS),
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
@@ -80,12 +82,17 @@ class LammpsEngine(DemEngine):
 
     # --- building -------------------------------------------------------------------------
     def _cmd(self, *commands):
-        for c in commands:
-            try:
-                self.lmp.command(c)
-            except Exception as e:
-                raise EngineError(self.name, f"case '{self.model.name}': LAMMPS command "
-                                  f"'{c[:200]}' failed: {e}", FIX_HINT) from None
+        try:
+            self.lammps.call("command", list(commands))
+        except Exception as e:
+            raise EngineError(self.name, f"case '{self.model.name}': {e}", FIX_HINT) from None
+
+    def _get(self, name, columns):
+        """Per-atom array `name` in particle order (atom id - 1), first `columns` columns."""
+        return self.lammps.call("get", name, columns)
+
+    def _put(self, name, values):
+        self.lammps.call("put", name, np.ascontiguousarray(values))
 
     def _build_engine(self, model):
         try:
@@ -93,8 +100,9 @@ class LammpsEngine(DemEngine):
         except ImportError as e:
             raise EngineUnavailable(f"engine 'lammps': {e}") from None
         self.workdir = self._make_workdir("deto-lammps-")
-        self.lmp = lammps(cmdargs=["-log", str(self.workdir / "log.lammps"), "-screen", "none",
-                                   "-nocite"], comm=self_communicator())
+        self.lammps = Instance(["-log", str(self.workdir / "log.lammps"), "-screen", "none",
+                                "-nocite"], group_communicator())
+        self.lmp = self.lammps.lmp          # the leader's part: global values, thermo
         self.F0, self.L0, self.x0 = self.units.F0, self.units.L0, self.units.x0
         self.force_floor = self.units.force_floor
         self._write_data(model)
@@ -147,22 +155,19 @@ class LammpsEngine(DemEngine):
         self.r0 = r0
 
     def _bond_slots(self, model):
-        """Where LAMMPS stores each model bond (atom-local index, slot), to retype in place."""
-        lmp, n = self.lmp, model.n
-        ids = np.ctypeslib.as_array(lmp.extract_atom("id"), shape=(n,)).copy()
-        num = np.ctypeslib.as_array(lmp.extract_atom("num_bond"), shape=(n,)).copy()
-        bt_ptr, ba_ptr = lmp.extract_atom("bond_type"), lmp.extract_atom("bond_atom")
-        per_atom = (ctypes.addressof(bt_ptr[1].contents) - ctypes.addressof(bt_ptr[0].contents)) \
-            // ctypes.sizeof(ctypes.c_int) if n > 1 else max(num.max(), 1)
-        self._btype = np.ctypeslib.as_array(bt_ptr[0], shape=(n * per_atom,))
-        partner = np.ctypeslib.as_array(ba_ptr[0], shape=(n * per_atom,)).astype(np.int64)
-        local = np.repeat(np.arange(n), num)
-        slot = np.concatenate([np.arange(c) for c in num]) if num.sum() else np.zeros(0, int)
-        flat = local * per_atom + slot
-        self._slot_of_bond = np.empty(len(model.bonds), dtype=int)
-        self._slot_of_bond[self._model_bond_index(ids[local] - 1, partner[flat] - 1)] = flat
-        self._type_array = np.ctypeslib.as_array(lmp.extract_atom("type"), shape=(n,))
-        self._ids = ids
+        """Checks that LAMMPS holds exactly the model's bonds; bonds are retyped by key
+        (ranks.retype_bonds), wherever LAMMPS keeps them."""
+        owner, partner = self.lammps.call("bonds")
+        self._model_bond_index(owner - 1, partner - 1)
+        self._keys = model.bonds[:, 0] * model.n + model.bonds[:, 1]
+        self._level = None
+
+    def _retype(self, broken=()):
+        """Bond types from the current levels (pair table) or the model bonds' own, with the
+        bonds of `broken` (model bond indices) switched off."""
+        self.lammps.call("retype_bonds", self.model.n, self._keys, self._level,
+                         len(self.model.chi_map.levels) if self._level is not None else 0,
+                         np.sort(self._keys[np.asarray(broken, dtype=int)]))
 
     def _model_bond_index(self, a, b):
         """Model bond index of each LAMMPS bond between atoms a and b (0-based, any order);
@@ -221,11 +226,10 @@ class LammpsEngine(DemEngine):
         self._k_solve = k
         if model.chi_map.levels is not None:
             level = model.chi_map.level_index(chi)
-            self._type_array[:] = (level + 1)[self._ids - 1]
+            self._put("type", (level + 1).astype(np.int32))
         if self.pair_table:
-            b = model.bonds
-            self._btype[self._slot_of_bond] = model.chi_map.pair_index(level[b[:, 0]],
-                                                                       level[b[:, 1]]) + 1
+            self._level = level
+            self._retype()
         else:
             changed = np.flatnonzero(k != self._k_applied)
             self._cmd(*[self._coeff(i + 1, k[i], self.r0[i]) for i in changed])
@@ -233,8 +237,7 @@ class LammpsEngine(DemEngine):
         # Jacobi preconditioning of the damped dynamics (FIRE): each particle's mass is its
         # diagonal stiffness sum_j k_ij, so a 1e12 stiffness contrast does not set the pace
         diag = jacobi_masses(model, k)
-        np.ctypeslib.as_array(self.lmp.extract_atom("rmass"), shape=(model.n,))[:] = \
-            diag[self._ids - 1]
+        self._put("rmass", diag)
         self._applied = chi.copy()
 
     # --- running --------------------------------------------------------------------------
@@ -257,16 +260,16 @@ class LammpsEngine(DemEngine):
     def _net_force(self, sim, u):
         """The net force LAMMPS computes (bonds, addforce; held DOFs zeroed by setforce) at
         displacements u (case units), in case units."""
-        dim, order = self.model.dim, self._ids - 1
-        self.lmp.numpy.extract_atom("x")[:, :dim] = (self.x0 + u / self.L0)[order]
+        dim = self.model.dim
+        self._put("x", self.x0 + u / self.L0)
         self._cmd("run 0 post no")
-        return self.lmp.numpy.extract_atom("f")[:, :dim][np.argsort(order)] * self.F0
+        return self._get("f", dim) * self.F0
 
     def _minimise(self, sim, chi, start):
         """LAMMPS's own minimiser (min_style), judged by the force residual on free DOFs
         relative to the load, never below what round-off of the positions allows."""
         model, opt = self.model, self.options
-        dim, order = model.dim, self._ids - 1
+        dim = model.dim
         scale = self.units.load_scale(sim)
         floor = 10 * self.force_floor / scale
         target = max(opt["force_tolerance"], floor)
@@ -288,7 +291,7 @@ class LammpsEngine(DemEngine):
                       f"{10 * opt['max_iterations']}")
             iters += int(self.lmp.extract_global("ntimestep") or 0)
             self._cmd("reset_timestep 0")
-            f = self.lmp.numpy.extract_atom("f")[:, :dim][np.argsort(order)]
+            f = self._get("f", dim)
             free = ~(model.supported | sim.imposed)
             residual = float(np.linalg.norm(f[free])) / scale
             if residual <= target:
@@ -301,7 +304,7 @@ class LammpsEngine(DemEngine):
                 f"{self._stop_reason()})",
                 "use engine option static_solver: newton, raise restarts or max_iterations, or "
                 "relax force_tolerance")
-        xs = self.lmp.numpy.extract_atom("x")[:, :dim][np.argsort(order)]
+        xs = self._get("x", dim)
         # energies from the analytic law at LAMMPS's positions (static_result): floored bonds
         # count with what they really hold, and tabulated laws lose the table's spline offset
         # ~ k (h a)^4 / (384 a^2) per bond (7e-12 J measured at 2 um imposed displacement)
@@ -329,13 +332,11 @@ class LammpsEngine(DemEngine):
         model, units = self.model, self.units
         T0, M0 = units.time_and_mass(sim)
         self._apply_design(chi)
-        order = self._ids - 1
-        np.ctypeslib.as_array(self.lmp.extract_atom("rmass"), shape=(model.n,))[:] = \
-            (model.particle_masses(chi) / M0)[order]
+        self._put("rmass", model.particle_masses(chi) / M0)
         self._applied = None            # the next static solve restores the Jacobi masses
         u0, v0 = initial_state(model, sim)
-        self.lmp.numpy.extract_atom("x")[:, :model.dim] = (self.x0 + u0 / self.L0)[order]
-        self.lmp.numpy.extract_atom("v")[:, :model.dim] = (v0 * T0 / self.L0)[order]
+        self._put("x", self.x0 + u0 / self.L0)
+        self._put("v", v0 * T0 / self.L0)
 
     @contextmanager
     def _dynamic_fixes(self, sim):
@@ -364,15 +365,13 @@ class LammpsEngine(DemEngine):
         """
         model = self.model
         T0, _ = self.units.time_and_mass(sim)
-        back = np.argsort(self._ids - 1)
         breakable = model.break_strain is not None
         intact = np.ones(len(model.bonds), dtype=bool)
-        slot_types = self._btype[self._slot_of_bond].copy()
         steps, us, vs, alive, records = [], [], [], [], []
         try:
             done, fresh = 0, True
             while True:
-                x = self.lmp.numpy.extract_atom("x")[:, :model.dim][back]
+                x = self._get("x", model.dim)
                 u = (x - self.x0) * self.L0
                 if breakable:
                     # bonds past the break strain are switched off (LAMMPS skips bonds of type
@@ -380,13 +379,12 @@ class LammpsEngine(DemEngine):
                     gone = bonds_to_break(model, u, intact)
                     if gone.any():
                         intact &= ~gone
-                        self._btype[self._slot_of_bond[gone]] = -np.abs(slot_types[gone])
+                        self._retype(np.flatnonzero(~intact))
                         fresh = True
                 if done % sim.record_every == 0 or done >= sim.steps:
                     steps.append(done)
                     us.append(u)
-                    vs.append(self.lmp.numpy.extract_atom("v")[:, :model.dim][back]
-                              * self.L0 / T0)
+                    vs.append(self._get("v", model.dim) * self.L0 / T0)
                     alive.append(intact.copy())
                     if sim.quantities:      # a new thermo style: the next run needs set-up
                         records.append(self._quantities(sim))
@@ -399,7 +397,8 @@ class LammpsEngine(DemEngine):
                 self._cmd(f"run {n} pre {'yes' if fresh else 'no'} post no")
                 done, fresh = done + n, False
         finally:
-            self._btype[self._slot_of_bond] = slot_types
+            if breakable and not intact.all():
+                self._retype()
         trajectory = Trajectory(np.array(steps), np.array(us), np.array(vs),
                                 np.array(alive) if breakable else None)
         return trajectory, records, intact
@@ -450,10 +449,8 @@ class LammpsEngine(DemEngine):
     def _place(self, sim, start):
         """Positions at the start of a minimisation: `start` (case units) or rest, plus the
         imposed displacements; velocities zero."""
-        order = self._ids - 1
-        self.lmp.numpy.extract_atom("x")[:, :self.model.dim] = \
-            (self.x0 + self._start(sim, start))[order]
-        self.lmp.numpy.extract_atom("v")[:] = 0.0
+        self._put("x", self.x0 + self._start(sim, start))
+        self._put("v", np.zeros((self.model.n, 3)))
 
     def _stop_reason(self):
         try:
@@ -463,8 +460,8 @@ class LammpsEngine(DemEngine):
             return "no stopping criterion in the log"
 
     def close(self):
-        lmp = getattr(self, "lmp", None)
-        if lmp is not None:
-            lmp.close()
-            self.lmp = None
+        lammps = getattr(self, "lammps", None)
+        if lammps is not None:
+            lammps.close()
+            self.lammps = self.lmp = None
         self._remove_workdir()
