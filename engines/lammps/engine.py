@@ -260,10 +260,11 @@ class LammpsEngine(DemEngine):
     def _net_force(self, sim, u):
         """The net force LAMMPS computes (bonds, addforce; held DOFs zeroed by setforce) at
         displacements u (case units), in case units."""
-        dim = self.model.dim
-        self._put("x", self.x0 + u / self.L0)
-        self._cmd("run 0 post no")
-        return self._get("f", dim) * self.F0
+        try:
+            f = self.lammps.call("forces", np.ascontiguousarray(self.x0 + u / self.L0))
+        except Exception as e:
+            raise EngineError(self.name, f"case '{self.model.name}': {e}", FIX_HINT) from None
+        return f * self.F0
 
     def _minimise(self, sim, chi, start):
         """LAMMPS's own minimiser (min_style), judged by the force residual on free DOFs

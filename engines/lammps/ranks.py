@@ -11,6 +11,7 @@ and run the operations it sends. Several instances may be open at once (an engin
 finite-difference pool's engine on the same group).
 """
 import itertools
+import time
 
 import numpy as np
 
@@ -20,6 +21,9 @@ from .library import load_lammps
 
 OPS = {}
 _ids = itertools.count(1)
+_TAG = 7102
+_SPIN_SECONDS = 1e-3        # a waiting rank probes this long for the next operation, then
+_POLL_SECONDS = 1e-3        # sleeps between probes: it must not hold a core the leader needs
 
 
 def op(f):
@@ -60,6 +64,14 @@ def get(lmp, name, columns):
     ids, n = _local_ids(lmp)
     a = lmp.numpy.extract_atom(name)
     return ids, np.array(a[:n] if columns == 0 else a[:n, :columns])
+
+
+@op
+def forces(lmp, x):
+    """Forces at positions x (id order, first columns): one round trip per force evaluation."""
+    put(lmp, "x", x)
+    lmp.command("run 0 post no")
+    return get(lmp, "f", x.shape[1])
 
 
 @op
@@ -110,7 +122,7 @@ def retype_bonds(lmp, n_atoms, model_keys, level, n_levels, broken):
 
 
 def _combine(name, parts):
-    if name == "get":
+    if name in ("get", "forces"):
         ids = np.concatenate([p[0] for p in parts])
         values = np.concatenate([p[1] for p in parts])
         out = np.empty_like(values)
@@ -128,14 +140,14 @@ class Instance:
         self.comm = comm if comm is not None and comm.size > 1 else None
         self.id = next(_ids)
         if self.comm is not None:
-            self.comm.bcast(("open", self.id, cmdargs), root=0)
+            _send(self.comm, ("open", self.id, cmdargs))
         self.lmp = load_lammps()(cmdargs=cmdargs, comm=comm or self_communicator())
         self.ranks = 1 if self.comm is None else self.comm.size
 
     def call(self, name, *args):
         if self.comm is None:
             return _combine(name, [OPS[name](self.lmp, *args)])
-        self.comm.bcast((name, self.id, args), root=0)
+        _send(self.comm, (name, self.id, args))
         try:
             local, error = OPS[name](self.lmp, *args), None
         except Exception as e:
@@ -152,7 +164,7 @@ class Instance:
         if self.lmp is None:
             return
         if self.comm is not None:
-            self.comm.bcast(("close", self.id, ()), root=0)
+            _send(self.comm, ("close", self.id, ()))
         self.lmp.close()
         self.lmp = None
 
@@ -162,7 +174,7 @@ def follow(comm):
     lammps = load_lammps()
     open_ = {}
     while True:
-        name, ident, args = comm.bcast(None, root=0)
+        name, ident, args = _receive(comm)
         if name == "stop":
             return 0
         if name == "open":
@@ -180,4 +192,20 @@ def follow(comm):
 
 def stop_followers(comm):
     if comm is not None and comm.size > 1:
-        comm.bcast(("stop", 0, ()), root=0)
+        _send(comm, ("stop", 0, ()))
+
+
+def _send(comm, message):
+    for rank in range(1, comm.size):
+        comm.send(message, dest=rank, tag=_TAG)
+
+
+def _receive(comm):
+    """The leader's next message: probed for a moment (operations come in bursts during a
+    solve), then with sleeps (a blocking receive would spin a core while the leader works
+    alone on tangent solves or output)."""
+    start = time.perf_counter()
+    while not comm.iprobe(source=0, tag=_TAG):
+        if time.perf_counter() - start > _SPIN_SECONDS:
+            time.sleep(_POLL_SECONDS)
+    return comm.recv(source=0, tag=_TAG)
