@@ -276,6 +276,7 @@ def import_deck(path, out, run_script):
         try:
             law = match_law(pot, type_of)
             interaction["k0"] = max(law.k0.values())
+            deck.untranslated += [(deck.potfile.name, "read_potentials", n) for n in law.notes]
         except ValueError as e:
             deck.skip(deck.potfile.name, "read_potentials", f"{e}; k0 = 1 written")
         if pot.cutoff:
@@ -283,8 +284,9 @@ def import_deck(path, out, run_script):
     data["interaction"] = interaction
     data["design"] = _design(deck, maps, type_of, types, law, stem)
     data["filter"] = {"radius": 0.0}       # DETO_3D has no filter
-    data["supports"] = [{"select": {"ids": _ids(masks[g])}, "fix": axes[:dim]}
-                        for _, g, axes in deck.supports if axes[:dim]]
+    held = [(g, [a for a in axes if AXES.index(a) < dim]) for _, g, axes in deck.supports]
+    data["supports"] = [{"select": {"ids": _ids(masks[g])}, "fix": axes} for g, axes in held
+                        if axes]
     data["simulations"] = _simulations(deck, masks, dim)
     data["optimiser"] = _optimiser(deck, data["design"])
     data["output"] = {"directory": f"runs/{stem}", "dump_every": 10}

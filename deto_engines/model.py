@@ -164,6 +164,9 @@ class Model:
         supported = np.zeros((n, dim), dtype=bool)
         for i, (sel, axes) in enumerate(case.supports):
             idx = pick(sel, f"supports[{i}].select")
+            if any(AXES.index(a) >= dim for a in axes):
+                raise CaseError(case.path, f"supports[{i}].fix", f"axes of a {dim}D model "
+                                f"{list(AXES[:dim])}", axes)
             for a in axes:
                 supported[idx, AXES.index(a)] = True
         sims = [_simulation_arrays(case, i, s, n, dim, supported, pick)

@@ -79,6 +79,7 @@ class Law:
     fixed_chi: dict
     misfit: float
     floor: float
+    notes: list = field(default_factory=list)
 
 
 def match_law(pot, type_chi, tolerance=0.02):
@@ -106,10 +107,13 @@ def match_law(pot, type_chi, tolerance=0.02):
     ratios = [(c, pot.stiffness(t, top[m]) / K0[m]) for t, (m, c) in type_chi.items()
               if 0 < c < 1 and pot.stiffness(t, top[m]) is not None
               and pot.stiffness(t, top[m]) > 1.5 * floor]
-    if not ratios:
-        raise ValueError(f"{pot.path}: no bond between a solid and a partly solid type to find "
-                         "the penalty from")
-    penalty = float(np.median([np.log(r) / np.log(c) for c, r in ratios]))
+    notes = []
+    if ratios:
+        penalty = float(np.median([np.log(r) / np.log(c) for c, r in ratios]))
+    else:           # e.g. levels {0.001, 1}: every bond to void at the floor
+        penalty = 2.0
+        notes.append("no bond between solid and a partly solid type above the floor fixes the "
+                     "penalty: p = 2 (the thesis's) written")
     first = materials[0]
     fixed = {}
     for t in sorted({t for pair in pot.pairs for t in pair} - set(type_chi)):
@@ -129,4 +133,4 @@ def match_law(pot, type_chi, tolerance=0.02):
                          f"(K0 {K0}, p {penalty:.3g}, two materials in series) by up to "
                          f"{100 * misfit:.0f} %: a table of its own, which only DETO_3D's own "
                          "LAMMPS runs can apply")
-    return Law({m: 2.0 * k for m, k in K0.items()}, penalty, fixed, misfit, floor)
+    return Law({m: 2.0 * k for m, k in K0.items()}, penalty, fixed, misfit, floor, notes)

@@ -163,10 +163,25 @@ class _AmgCg:
         self.ml = pyamg.smoothed_aggregation_solver(
             self.S, B=B, strength=("symmetric", {"theta": 0.0}), max_coarse=500)
 
+    def with_matrix(self, K):
+        """This hierarchy as the preconditioner of CG on another tangent K (a later Newton
+        iterate's): Newton's own steps again, without building a hierarchy (measured on the
+        83,825-particle cantilever: building one took 4 s, a solve 1-2 s)."""
+        other = object.__new__(_AmgCg)
+        other.owner, other.scale, other.ml = self.owner, self.scale, self.ml
+        other.S = (sp.diags(self.scale) @ K @ sp.diags(self.scale)).tocsr()
+        return other
+
     def solve(self, b):
+        import pyamg
         residuals = []
-        y = self.ml.solve(self.scale * b, tol=AMG_TOLERANCE, accel="cg",
-                          maxiter=AMG_MAX_ITERATIONS, residuals=residuals)
+        if self.S is self.ml.levels[0].A:
+            y = self.ml.solve(self.scale * b, tol=AMG_TOLERANCE, accel="cg",
+                              maxiter=AMG_MAX_ITERATIONS, residuals=residuals)
+        else:
+            y, _ = pyamg.krylov.cg(self.S, self.scale * b, M=self.ml.aspreconditioner(),
+                                   tol=AMG_TOLERANCE, maxiter=AMG_MAX_ITERATIONS,
+                                   residuals=residuals)
         if residuals[-1] > 10 * AMG_TOLERANCE * residuals[0]:
             raise ConvergenceError(
                 self.owner.engine, f"simulation '{self.owner.sim_name}': AMG-preconditioned CG "

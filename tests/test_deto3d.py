@@ -263,3 +263,15 @@ def test_a_resumed_run_with_a_local_limit_matches_the_uninterrupted_one(tmp_path
     # the resumed run's first solve starts from rest, not warm: 1e-12 in J, 4e-6 in chi after
     # 7 MMA iterations (measured); resumed without the normalisation it differs by 0.11
     assert np.abs(whole.chi - resumed.chi).max() < 1e-4
+
+
+def test_axes_a_2d_particle_file_does_not_have_are_refused(tmp_path):
+    """A particle file's dimension is known only when it is read: a z support on 2D particles
+    is refused then, naming the key (it was an IndexError)."""
+    (tmp_path / "p.csv").write_text("x,y\n0,0\n1,0\n0.5,0.866\n")
+    data = beam_dict()
+    data["geometry"] = {"lattice": "file", "file": "p.csv", "diameter": 1.0}
+    data["supports"] = [{"select": {"ids": [1]}, "fix": ["y", "z"]}]
+    data["simulations"][0]["loads"] = [{"select": {"ids": [3]}, "force": [0.0, -1.0]}]
+    with pytest.raises(CaseError, match=r"supports\[0\].fix.*axes of a 2D model"):
+        deto.Model.from_case(deto.parse_case(data, tmp_path / "c.yaml"))

@@ -14,7 +14,7 @@ from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError
 from deto_engines.mechanics import internal_force, saddle
 from deto_engines.potentials import POTENTIALS
-from deto_engines.tangent import Tangent
+from deto_engines.tangent import AMG_TOLERANCE, Tangent
 
 log = logging.getLogger("deto_engines.reference")
 
@@ -141,6 +141,9 @@ class ReferenceEngine(Engine):
                 return res_rel <= max(opt["force_tolerance"], opt["floor_tolerance"]), it, \
                     res_rel
             contraction = norm1 / max(norm0, tiny)
+            log.debug("reference: '%s' Newton iteration %d: relative residual %.2e, step %.2e "
+                      "(line search %.3g, contraction %.2e)", sim.name, it, norm1 / scale1,
+                      alpha * np.abs(du).max(), alpha, contraction)
             u[...] = trial
             R, scale, Pi = R1, scale1, Pi1
             res_rel = norm1 / scale
@@ -151,7 +154,11 @@ class ReferenceEngine(Engine):
                 # converged residual: round-off in near-void particles (bond stiffness 1e-12
                 # k0 leaves their positions to eps / 1e-12) is all that is left
                 return True, it, res_rel
-            if alpha < 1.0 or contraction > 0.1:
+            if hasattr(lu, "with_matrix") and contraction > 10 * AMG_TOLERANCE:
+                # an iterative solver takes the current tangent, preconditioned by the
+                # hierarchy it has: full Newton steps without building a hierarchy
+                lu = lu.with_matrix(self._tangent.matrix(k, u, free_map))
+            elif alpha < 1.0 or contraction > 0.1:
                 lu = None      # the old tangent no longer contracts fast: refactor
         # the step criterion guards against stopping early; where round-off keeps the
         # corrections above it (exponentially stiffening bonds: Weak-T, Weak-C) for every
