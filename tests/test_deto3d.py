@@ -126,6 +126,16 @@ def test_potential_files_are_matched_against_the_law(tmp_path):
         match_law(read_potfile(tmp_path / "granular.dat"), {1: ("homo", 1.0)})
 
 
+def optimise_file(path, engine, iterations):
+    """(model, result) of `iterations` optimiser steps of case file `path` on `engine`."""
+    case = deto.load_case(path, overrides={"optimiser": {"max_iterations": iterations,
+                                                         "threshold": False}})
+    model = deto.Model.from_case(case)
+    with deto.engine_for_case(case, engine) as eng:
+        eng.setup(model)
+        return model, deto.Optimiser(model, eng, case.optimiser).run()
+
+
 def imported(tmp_path, deck, text=None):
     src = tmp_path / "deck"
     shutil.copytree(DATA, src)
@@ -143,21 +153,14 @@ def test_the_l_shape_deck_imports_and_optimises_alike(tmp_path):
     assert data["interaction"]["k0"] == pytest.approx(200.0)
     assert data["simulations"][0]["loads"][0]["force"] == [0.0, pytest.approx(-0.3)]
     path = tmp_path / "case" / "lshape.yaml"
-    results = {}
-    for engine in ("reference", "lammps"):
-        case = deto.load_case(path, overrides={"optimiser": {"max_iterations": 5}})
-        model = deto.Model.from_case(case)
-        x = model.positions           # the deck's regions: top rows held, a pad loaded
-        held, pad = x[:, 1] >= 19, (x[:, 0] >= 19) & (x[:, 1] >= 3.2) & (x[:, 1] <= 4.8)
-        assert model.supported[:, 1].sum() == held.sum() > 0 and pad.sum() == 3
-        assert np.array_equal(~model.design_mask, held | pad)     # type 12: not designed
-        assert not ((x[:, 0] > 8 + 1e-9) & (x[:, 1] > 8 + 1e-9)).any()   # the cut corner
-        with deto.engine_for_case(case, engine) as eng:
-            eng.setup(model)
-            results[engine] = deto.Optimiser(model, eng, case.optimiser).run()
-    a, b = results["reference"], results["lammps"]
+    (model, a), (_, b) = (optimise_file(path, e, 5) for e in ("reference", "lammps"))
+    x = model.positions               # the deck's regions: top rows held, a pad loaded
+    held, pad = x[:, 1] >= 19, (x[:, 0] >= 19) & (x[:, 1] >= 3.2) & (x[:, 1] <= 4.8)
+    assert model.supported[:, 1].sum() == held.sum() > 0 and pad.sum() == 3
+    assert np.array_equal(~model.design_mask, held | pad)     # type 12: not designed
+    assert not ((x[:, 0] > 8 + 1e-9) & (x[:, 1] > 8 + 1e-9)).any()   # the cut corner
     assert a.final_objective < a.history[0]["objective"]
-    assert np.array_equal(a.chi, b.chi) or np.abs(a.chi - b.chi).max() < 1e-6
+    assert np.abs(a.chi - b.chi).max() < 1e-6
 
 
 def test_the_sample_deck_lists_what_it_cannot_translate(tmp_path):
@@ -204,12 +207,7 @@ def test_the_appendix_a_deck_at_reduced_size_optimises_alike(tmp_path):
     data, _ = imported(tmp_path, "appendix_a.dat", text)
     chi = {}
     for engine in ("reference", "lammps"):
-        case = deto.load_case(tmp_path / "case" / "appendix_a.yaml",
-                              overrides={"optimiser": {"max_iterations": 4, "threshold": False}})
-        model = deto.Model.from_case(case)
-        with deto.engine_for_case(case, engine) as eng:
-            eng.setup(model)
-            res = deto.Optimiser(model, eng, case.optimiser).run()
+        _, res = optimise_file(tmp_path / "case" / "appendix_a.yaml", engine, 4)
         chi[engine] = res.chi
         assert res.final_objective < res.history[0]["objective"]
     assert np.mean(chi["reference"] == chi["lammps"]) > 0.99 or \
@@ -225,15 +223,8 @@ def test_a_two_material_deck_imports_with_its_constraints_and_optimises_alike(tm
     assert (alpha["k0"], beta["k0"]) == (pytest.approx(200.0), pytest.approx(100.0))
     assert (alpha["volume_fraction"], beta["volume_fraction"]) == (0.5, 0.3)
     assert beta["local"] == {"radius": 2.6, "max": 0.45} and data["optimiser"]["method"] == "mma"
-    runs = {}
-    for engine in ("reference", "lammps"):
-        case = deto.load_case(tmp_path / "case" / "two_materials.yaml",
-                              overrides={"optimiser": {"max_iterations": 20, "threshold": False}})
-        model = deto.Model.from_case(case)
-        with deto.engine_for_case(case, engine) as eng:
-            eng.setup(model)
-            runs[engine] = deto.Optimiser(model, eng, case.optimiser).run()
-    a, b = runs["reference"], runs["lammps"]
+    (model, a), (_, b) = (optimise_file(tmp_path / "case" / "two_materials.yaml", e, 20)
+                          for e in ("reference", "lammps"))
     assert np.array_equal(model.chi_map.quantise(a.chi), model.chi_map.quantise(b.chi))
     assert b.final_objective == pytest.approx(a.final_objective, rel=1e-9)
     assert a.final_objective < 0.6 * a.history[0]["objective"]
