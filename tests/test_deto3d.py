@@ -31,6 +31,7 @@ def objectives_on_engines(data, engines=ENGINES):
 
 @pytest.mark.parametrize("chimap, warning", [
     ("chimap_11.dat", "level 0 is read as design.chi_min"),       # DETO's standard 0.0 .. 1.0
+    ("chimap_21.dat", "level 0 is read as design.chi_min"),       # its chimap_pert.dat
     ("chimap_sparse.dat", "the start 0.5 is no level: the design starts from the level above"),
     ("chimap_appendix_a.dat", "per-level columns ['mass'] are not used"),
 ])
