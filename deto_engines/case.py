@@ -484,6 +484,9 @@ def _design_section(r, data, base, dim, k0):
         design.fixed.append((r.selection(f["select"], key + ".select", dim),
                              r.number(f, "chi", key, 1.0, lo=design.chi_min, hi=1.0)))
     design.materials = _materials(r, d, dim, design, k0)
+    if design.materials:
+        r.unused(d, ("initial",), "design", "with design.materials each material starts at its "
+                 "volume fraction")
     return design
 
 

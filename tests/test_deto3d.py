@@ -267,3 +267,24 @@ def test_axes_a_2d_particle_file_does_not_have_are_refused(tmp_path):
     data["simulations"][0]["loads"] = [{"select": {"ids": [3]}, "force": [0.0, -1.0]}]
     with pytest.raises(CaseError, match=r"supports\[0\].fix.*axes of a 2D model"):
         deto.Model.from_case(deto.parse_case(data, tmp_path / "c.yaml"))
+
+
+def test_materials_are_checked_when_read():
+    data = two_material_beam()
+    data["design"]["initial"] = 0.7
+    case = deto.parse_case(copy.deepcopy(data))
+    assert any("design.initial is ignored" in w for w in case.warnings)
+    bad = copy.deepcopy(data)
+    bad["design"]["materials"][1]["select"] = {"box": [[0.0140, None], [None, None]]}
+    with pytest.raises(CaseError, match=r"materials\[1\].select.*no other material selects"):
+        deto.Model.from_case(deto.parse_case(bad))
+    for change, key in ((lambda m: m.pop(1), "two or more materials"),
+                        (lambda m: m[1].update(name="alpha"), "distinct names"),
+                        (lambda m: m[0].pop("select"), "a select for every material but")):
+        bad = copy.deepcopy(data)
+        change(bad["design"]["materials"])
+        with pytest.raises(CaseError, match=key):
+            deto.parse_case(bad)
+    model = deto.Model.from_case(deto.parse_case(copy.deepcopy(data)))
+    start = model.initial_design()
+    assert [float(start[g.mask].mean()) for g in model.groups] == [0.6, 0.3]
