@@ -56,6 +56,7 @@ class Interaction:
     density: float | None = None        # mass per volume (particles as spheres); dynamics
     break_strain: float | None = None   # dynamic runs: bonds removed beyond this |strain|
     contact: tuple | None = None        # dynamic runs: Hertz contact (young, poisson)
+    table: Path | None = None           # a DETO potential file run as given (potfile.py)
 
 
 @dataclass
@@ -83,7 +84,7 @@ class Design:
     penalty: float = 2.0
     chi_min: float = 1e-3
     chi_map: ChiMapSpec = field(default_factory=lambda: ChiMapSpec("continuous"))
-    fixed: list = field(default_factory=list)     # [(selection, chi)]
+    fixed: list = field(default_factory=list)     # [(selection, chi, DETO type or None)]
     initial: float | None = None
     materials: list = field(default_factory=list)  # [Material]; empty: one material, k0
 
@@ -424,10 +425,11 @@ def _geometry_section(r, data, base):
     return geometry, dim
 
 
-def _interaction_section(r, data):
-    """interaction: the bond law, k0, cutoff, density, breakage, contacts."""
+def _interaction_section(r, data, base):
+    """interaction: the bond law, k0, cutoff, density, breakage, contacts, a potential table."""
     it = r.section(data["interaction"], "interaction", ("potential", "k0", "a", "bond_cutoff",
-                                                        "density", "break_strain", "contact"),
+                                                        "density", "break_strain", "contact",
+                                                        "table"),
                    required=("potential", "k0"))
     pot = r.choice(it, "potential", "interaction", tuple(POTENTIALS))
     interaction = Interaction(pot, r.number(it, "k0", "interaction", positive=True),
@@ -437,6 +439,13 @@ def _interaction_section(r, data):
         interaction.a = r.number(it, "a", "interaction", positive=True)
     else:
         r.unused(it, ("a",), "interaction", f"the {pot} potential has no parameter a")
+    if it.get("table") is not None:
+        if not isinstance(it["table"], str) or not (base / it["table"]).is_file():
+            r.fail("interaction.table", "an existing DETO potential file", it["table"])
+        if pot != "harmonic":
+            r.fail("interaction.potential", "harmonic: a potential table lists harmonic bond "
+                   "coefficients", pot)
+        interaction.table = (base / it["table"]).resolve()
     interaction.density = r.number(it, "density", "interaction", None, positive=True)
     interaction.break_strain = r.number(it, "break_strain", "interaction", None, positive=True,
                                         hi=1.0)
@@ -480,9 +489,10 @@ def _design_section(r, data, base, dim, k0):
         r.fail("design.fixed", "a list of {select: ..., chi: ...}", fixed)
     for i, f in enumerate(fixed):
         key = f"design.fixed[{i}]"
-        r.section(f, key, ("select", "chi"), required=("select",))
+        r.section(f, key, ("select", "chi", "type"), required=("select",))
         design.fixed.append((r.selection(f["select"], key + ".select", dim),
-                             r.number(f, "chi", key, 1.0, lo=design.chi_min, hi=1.0)))
+                             r.number(f, "chi", key, 1.0, lo=design.chi_min, hi=1.0),
+                             r.number(f, "type", key, None, integer=True, lo=1)))
     design.materials = _materials(r, d, dim, design, k0)
     if design.materials:
         r.unused(d, ("initial",), "design", "with design.materials each material starts at its "
@@ -741,13 +751,24 @@ def parse_case(data, path=None, overrides=None):
 
     engine, engine_options = _engine_section(r, data)
     geometry, dim = _geometry_section(r, data, base)
-    interaction = _interaction_section(r, data)
+    interaction = _interaction_section(r, data, base)
     design = _design_section(r, data, base, dim, interaction.k0)
     flt = data.get("filter") or {}
     r.section(flt, "filter", ("radius", "type"))
     filter_radius = r.number(flt, "radius", "filter", 0.0, lo=0.0, allow_none=True)
     filter_type = r.choice(flt, "type", "filter", ("sensitivity", "density"), "sensitivity")
     simulations = _simulations_section(r, data, dim, interaction)
+    if interaction.table is not None:
+        for i, s in enumerate(simulations):
+            if s.sensitivity == "direct":
+                r.fail(f"simulations[{i}].sensitivity", "finite_difference: a potential table "
+                       "is no law chi^p the direct sensitivity can differentiate", "direct")
+        if design.chi_map.kind != "file":
+            r.fail("design.chi_map", "{file: chimap.dat}: a potential table is indexed by the "
+                   "map's particle types", design.chi_map.kind)
+        if interaction.contact is not None:
+            r.fail("interaction.contact", "no contacts with a potential table (contacts follow "
+                   "the chi law)", "contact")
     return Case(name, path, engine, engine_options, geometry, interaction, design, filter_radius,
                 _supports_section(r, data, dim), simulations,
                 _optimiser_section(r, data, simulations, design), _output_section(r, data, name),

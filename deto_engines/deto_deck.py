@@ -24,6 +24,7 @@ at its chi); the others keep the chi their bonds in the potential file give them
 that is not translated is reported with its line number and why.
 """
 import re
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -277,8 +278,11 @@ def import_deck(path, out, run_script):
             law = match_law(pot, type_of)
             interaction["k0"] = max(law.k0.values())
             deck.untranslated += [(deck.potfile.name, "read_potentials", n) for n in law.notes]
-        except ValueError as e:
-            deck.skip(deck.potfile.name, "read_potentials", f"{e}; k0 = 1 written")
+        except ValueError as e:          # run as given: a table, finite differences
+            deck.skip(deck.potfile.name, "read_potentials", f"{e}: run as given "
+                      "(interaction.table, finite-difference sensitivities)")
+            interaction["table"] = f"{stem}_potfile.dat"
+            interaction["k0"] = 2.0 * max(k for k, _ in pot.bond_coeffs.values())
         if pot.cutoff:
             interaction["bond_cutoff"] = round(pot.cutoff[1] / nn, 6)
     data["interaction"] = interaction
@@ -287,13 +291,15 @@ def import_deck(path, out, run_script):
     held = [(g, [a for a in axes if AXES.index(a) < dim]) for _, g, axes in deck.supports]
     data["supports"] = [{"select": {"ids": _ids(masks[g])}, "fix": axes} for g, axes in held
                         if axes]
-    data["simulations"] = _simulations(deck, masks, dim)
+    data["simulations"] = _simulations(deck, masks, dim, "table" in interaction)
     data["optimiser"] = _optimiser(deck, data["design"])
     data["output"] = {"directory": f"runs/{stem}", "dump_every": 10}
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savetxt(out.parent / f"{stem}_particles.csv", x, delimiter=",", fmt="%.12g",
                header=",".join(AXES[:dim]), comments="")
     write_materials(out.parent / f"{stem}_chimap.dat", maps)
+    if "table" in interaction:
+        shutil.copy(deck.potfile, out.parent / interaction["table"])
     header = [f"# imported from {Path(path).name} by deto import-deto"]
     header += [f"# not translated: {no}: {t}  ({why})" for no, t, why in deck.untranslated]
     out.write_text("\n".join(header) + "\n" + yaml.safe_dump(data, sort_keys=False,
@@ -316,12 +322,10 @@ def _design(deck, maps, type_of, types, law, stem):
     start = {type_of[t][1] for t in set(types[in_map])}
     if len(start) == 1:
         design["initial"] = max(start.pop(), design["chi_min"])
-    fixed = {}
-    for t in sorted(set(types[~in_map])):
-        chi = law.fixed_chi.get(int(t), 1.0) if law else 1.0
-        fixed.setdefault(chi, []).extend(_ids(types == t))
-    design["fixed"] = [{"select": {"ids": sorted(ids)}, "chi": max(c, design["chi_min"])}
-                       for c, ids in fixed.items()]
+    design["fixed"] = [{"select": {"ids": _ids(types == t)},
+                        "chi": max(law.fixed_chi.get(int(t), 1.0) if law else 1.0,
+                                   design["chi_min"]), "type": int(t)}
+                       for t in sorted(set(types[~in_map]))]
     limits = {m: (v, r) for _, m, kind, v, r in deck.constraints if kind == "local_avgchi"}
     fractions = {m: v for _, m, kind, v, _ in deck.constraints if kind == "avgchi"}
     unknown = [(no, m) for no, m, *_ in deck.constraints if m not in maps]
@@ -349,7 +353,7 @@ def _design(deck, maps, type_of, types, law, stem):
     return design
 
 
-def _simulations(deck, masks, dim):
+def _simulations(deck, masks, dim, table):
     weights = _weights(deck)
     by_sim = {}
     for c, (sim, var, no) in deck.objectives.items():
@@ -374,7 +378,7 @@ def _simulations(deck, masks, dim):
         sim = {"name": name, "loads": loads, "objective": "compliance"}
         if name in weights:
             sim["weight"] = weights[name]
-        if deck.opt.get("finite_difference"):
+        if deck.opt.get("finite_difference") or table:
             sim["sensitivity"] = "finite_difference"
         out.append(sim)
     if not out:

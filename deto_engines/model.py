@@ -84,6 +84,7 @@ class Model:
     filter_radius: float
     case: Case = field(repr=False, default=None)
     groups: list = field(default_factory=list)   # [VolumeGroup]; one unless several materials
+    table: object = None             # potfile.BondTable: a DETO potential file run as given
 
     @property
     def n(self):
@@ -141,6 +142,8 @@ class Model:
 
     def bond_stiffness(self, chi):
         """k_ij = k0 chi_i^p chi_j^p for every bond (Eq. 3.6), with the chi the engine uses."""
+        if self.table is not None:
+            return self.table.stiffness(self.bonds, self.table.types(self.chi_map, chi))
         c = self.chi_map.quantise(chi) ** self.penalty
         return self.bond_k0 * c[self.bonds[:, 0]] * c[self.bonds[:, 1]]
 
@@ -179,7 +182,8 @@ class Model:
                    masses=None if it.density is None else it.density * np.pi / 6 * diam ** 3,
                    break_strain=it.break_strain, contact=it.contact,
                    volume_fraction=design.volume_fraction, initial_chi=design.initial,
-                   filter_radius=case.filter_radius, case=case, groups=groups)
+                   filter_radius=case.filter_radius, case=case, groups=groups,
+                   table=_bond_table(case, chi_map, bonds, design_mask, pick))
         _check_start_volume(model)
         return model
 
@@ -315,6 +319,30 @@ def _materials(case, design_mask, pick):
     return chi_map, groups
 
 
+def _bond_table(case, chi_map, bonds, design_mask, pick):
+    """The BondTable of interaction.table, or None; every bond a design can give a type pair
+    must have a coefficient."""
+    from .potfile import BondTable, read_potfile
+    path = case.interaction.table
+    if path is None:
+        return None
+    try:
+        pot = read_potfile(path)
+    except (OSError, ValueError) as e:
+        raise CaseError(case.path, "interaction.table", "a DETO potential file", str(e))
+    fixed = np.full(len(design_mask), -1)
+    for i, (sel, chi, t) in enumerate(case.design.fixed):
+        idx = pick(sel, f"design.fixed[{i}].select")
+        fixed[idx] = t if t is not None else \
+            int(chi_map.properties["type"][chi_map.level_index(np.full(len(idx), chi))][0])
+    table = BondTable(pot, chi_map.properties["type"].astype(int), fixed)
+    missing = table.missing(bonds, design_mask)
+    if missing:
+        raise CaseError(case.path, "interaction.table", "a bond coefficient for every pair of "
+                        "types the lattice's bonds can join", f"none for {missing[:6]}")
+    return table
+
+
 def _check_level_properties(case, chi_map):
     """DETO's chimap.dat may give each level properties (mass, diameter, ...) that DETO_3D
     applies with LAMMPS `set`. A static solve depends on the bond stiffness only: such columns
@@ -330,7 +358,7 @@ def _design_arrays(case, n, pick):
     """(design mask, chi of the non-design particles, nan elsewhere)."""
     design_mask = np.ones(n, dtype=bool)
     fixed_chi = np.full(n, np.nan)
-    for i, (sel, chi) in enumerate(case.design.fixed):
+    for i, (sel, chi, _) in enumerate(case.design.fixed):
         idx = pick(sel, f"design.fixed[{i}].select")
         design_mask[idx] = False
         fixed_chi[idx] = chi

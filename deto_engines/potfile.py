@@ -7,7 +7,9 @@ A DETO potfile lists `pair_style`/`pair_coeff`, `group NAME type T` lines, `bond
 case runs one law on every engine, so the file is read as a table K(type_a, type_b) and checked
 against harmonic bonds k = k0 chi_a^p chi_b^p (LAMMPS's harmonic energy is K (r - r0)^2, so
 k0 = 2 K0); bonds DETO floors (its generator writes max(0.001, K0 (chi_a chi_b)^p)) count as
-void. `law` says which law the table is, or why it is none this package can run.
+void. `match_law` says which law the table is, or why it is none; a table that is no law runs
+as given (`BondTable`, `interaction.table`) on every engine, with finite-difference
+sensitivities.
 """
 from dataclasses import dataclass, field
 
@@ -131,6 +133,39 @@ def match_law(pot, type_chi, tolerance=0.02):
     if misfit > tolerance:
         raise ValueError(f"{pot.path}: bond coefficients differ from K0 (chi_a chi_b)^p "
                          f"(K0 {K0}, p {penalty:.3g}, two materials in series) by up to "
-                         f"{100 * misfit:.0f} %: a table of its own, which only DETO_3D's own "
-                         "LAMMPS runs can apply")
+                         f"{100 * misfit:.0f} %: a table of its own")
     return Law({m: 2.0 * k for m, k in K0.items()}, penalty, fixed, misfit, floor, notes)
+
+
+class BondTable:
+    """A potential file run as given: bond ij has k = 2 K(type_i, type_j) (LAMMPS's harmonic
+    K (r - r0)^2), the particle types those of the chi map's levels (its `type` column) and, for
+    non-design particles, their own. Its sensitivities are finite differences: the table is no
+    law in chi."""
+
+    def __init__(self, pot, level_types, fixed_types):
+        self.level_types = np.asarray(level_types, dtype=int)
+        self.fixed_types = np.asarray(fixed_types, dtype=int)        # (n,), -1: a design one
+        size = max([t for pair in pot.pairs for t in pair] + list(self.level_types) +
+                   list(self.fixed_types)) + 1
+        self.k = np.full((size, size), np.nan)
+        for (a, b), bt in pot.pairs.items():
+            self.k[a, b] = self.k[b, a] = 2.0 * pot.bond_coeffs[bt][0]
+
+    def types(self, chi_map, chi):
+        """The DETO type of every particle at design chi."""
+        return np.where(self.fixed_types >= 0, self.fixed_types,
+                        self.level_types[chi_map.level_index(chi)])
+
+    def missing(self, bonds, design_mask):
+        """Type pairs a bond may take (any level at a design particle) without a coefficient."""
+        out = set()
+        levels = set(self.level_types.tolist())
+        for i, j in bonds:
+            ti = levels if design_mask[i] else {int(self.fixed_types[i])}
+            tj = levels if design_mask[j] else {int(self.fixed_types[j])}
+            out |= {(min(a, b), max(a, b)) for a in ti for b in tj if np.isnan(self.k[a, b])}
+        return sorted(out)
+
+    def stiffness(self, bonds, types):
+        return self.k[types[bonds[:, 0]], types[bonds[:, 1]]]

@@ -288,3 +288,45 @@ def test_materials_are_checked_when_read():
     model = deto.Model.from_case(deto.parse_case(copy.deepcopy(data)))
     start = model.initial_design()
     assert [float(start[g.mask].mean()) for g in model.groups] == [0.6, 0.3]
+
+
+@pytest.mark.slow
+def test_a_potential_file_that_is_no_law_runs_as_given_on_every_engine(tmp_path):
+    """Weakest-link bonds, K = 100 min(chi_a, chi_b)^2: no k0 chi_a^p chi_b^p. The import
+    keeps the file as interaction.table with finite differences; every engine runs its
+    coefficients, and an optimisation step is the same on the reference engine and LAMMPS."""
+    data, untranslated = imported(tmp_path, "lshape_table.dat")
+    assert data["interaction"]["table"] == "lshape_table_potfile.dat"
+    assert all(s["sensitivity"] == "finite_difference" for s in data["simulations"])
+    assert any("run as given" in why for *_, why in untranslated)
+    path = tmp_path / "case" / "lshape_table.yaml"
+    case = deto.load_case(path)
+    model = deto.Model.from_case(case)
+    chi = model.initial_design()                  # 0.5 (type 6) and solid non-design (12)
+    k = model.bond_stiffness(chi)
+    design = model.design_mask[model.bonds]
+    expect = np.where(design.all(1) | design.any(1), 2 * 100 * 0.5 ** 2, 2 * 100.0)
+    assert np.allclose(k, expect)                 # the product law would give 12.5 inside
+    J = {}
+    for e in ENGINES:
+        with deto.create_engine(e, {}) as eng:
+            eng.setup(model)
+            J[e] = deto.combine(model, eng.evaluate(chi), sensitivities=False)[0]
+    assert all(v == pytest.approx(J["reference"], rel=1e-6) for v in J.values()), J
+    (_, a), (_, b) = (optimise_file(path, e, 1) for e in ("reference", "lammps"))
+    assert np.abs(a.chi - b.chi).max() < 1e-6 and a.history[0]["objective"] > 0
+
+
+def test_a_potential_table_needs_finite_differences_and_a_typed_chi_map(tmp_path):
+    shutil.copy(DATA / "potfile_11.dat", tmp_path / "pot.dat")
+    data = beam_dict()
+    data["interaction"]["table"] = "pot.dat"
+    data["design"]["chi_map"] = {"levels": 11}
+    data["simulations"][0]["sensitivity"] = "finite_difference"
+    with pytest.raises(CaseError, match="design.chi_map.*particle types"):
+        deto.parse_case(copy.deepcopy(data), tmp_path / "c.yaml")
+    shutil.copy(DATA / "chimap_11.dat", tmp_path / "chimap.dat")
+    data["design"]["chi_map"] = {"file": "chimap.dat"}
+    data["simulations"][0]["sensitivity"] = "direct"
+    with pytest.raises(CaseError, match="sensitivity.*finite_difference"):
+        deto.parse_case(copy.deepcopy(data), tmp_path / "c.yaml")

@@ -131,7 +131,7 @@ class LammpsEngine(DemEngine):
         r0 = model.rest_length / self.L0
         levels = model.chi_map.levels
         uniform = np.ptp(r0) <= 1e-9 * r0.mean()
-        self.pair_table = levels is not None and uniform
+        self.pair_table = levels is not None and uniform and model.table is None
         if model.potential.name != "harmonic" and not self.pair_table:
             raise UnsupportedCase(
                 f"engine 'lammps': the {model.potential.name} potential is tabulated per bond "

@@ -104,7 +104,7 @@ class LiggghtsEngine(DemEngine):
                      10 * model.length_scale / units.L0)
         r0 = model.rest_length / units.L0
         cm = model.chi_map
-        if cm.levels is not None and np.ptp(r0) <= 1e-9 * r0.mean():
+        if cm.levels is not None and np.ptp(r0) <= 1e-9 * r0.mean() and model.table is None:
             level = cm.level_index(chi)
             atom_types, n_types = level, len(cm.levels)
             bond_types = cm.pair_index(level[model.bonds[:, 0]], level[model.bonds[:, 1]])
