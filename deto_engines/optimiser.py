@@ -77,8 +77,10 @@ class Checkpoint:
 
     def save(self, **state):
         tmp = self.path.with_name(self.path.name + ".tmp.npz")
-        np.savez(tmp, **{k: (np.asarray(json.dumps(v)) if k in ("history", "meta") else v)
-                         for k, v in state.items()})
+        # compressed: designs on a chi map repeat a few levels (the 83,825-particle
+        # cantilever's checkpoint: 11 MB plain)
+        np.savez_compressed(tmp, **{k: (np.asarray(json.dumps(v)) if k in ("history", "meta")
+                                        else v) for k, v in state.items()})
         os.replace(tmp, self.path)
 
     def load(self):
