@@ -154,8 +154,12 @@ class Optimiser:
                             f"'{meta.get('case')}' with {meta.get('n')} particles, not to "
                             f"'{mine['case']}' with {mine['n']}; use another --out")
         old, new = meta.get("problem", {}), mine["problem"]
+        # a key one side lacks at an empty value (a case key a later version added, at its
+        # default) is the same problem: checkpoints of older versions still resume
+        empty = ("null", "[]", "{}")
         changed = [f"{k}: {old.get(k, '(unset)')} -> {new.get(k, '(unset)')}"
-                   for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+                   for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)
+                   and not (old.get(k, "null") in empty and new.get(k, "null") in empty)]
         if changed:
             raise DetoError(f"checkpoint {self.checkpoint.path} was written for a different "
                             "problem; --resume continues only the same one. Changed: "

@@ -144,6 +144,16 @@ def test_resume_refuses_a_changed_case_and_says_what_changed(tmp_path):
     changed["design"]["volume_fraction"] = 0.4
     with pytest.raises(DetoError, match=r"different problem.*design.volume_fraction: 0.5 -> 0.4"):
         run(changed, True)
+    # a checkpoint of an older version lacks the case keys added since, at their defaults:
+    # still the same problem
+    import numpy as np, json
+    state = dict(np.load(tmp_path / "ck.npz"))
+    meta = json.loads(str(state["meta"]))
+    meta["problem"] = {k: v for k, v in meta["problem"].items()
+                       if k not in ("interaction.table", "design.materials")}
+    state["meta"] = np.asarray(json.dumps(meta))
+    np.savez(tmp_path / "ck.npz", **state)
+    run(data, True)
 
 
 @pytest.mark.parametrize("content", [b"", b"PK\x03\x04truncated", b"not a checkpoint at all"],
