@@ -2,7 +2,7 @@
 read back what it built: positions, atom types and the members of every group."""
 import numpy as np
 
-from deto_engines.errors import EngineError
+from deto_engines.errors import EngineError, EngineUnavailable
 from deto_engines.mpi import self_communicator
 
 from .library import load_lammps
@@ -12,8 +12,13 @@ def run_script(commands, groups=()):
     """(positions (n, dim), types (n,), {group: bool mask}, dimension) after the commands
     [(line number, command)], atoms in id order. A command LAMMPS refuses raises an
     EngineError naming its line."""
-    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"],
-                        comm=self_communicator())
+    try:
+        lammps = load_lammps()
+    except ImportError as e:
+        raise EngineUnavailable(f"deto import-deto builds the deck's geometry in LAMMPS: {e}") \
+            from None
+    lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"],
+                 comm=self_communicator())
     try:
         for no, cmd in commands:
             try:
