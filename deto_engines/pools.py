@@ -2,7 +2,8 @@
 processes, or the ranks of an mpirun launch, each with an engine of its own.
 
 Every run starts from rest (no warm start), so the results have the same bits for any number
-of workers and any order. Under mpirun rank 0 runs the command; ranks 1..K-1 wait in `serve`
+of workers and any order. Under mpirun (with --ranks-per-engine: among the groups' first
+ranks, mpi.pool_communicator) rank 0 runs the command; ranks 1..K-1 wait in `serve`
 for designs, run them on their own engine and send the objective values back; rank 0 puts them
 back in order.
 """
