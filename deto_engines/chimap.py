@@ -177,12 +177,12 @@ class MaterialChiMap(ChiMap):
             raise ValueError("materials need all continuous chi maps or all level maps")
         self.properties = {}
         if kinds == {True}:
-            self.levels, self.offsets = None, np.zeros(len(self.maps), dtype=int)
+            self.levels = None
             return
-        sizes = [len(m.levels) for m in self.maps]
-        self.offsets = np.r_[0, np.cumsum(sizes)[:-1]].astype(int)
+        self.sizes = np.array([len(m.levels) for m in self.maps])
+        self.offsets = np.r_[0, np.cumsum(self.sizes)[:-1]]
         self.levels = np.concatenate([m.levels for m in self.maps])
-        self.type_material = np.repeat(np.arange(len(self.maps)), sizes)
+        self.type_material = np.repeat(np.arange(len(self.maps)), self.sizes)
         self.properties = {c: np.concatenate([m.properties[c] for m in self.maps])
                            for c in set.intersection(*(set(m.properties) for m in self.maps))}
 
@@ -194,13 +194,9 @@ class MaterialChiMap(ChiMap):
             out[mine] = self.offsets[k] + m.level_index(chi[mine])
         return out
 
-    def quantise(self, chi):
-        chi = np.asarray(chi, dtype=float)
-        return chi.copy() if self.continuous else self.levels[self.level_index(chi)]
-
     def level_range(self, index):
         k = self.type_material[np.asarray(index)]
-        return self.offsets[k], self.offsets[k] + np.array([len(m.levels) for m in self.maps])[k] - 1
+        return self.offsets[k], self.offsets[k] + self.sizes[k] - 1
 
     def pair_intensities(self, penalty, floor=0.0):
         c = np.maximum(self.levels, floor) ** penalty
@@ -216,7 +212,3 @@ class MaterialChiMap(ChiMap):
         raised = [m.raised_to(chi_min) for m in self.maps]
         return MaterialChiMap([r[0] for r in raised], self.material, self.ratio), \
             [v for r in raised for v in r[1]]
-
-    def write(self, path, names=None):
-        write_materials(path, dict(zip(names or [f"m{k + 1}" for k in range(len(self.maps))],
-                                       self.maps)))

@@ -269,7 +269,8 @@ def import_deck(path, out, run_script):
     x, types, masks, dim = run_script(deck.lammps, groups)
     nn = float(np.min(cKDTree(x).query(x, k=2)[0][:, 1]))
     data = {"name": stem, "engine": "lammps",
-            "geometry": {"lattice": "file", "file": f"{stem}_particles.csv", "diameter": float(f"{nn:.10g}")}}
+            "geometry": {"lattice": "file", "file": f"{stem}_particles.csv",
+                         "diameter": float(f"{nn:.10g}")}}
     law, interaction = None, {"potential": "harmonic", "k0": 1.0}
     if deck.potfile is not None:
         pot = read_potfile(deck.potfile)

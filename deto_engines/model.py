@@ -50,10 +50,12 @@ class SimulationModel:
 @dataclass
 class VolumeGroup:
     """Design particles that share one volume constraint: all of them, or one material's.
+    start: the chi they start from (design.initial, or the material's volume fraction);
     local_radius / local_max: the material's local volume limit (None: none)."""
     name: str
     mask: np.ndarray
     fraction: float
+    start: float
     local_radius: float | None = None
     local_max: float | None = None
 
@@ -79,8 +81,6 @@ class Model:
     masses: np.ndarray | None        # (n,) particle masses (spheres of the density), dynamics
     break_strain: float | None       # dynamic runs: bonds break beyond this |strain|
     contact: tuple | None            # dynamic runs: Hertz contact (young, poisson)
-    volume_fraction: float
-    initial_chi: float
     filter_radius: float
     case: Case = field(repr=False, default=None)
     groups: list = field(default_factory=list)   # [VolumeGroup]; one unless several materials
@@ -106,11 +106,9 @@ class Model:
         return float(np.median(self.diameters))
 
     @property
-    def materials(self):
-        """(material index per particle, material names), or None with one material."""
-        if not isinstance(self.chi_map, MaterialChiMap):
-            return None
-        return self.chi_map.material, [g.name for g in self.groups]
+    def material(self):
+        """Material index of every particle, or None with one material."""
+        return getattr(self.chi_map, "material", None)
 
     def initial_design(self):
         """The start: each material's design particles at its volume fraction (design.initial
@@ -118,8 +116,7 @@ class Model:
         chi = np.full(self.n, np.nan)
         maps = getattr(self.chi_map, "maps", [self.chi_map])
         for g, cm in zip(self.groups, maps):
-            start = g.fraction if len(self.groups) > 1 else self.initial_chi
-            chi[g.mask] = cm.start(start)
+            chi[g.mask] = cm.start(g.start)
         chi[~self.design_mask] = self.fixed_chi[~self.design_mask]
         return chi
 
@@ -181,9 +178,8 @@ class Model:
                    simulations=sims, volume=volume,
                    masses=None if it.density is None else it.density * np.pi / 6 * diam ** 3,
                    break_strain=it.break_strain, contact=it.contact,
-                   volume_fraction=design.volume_fraction, initial_chi=design.initial,
                    filter_radius=case.filter_radius, case=case, groups=groups,
-                   table=_bond_table(case, chi_map, bonds, design_mask, pick))
+                   table=_bond_table(case, chi_map, bonds, design_mask, fixed_chi, pick))
         _check_start_volume(model)
         return model
 
@@ -273,7 +269,8 @@ def _materials(case, design_mask, pick):
                             f"{sorted(maps)}, each with the particles it holds", "none")
         chi_map = _raised(case, next(iter(maps.values())), "its")
         _check_level_properties(case, chi_map)
-        return chi_map, [VolumeGroup("design", design_mask, design.volume_fraction)]
+        return chi_map, [VolumeGroup("design", design_mask, design.volume_fraction,
+                                     design.initial)]
     names = [m.name for m in design.materials]
     if case.interaction.contact is not None:
         raise CaseError(path, "interaction.contact", "no contacts with design.materials (the "
@@ -312,14 +309,14 @@ def _materials(case, design_mask, pick):
                         "for every material", str(e))
     _check_level_properties(case, chi_map)
     groups = [VolumeGroup(m.name, design_mask & (material == k), m.volume_fraction,
-                          m.local_radius, m.local_max) for k, m in enumerate(design.materials)]
+                          m.volume_fraction, m.local_radius, m.local_max) for k, m in enumerate(design.materials)]
     empty = [g.name for g in groups if not g.mask.any()]
     if empty:
         raise CaseError(path, "design.materials", "design particles in every material", empty)
     return chi_map, groups
 
 
-def _bond_table(case, chi_map, bonds, design_mask, pick):
+def _bond_table(case, chi_map, bonds, design_mask, fixed_chi, pick):
     """The BondTable of interaction.table, or None; every bond a design can give a type pair
     must have a coefficient."""
     from .potfile import BondTable, read_potfile
@@ -330,12 +327,14 @@ def _bond_table(case, chi_map, bonds, design_mask, pick):
         pot = read_potfile(path)
     except (OSError, ValueError) as e:
         raise CaseError(case.path, "interaction.table", "a DETO potential file", str(e))
-    fixed = np.full(len(design_mask), -1)
-    for i, (sel, chi, t) in enumerate(case.design.fixed):
-        idx = pick(sel, f"design.fixed[{i}].select")
-        fixed[idx] = t if t is not None else \
-            int(chi_map.properties["type"][chi_map.level_index(np.full(len(idx), chi))][0])
-    table = BondTable(pot, chi_map.properties["type"].astype(int), fixed)
+    level_types = chi_map.properties["type"].astype(int)
+    # non-design particles: their design.fixed type, else the type of their chi's level
+    fixed = np.where(design_mask, -1,
+                     level_types[chi_map.level_index(np.where(design_mask, 1.0, fixed_chi))])
+    for i, (sel, _, t) in enumerate(case.design.fixed):
+        if t is not None:
+            fixed[pick(sel, f"design.fixed[{i}].select")] = t
+    table = BondTable(pot, level_types, fixed)
     missing = table.missing(bonds, design_mask)
     if missing:
         raise CaseError(case.path, "interaction.table", "a bond coefficient for every pair of "
@@ -374,8 +373,10 @@ def _check_start_volume(model):
         return
     d = model.design_mask
     got = float(model.chi_map.quantise(model.initial_design())[d].mean())
-    wanted = np.mean([g.fraction if len(model.groups) > 1 else model.initial_chi
-                      for g in model.groups])
+    want = np.zeros(model.n)
+    for g in model.groups:
+        want[g.mask] = g.start
+    wanted = float(want[d].mean())
     if abs(got - wanted) > 0.01 * wanted:
         _warn(model.case, f"design.chi_map: the start {wanted:g} is no level: the design starts "
               f"from the level above it, volume {got:.4g} (the optimiser brings it to the volume "

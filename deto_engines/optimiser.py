@@ -77,8 +77,7 @@ class Checkpoint:
 
     def save(self, **state):
         tmp = self.path.with_name(self.path.name + ".tmp.npz")
-        # compressed: designs on a chi map repeat a few levels (the 83,825-particle
-        # cantilever's checkpoint: 11 MB plain)
+        # compressed: the 83,825-particle cantilever's checkpoint is 5.6 MB instead of 14
         np.savez_compressed(tmp, **{k: (np.asarray(json.dumps(v)) if k in ("history", "meta")
                                         else v) for k, v in state.items()})
         os.replace(tmp, self.path)
@@ -105,9 +104,7 @@ class Optimiser:
     def __init__(self, model, engine, settings, checkpoint=None, observers=(), workers=None):
         self.model, self.engine, self.settings = model, engine, settings
         self.workers = workers or settings.workers
-        materials = model.materials
-        self.filter = SensitivityFilter(model.positions, model.filter_radius,
-                                        None if materials is None else materials[0])
+        self.filter = SensitivityFilter(model.positions, model.filter_radius, model.material)
         self.local = [(g, LocalVolume(model.positions, g.mask, g.local_radius, g.local_max))
                       for g in model.groups if g.local_radius is not None]
         density = model.case is not None and model.case.filter_type == "density"

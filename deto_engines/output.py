@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .binary import grey_level
+from .local_volume import LocalVolume
 from .mechanics import particle_stress
 from .objectives import simulations_run
 
@@ -300,7 +301,6 @@ class RunWriter:
 def material_summary(model, chi):
     """Per material (several only): its volume fraction against the target and, with a local
     limit, the largest local mean chi over it."""
-    from .local_volume import LocalVolume
     if len(model.groups) < 2:
         return {}
     out = {}

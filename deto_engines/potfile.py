@@ -159,13 +159,17 @@ class BondTable:
 
     def missing(self, bonds, design_mask):
         """Type pairs a bond may take (any level at a design particle) without a coefficient."""
-        out = set()
-        levels = set(self.level_types.tolist())
-        for i, j in bonds:
-            ti = levels if design_mask[i] else {int(self.fixed_types[i])}
-            tj = levels if design_mask[j] else {int(self.fixed_types[j])}
-            out |= {(min(a, b), max(a, b)) for a in ti for b in tj if np.isnan(self.k[a, b])}
-        return sorted(out)
+        levels = [int(t) for t in np.unique(self.level_types)]
+        design = design_mask[bonds]
+        pairs = set()
+        if (design[:, 0] & design[:, 1]).any():
+            pairs |= {(a, b) for a in levels for b in levels}
+        mixed = design[:, 0] ^ design[:, 1]
+        other = np.where(design[mixed, 0], bonds[mixed, 1], bonds[mixed, 0])
+        pairs |= {(a, int(t)) for t in np.unique(self.fixed_types[other]) for a in levels}
+        both = ~design[:, 0] & ~design[:, 1]
+        pairs |= {(int(a), int(b)) for a, b in np.unique(self.fixed_types[bonds[both]], axis=0)}
+        return sorted({(min(a, b), max(a, b)) for a, b in pairs if np.isnan(self.k[a, b])})
 
     def stiffness(self, bonds, types):
         return self.k[types[bonds[:, 0]], types[bonds[:, 1]]]

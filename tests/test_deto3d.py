@@ -330,3 +330,22 @@ def test_a_potential_table_needs_finite_differences_and_a_typed_chi_map(tmp_path
     data["simulations"][0]["sensitivity"] = "direct"
     with pytest.raises(CaseError, match="sensitivity.*finite_difference"):
         deto.parse_case(copy.deepcopy(data), tmp_path / "c.yaml")
+
+
+def test_a_potential_table_must_cover_every_bonded_type_pair(tmp_path):
+    """A table without the bond between two levels a lattice bond can join is refused when
+    the model is built, naming the pair (DETO_3D would silently create no bond there)."""
+    text = (DATA / "potfile_11.dat").read_text().replace("create_bonds many 3 4 23 0.9 1.1\n",
+                                                         "")
+    (tmp_path / "pot.dat").write_text(text)
+    shutil.copy(DATA / "chimap_11.dat", tmp_path / "chimap.dat")
+    data = beam_dict()
+    data["interaction"]["table"] = "pot.dat"
+    data["design"]["chi_map"] = {"file": "chimap.dat"}
+    data["simulations"][0]["sensitivity"] = "finite_difference"
+    with pytest.raises(CaseError, match=r"interaction.table.*none for \[\(3, 4\)\]"):
+        deto.Model.from_case(deto.parse_case(data, tmp_path / "c.yaml"))
+    data["interaction"]["table"] = str(DATA / "potfile_11.dat")
+    model = deto.Model.from_case(deto.parse_case(data, tmp_path / "c.yaml"))
+    chi = model.chi_map.quantise(np.full(model.n, 0.5))
+    assert np.allclose(model.bond_stiffness(chi), 2 * 100 * 0.5 ** 4)   # the law, as listed

@@ -81,18 +81,22 @@ class LammpsEngine(DemEngine):
         return ok, version, reason
 
     # --- building -------------------------------------------------------------------------
-    def _cmd(self, *commands):
+    def _call(self, op, *args):
+        """An operation on the LAMMPS instance (ranks.OPS), its failures as EngineErrors."""
         try:
-            self.lammps.call("command", list(commands))
+            return self.lammps.call(op, *args)
         except Exception as e:
             raise EngineError(self.name, f"case '{self.model.name}': {e}", FIX_HINT) from None
 
+    def _cmd(self, *commands):
+        self._call("command", list(commands))
+
     def _get(self, name, columns):
         """Per-atom array `name` in particle order (atom id - 1), first `columns` columns."""
-        return self.lammps.call("get", name, columns)
+        return self._call("get", name, columns)
 
     def _put(self, name, values):
-        self.lammps.call("put", name, np.ascontiguousarray(values))
+        self._call("put", name, np.ascontiguousarray(values))
 
     def _build_engine(self, model):
         try:
@@ -119,7 +123,7 @@ class LammpsEngine(DemEngine):
         if dim == 2:
             self._cmd("fix plane all enforce2d")
         self._cmd("fix masses all property/atom rmass")
-        self._bond_slots(model)
+        self._check_bonds(model)
         self._set_coefficients(model)
         if model.contact is not None:
             self._define_contacts()
@@ -154,32 +158,24 @@ class LammpsEngine(DemEngine):
                    bond_types, n_btypes)
         self.r0 = r0
 
-    def _bond_slots(self, model):
-        """Checks that LAMMPS holds exactly the model's bonds; bonds are retyped by key
-        (ranks.retype_bonds), wherever LAMMPS keeps them."""
-        owner, partner = self.lammps.call("bonds")
-        self._model_bond_index(owner - 1, partner - 1)
-        self._keys = model.bonds[:, 0] * model.n + model.bonds[:, 1]
+    def _check_bonds(self, model):
+        """Fails unless LAMMPS holds exactly the model's bonds; they are retyped later by key
+        (min * n + max of the 0-based ids; ranks.retype_bonds), wherever LAMMPS keeps them."""
+        owner, partner = self._call("bonds")
+        a, b, n = owner - 1, partner - 1, model.n
+        key = np.sort(np.minimum(a, b) * n + np.maximum(a, b))
+        self._keys = model.bonds[:, 0] * n + model.bonds[:, 1]   # sorted: find_bonds lexsorts
+        if not np.array_equal(key, self._keys):
+            raise EngineError(self.name, f"LAMMPS holds {len(key)} bonds, the model "
+                              f"{len(self._keys)}: the topology does not match the model")
         self._level = None
 
     def _retype(self, broken=()):
         """Bond types from the current levels (pair table) or the model bonds' own, with the
         bonds of `broken` (model bond indices) switched off."""
-        self.lammps.call("retype_bonds", self.model.n, self._keys, self._level,
+        self._call("retype_bonds", self.model.n, self._keys, self._level,
                          len(self.model.chi_map.levels) if self._level is not None else 0,
                          np.sort(self._keys[np.asarray(broken, dtype=int)]))
-
-    def _model_bond_index(self, a, b):
-        """Model bond index of each LAMMPS bond between atoms a and b (0-based, any order);
-        fails unless LAMMPS holds exactly the model's bonds."""
-        model, n = self.model, self.model.n
-        key = np.minimum(a, b) * n + np.maximum(a, b)
-        model_key = model.bonds[:, 0] * n + model.bonds[:, 1]     # sorted: find_bonds lexsorts
-        pos = np.minimum(np.searchsorted(model_key, key), len(model_key) - 1)
-        if len(key) != len(model_key) or not np.array_equal(model_key[pos], key):
-            raise EngineError(self.name, f"LAMMPS holds {len(key)} bonds, the model "
-                              f"{len(model_key)}: the topology does not match the model")
-        return pos
 
     def _coeff(self, btype, k, r0):
         return f"bond_coeff {btype} {0.5 * k:.17g} {r0:.17g}"   # harmonic: K = k / 2
@@ -260,11 +256,7 @@ class LammpsEngine(DemEngine):
     def _net_force(self, sim, u):
         """The net force LAMMPS computes (bonds, addforce; held DOFs zeroed by setforce) at
         displacements u (case units), in case units."""
-        try:
-            f = self.lammps.call("forces", np.ascontiguousarray(self.x0 + u / self.L0))
-        except Exception as e:
-            raise EngineError(self.name, f"case '{self.model.name}': {e}", FIX_HINT) from None
-        return f * self.F0
+        return self._call("forces", np.ascontiguousarray(self.x0 + u / self.L0)) * self.F0
 
     def _minimise(self, sim, chi, start):
         """LAMMPS's own minimiser (min_style), judged by the force residual on free DOFs
