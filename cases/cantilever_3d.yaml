@@ -9,7 +9,13 @@
 # filter: 1.5 D is this project's default. Lattice positions are shifted by D/2 in x against
 # LAMMPS's (hex rows start at D/2 here), so the regions are shifted alike.
 name: cantilever-3d
-engine: reference
+# The reference engine stops each solve at a relative force residual of 1e-5 and an estimated
+# displacement error of 1e-4 (its defaults, 1e-10, are for cross-checking engines): at an
+# iteration-28 design that changes J by 1e-9 and the bond-energy sensitivities by 2e-5 of their
+# largest, far below what 20 chi levels 0.05 apart resolve.
+engine:
+  name: reference
+  options: {force_tolerance: 1.0e-5, step_tolerance: 1.0e-4}
 geometry: {lattice: hcp3d, nelx: 75, nely: 45, nelz: 25, diameter: 1.0}
 interaction: {potential: harmonic, k0: 200.0}
 design:

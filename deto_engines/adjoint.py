@@ -16,6 +16,9 @@ import numpy as np
 from .mechanics import bond_geometry
 from .tangent import Tangent
 
+ADJOINT_TOLERANCE = 1e-8   # an iterative adjoint solve's relative residual: the gradient's
+                           # accuracy (no Newton iteration follows to correct it)
+
 
 def linear_sensitivity(model, sim, chi, u):
     """dC/dchi (n,) of C = sum(sim.output * u) at the equilibrium u of design chi."""
@@ -25,7 +28,7 @@ def linear_sensitivity(model, sim, chi, u):
     K = model.tangent.matrix(k, u, free_map)
     solver = model.tangent.solver("adjoint", sim.name, "auto", free_map).factor(K)
     lam = np.zeros(model.n * model.dim)
-    lam[~fixed] = solver.solve(sim.output.ravel()[~fixed])
+    lam[~fixed] = solver.solve(sim.output.ravel()[~fixed], ADJOINT_TOLERANCE)
     lam = lam.reshape(model.n, model.dim)
     _, _, n, s = bond_geometry(model, u)
     a, b = model.bonds[:, 0], model.bonds[:, 1]

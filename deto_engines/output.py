@@ -172,6 +172,38 @@ def plot_design(path, model, chi, title=""):
     plt.close(fig)
 
 
+def plot_stress(path, model, chi, evaluation):
+    """stress.png: the solid particles (chi > 0.5) coloured by hydrostatic stress (Eq. 3.15,
+    tension red, compression blue), one panel per simulation, as the thesis draws its 3D
+    cantilever (Fig. 5.3c). The colour scale is symmetric at the 98th percentile of |stress|,
+    so a few loaded or clamped particles do not wash the members out."""
+    plt = pyplot()
+    fields = particle_fields(model, chi, evaluation)
+    names = [name for name in fields if name.startswith("shyd_")]
+    if not names:
+        return
+    solid = np.asarray(chi) > 0.5
+    p, d = model.positions, float(np.median(model.diameters))
+    three = model.dim == 3
+    fig = plt.figure(figsize=(7 * len(names), 6 if three else 3.5))
+    for k, name in enumerate(names):
+        ax = fig.add_subplot(1, len(names), k + 1, **({"projection": "3d"} if three else {}))
+        hyd = fields[name][solid]
+        limit = float(np.percentile(np.abs(hyd), 98)) if hyd.size else 1.0
+        art = ax.scatter(*p[solid].T, c=hyd, cmap="coolwarm", vmin=-limit, vmax=limit,
+                         s=4 if three else 8, linewidths=0)
+        if three:
+            ax.set_box_aspect(np.ptp(p, axis=0) + d)
+        else:
+            ax.set_aspect("equal")
+            ax.axis("off")
+        ax.set_title(f"hydrostatic stress, {name[5:]}", fontsize=9)
+        fig.colorbar(art, ax=ax, shrink=0.6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
 def plot_convergence(path, history):
     plt = pyplot()
     it = [r["iteration"] for r in history]
@@ -295,6 +327,7 @@ class RunWriter:
             np.save(self.dir / "chi_thresholded.npy", result.thresholded["chi"])
         plot_design(self.dir / "design.png", model, result.chi,
                     f"{model.name} ({self.engine_name}): J = {result.final_objective:.4g}")
+        plot_stress(self.dir / "stress.png", model, result.chi, result.evaluation)
         plot_convergence(self.dir / "convergence.png", result.history)
 
 

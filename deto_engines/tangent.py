@@ -17,7 +17,8 @@ from .errors import ConvergenceError, MechanismError
 from .mechanics import bond_geometry
 
 ITERATIVE_FROM = 30_000   # free DOFs from which 3D tangents are solved by AMG-CG (auto)
-AMG_TOLERANCE = 1e-3      # relative residual of each iterative solve (an inexact Newton step)
+AMG_TOLERANCE = 1e-3      # relative residual of an iterative solve unless the caller asks for
+                          # another (an inexact Newton step)
 AMG_MAX_ITERATIONS = 2000
 
 
@@ -80,8 +81,8 @@ class Tangent:
 
 class TangentSolver:
     """Solves with the tangents of one simulation: SuperLU, PARDISO, or AMG-CG (a hierarchy
-    per tangent: building one costs about as much as two solves with it, and an earlier
-    design's hierarchy needed ten times the iterations, measured)."""
+    per design: the hierarchy of a design two optimisation iterations earlier needed 2.5 times
+    the CG iterations on the 3D cantilever, measured)."""
 
     def __init__(self, engine, sim_name, model, linear_solver, free_map):
         self.engine, self.sim_name, self.model = engine, sim_name, model
@@ -95,13 +96,15 @@ class TangentSolver:
                                    "not installed", "pip install 'deto-engines[fast]'")
 
     def factor(self, K):
-        """An object with .solve(b) for K; MechanismError where K is singular."""
+        """An object with .solve(b, tol=None) for K (tol: the relative residual an iterative
+        solve stops at, default AMG_TOLERANCE; direct solves are exact); MechanismError where
+        K is singular."""
         try:
             if self.choice == "amg":
                 return _AmgCg(K, self)
             if self.choice == "pardiso":
                 return _Pardiso(K)
-            return splu(K, permc_spec="MMD_AT_PLUS_A")
+            return _SuperLU(K)
         except RuntimeError as e:
             model = self.model
             weak = np.flatnonzero(np.bincount(model.bonds.ravel(), minlength=model.n)
@@ -123,6 +126,14 @@ def _has_pardiso():
     return True
 
 
+class _SuperLU:
+    def __init__(self, K):
+        self.lu = splu(K, permc_spec="MMD_AT_PLUS_A")
+
+    def solve(self, b, tol=None):
+        return self.lu.solve(b)
+
+
 class _Pardiso:
     def __init__(self, K):
         import pypardiso
@@ -131,7 +142,7 @@ class _Pardiso:
         self.solver.set_matrix_type(11)
         self.solver.factorize(self.K)
 
-    def solve(self, b):
+    def solve(self, b, tol=None):
         return self.solver.solve(self.K, b)
 
 
@@ -145,11 +156,17 @@ def _jacobi(K):
 
 
 class _AmgCg:
-    """CG on the Jacobi-scaled tangent, preconditioned by smoothed-aggregation AMG (pyamg)
-    with the rigid-body modes on the free DOFs as near-nullspace, so that a 1e12 stiffness
-    contrast between solid and void does not set the pace. Each solve reaches AMG_TOLERANCE
-    relative to its right-hand side: an inexact Newton step, whose error the next Newton
-    iteration removes (the Newton loops judge the true residual)."""
+    """CG on the Jacobi-scaled tangent, preconditioned by aggregation AMG (pyamg) with the
+    rigid-body modes on the free DOFs as near-nullspace, so that a 1e12 stiffness contrast
+    between solid and void does not set the pace. Each solve reaches `tol` relative to its
+    right-hand side: an inexact Newton step, whose error the next Newton iteration removes
+    (the Newton loops judge the true residual).
+
+    The aggregates' prolongator is not smoothed, and one forward Gauss-Seidel sweep before
+    and one backward after make the cycle symmetric: on the 83,825-particle cantilever
+    (a design of iteration 28) that hierarchy takes 1.7 s to build against 7-8 s smoothed,
+    and 12-13 s to 1e-6 against 12-14 s, so a new hierarchy for every design costs little.
+    The coarsest level is factorised (SuperLU): its pseudo-inverse took 4 s."""
 
     def __init__(self, K, owner):
         import pyamg
@@ -161,31 +178,33 @@ class _AmgCg:
         modes = rigid_body_modes(model.positions / model.length_scale)
         B = modes[np.flatnonzero(owner.free_map >= 0)] / self.scale[:, None]
         self.ml = pyamg.smoothed_aggregation_solver(
-            self.S, B=B, strength=("symmetric", {"theta": 0.0}), max_coarse=500)
+            self.S, B=B, strength=("symmetric", {"theta": 0.0}), max_coarse=500,
+            smooth=None, coarse_solver="splu",
+            presmoother=("block_gauss_seidel", {"sweep": "forward"}),
+            postsmoother=("block_gauss_seidel", {"sweep": "backward"}))
 
     def with_matrix(self, K):
         """This hierarchy as the preconditioner of CG on another tangent K (a later Newton
-        iterate's): Newton's own steps again, without building a hierarchy (measured on the
-        83,825-particle cantilever: building one took 4 s, a solve 1-2 s)."""
+        iterate's): Newton's own steps again, without building a hierarchy."""
         other = object.__new__(_AmgCg)
         other.owner, other.scale, other.ml = self.owner, self.scale, self.ml
         other.S = (sp.diags(self.scale) @ K @ sp.diags(self.scale)).tocsr()
         return other
 
-    def solve(self, b):
+    def solve(self, b, tol=None):
         import pyamg
+        tol = AMG_TOLERANCE if tol is None else tol
         residuals = []
         if self.S is self.ml.levels[0].A:
-            y = self.ml.solve(self.scale * b, tol=AMG_TOLERANCE, accel="cg",
-                              maxiter=AMG_MAX_ITERATIONS, residuals=residuals)
+            y = self.ml.solve(self.scale * b, tol=tol, accel="cg", maxiter=AMG_MAX_ITERATIONS,
+                              residuals=residuals)
         else:
             y, _ = pyamg.krylov.cg(self.S, self.scale * b, M=self.ml.aspreconditioner(),
-                                   tol=AMG_TOLERANCE, maxiter=AMG_MAX_ITERATIONS,
-                                   residuals=residuals)
-        if residuals[-1] > 10 * AMG_TOLERANCE * residuals[0]:
+                                   tol=tol, maxiter=AMG_MAX_ITERATIONS, residuals=residuals)
+        if residuals[-1] > 10 * tol * residuals[0]:
             raise ConvergenceError(
                 self.owner.engine, f"simulation '{self.owner.sim_name}': AMG-preconditioned CG "
                 f"reached a relative residual of {residuals[-1] / residuals[0]:.1e} > "
-                f"{AMG_TOLERANCE:.0e} in {len(residuals) - 1} iterations",
+                f"{tol:.0e} in {len(residuals) - 1} iterations",
                 "engine option linear_solver: pardiso or superlu (direct, more memory)")
         return self.scale * y

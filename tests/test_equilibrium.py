@@ -164,3 +164,34 @@ def test_iterative_tangent_solves_match_direct_ones_in_3d(engine):
     (J0, dJ0, _), (J1, dJ1, _) = out["superlu"], out["amg"]
     assert abs(J1 - J0) <= 1e-9 * abs(J0)
     assert np.linalg.norm(dJ1 - dJ0) <= 1e-7 * np.linalg.norm(dJ0)
+
+
+def test_loose_reference_tolerances_keep_objective_and_sensitivities():
+    """The 3D cantilever case stops the reference engine's solves at a force residual of 1e-5
+    and an estimated displacement error of 1e-4 (AMG-CG, forcing terms tied to them): on a
+    polarised 3D design and a warm-started neighbour, J stays within 1e-6 and the
+    sensitivities within 1e-4 of direct solves to 1e-10."""
+    D = 1.0
+    model = Model.from_case(parse_case({
+        "name": "block", "geometry": {"lattice": "hcp3d", "nelx": 14, "nely": 7, "nelz": 5,
+                                      "diameter": D},
+        "interaction": {"potential": "harmonic", "k0": 200.0},
+        "design": {"volume_fraction": 0.3, "chi_min": 0.05}, "filter": {"radius": 1.5 * D},
+        "supports": [{"select": {"box": [[None, 0.6 * D], [None, None], [None, None]]},
+                      "fix": ["x", "y", "z"]}],
+        "simulations": [{"name": "load", "loads": [
+            {"select": {"box": [[13 * D, None], [None, None], [None, None]]},
+             "force": [0.0, 0.02, 0.0]}]}]}))
+    rng = np.random.default_rng(7)
+    first = np.where(rng.random(model.n) < 0.8, 1.0, 0.05)
+    second = np.clip(first + rng.choice([-0.1, 0.0, 0.1], model.n), 0.05, 1.0)
+    out = {}
+    for label, options in (("direct", {"linear_solver": "superlu"}),
+                           ("loose", {"linear_solver": "amg", "force_tolerance": 1e-5,
+                                      "step_tolerance": 1e-4})):
+        with create_engine("reference", options) as eng:
+            eng.setup(model)
+            out[label] = [combine(model, eng.evaluate(chi))[:2] for chi in (first, second)]
+    for (J0, dJ0), (J1, dJ1) in zip(out["direct"], out["loose"]):
+        assert abs(J1 - J0) <= 1e-6 * abs(J0)
+        assert np.abs(dJ1 - dJ0).max() <= 1e-4 * np.abs(dJ0).max()

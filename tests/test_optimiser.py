@@ -69,7 +69,7 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     assert main(["run", str(case), "--quiet"]) == 0
     out = tmp_path / "out"
     for f in ("history.csv", "result.json", "chi.npy", "design.png", "convergence.png",
-              "final.lammpstrj", "final.vtu", "dumps/design.00000.lammpstrj",
+              "stress.png", "final.lammpstrj", "final.vtu", "dumps/design.00000.lammpstrj",
               "dumps/design.00002.lammpstrj"):
         assert (out / f).is_file(), f
     rows = list(csv.DictReader(open(out / "history.csv")))

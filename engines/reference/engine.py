@@ -27,7 +27,8 @@ class ReferenceEngine(Engine):
                                 chi_maps=frozenset({"continuous", "levels"}))
     default_options = {
         "force_tolerance": 1e-10,     # |R|_inf / force scale on free DOFs
-        "step_tolerance": 1e-10,      # |du|_inf / |u|_inf of the last Newton correction
+        "step_tolerance": 1e-10,      # |du|_inf / |u|_inf estimated to be left after the
+                                      # last Newton correction
         "floor_tolerance": 1e-8,      # residual accepted where no Newton step lowers it any
                                       # more (round-off of 0-1 designs, stiffness ratio 1e-12)
         "max_iterations": 60,         # Newton iterations per load step
@@ -115,11 +116,13 @@ class ReferenceEngine(Engine):
 
         R, scale, Pi = residual(u)
         lu, res_rel, step, previous = None, np.abs(R).max() / scale, np.inf, np.inf
+        target = min(opt["force_tolerance"], opt["step_tolerance"])
+        eta = AMG_TOLERANCE     # an iterative solve's relative residual (forcing term)
         for it in range(1, opt["max_iterations"] + 1):
             if lu is None:
                 lu = self._tangent.solver(self.name, sim.name, opt["linear_solver"],
                                           free_map).factor(self._tangent.matrix(k, u, free_map))
-            du = -lu.solve(R)
+            du = -lu.solve(R, eta)
             if not np.all(np.isfinite(du)):
                 return False, it, np.inf
             # steps capped at one diameter or twice the largest displacement: a near-void
@@ -148,12 +151,22 @@ class ReferenceEngine(Engine):
             R, scale, Pi = R1, scale1, Pi1
             res_rel = norm1 / scale
             step, previous = alpha * np.abs(du).max() / max(np.abs(u).max(), tiny), step
-            if res_rel <= opt["force_tolerance"] and (step <= opt["step_tolerance"] or
+            # the error left after a full step that cut the residual by c is about c times
+            # the step (taken 10 c: the residual's largest entry need not be the error's)
+            left = step * min(1.0, 10.0 * contraction) if alpha == 1.0 else step
+            if res_rel <= opt["force_tolerance"] and (left <= opt["step_tolerance"] or
                                                       step > 0.5 * previous):
                 # the step criterion is met, or the corrections stopped contracting at a
                 # converged residual: round-off in near-void particles (bond stiffness 1e-12
                 # k0 leaves their positions to eps / 1e-12) is all that is left
                 return True, it, res_rel
+            if contraction <= 10 * eta:
+                # the linear solve, not the nonlinearity, limited the step: the next solve
+                # goes to the tolerance itself (to a tenth of the step that checks it once
+                # the residual is there), not three more digits at a time
+                eta = float(np.clip(0.1 * target * scale / max(norm1, tiny), 1e-12, 0.1))
+            else:
+                eta = AMG_TOLERANCE
             if hasattr(lu, "with_matrix") and contraction > 10 * AMG_TOLERANCE:
                 # an iterative solver takes the current tangent, preconditioned by the
                 # hierarchy it has: full Newton steps without building a hierarchy
