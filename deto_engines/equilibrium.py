@@ -23,7 +23,7 @@ import numpy as np
 from .errors import ConvergenceError, EngineError, MechanismError
 from .mechanics import bond_energy, internal_force, saddle
 from .scaling import jacobi_masses
-from .tangent import Tangent
+from .tangent import AMG_TOLERANCE, Tangent
 
 log = logging.getLogger(__name__)
 EPS = np.finfo(float).eps
@@ -120,6 +120,7 @@ class NewtonCorrector:
                  "residual": np.inf, "floor": np.inf}
         r = f_net(u)
         lu, previous = None, np.inf
+        eta = None      # an iterative solve's relative residual (None: the solver's default)
 
         def load_work(uu):
             return float(load[free] @ uu.ravel()[free])
@@ -143,7 +144,7 @@ class NewtonCorrector:
                 except MechanismError as e:
                     state["why"] = e.message
                     return False, state
-            du = lu.solve(r)
+            du = lu.solve(r, eta)
             if not np.all(np.isfinite(du)):
                 state["why"] = "the tangent solve gave non-finite corrections"
                 return False, state
@@ -177,6 +178,13 @@ class NewtonCorrector:
             contraction = norm / max(best, tiny)
             u[...] = trial
             r = r_trial
+            used, eta = eta or AMG_TOLERANCE, None
+            if alpha == 1.0 and contraction <= 10 * used:
+                # the linear solve limited the step: the error left is about the step times
+                # the contraction (taken 10 times), and the next solve needs only the digits
+                # that bring it below `accuracy` (a tenth of it once it is there: a check)
+                left = error * u_scale * 10 * contraction / max(np.abs(u).max(), tiny)
+                eta = float(np.clip(0.1 * opt.accuracy / max(left, tiny), 1e-10, 0.1))
             if alpha < 1.0 or contraction > 0.1:
                 lu = None          # the tangent no longer contracts fast: refactor
         state["why"] = f"{opt.max_iterations} corrections"

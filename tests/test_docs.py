@@ -91,3 +91,9 @@ def test_validation_tables_are_the_committed_summaries():
     assert f"{short(-inverter['output_displacement_mm'])} mm" in text
     assert f"{short(-inverter['thresholded']['objective'])} mm" in text
     assert f"{short(inverter['input_displacement_mm'])} mm" in text
+    cantilever = json.loads((root / "validation/results/cantilever_3d.json").read_text())
+    reference = cantilever["runs"][0]
+    assert f"{reference['final_objective']:.6f} J" in text
+    assert f"{reference['thresholded_objective']:.6f} J" in text
+    assert f"{reference['iterations']} (the case's cap" in text
+    assert f"{reference['wall_seconds']:,.0f} s" in text

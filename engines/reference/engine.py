@@ -164,7 +164,7 @@ class ReferenceEngine(Engine):
                 # the linear solve, not the nonlinearity, limited the step: the next solve
                 # goes to the tolerance itself (to a tenth of the step that checks it once
                 # the residual is there), not three more digits at a time
-                eta = float(np.clip(0.1 * target * scale / max(norm1, tiny), 1e-12, 0.1))
+                eta = float(np.clip(0.1 * target * scale / max(norm1, tiny), 1e-10, 0.1))
             else:
                 eta = AMG_TOLERANCE
             if hasattr(lu, "with_matrix") and contraction > 10 * AMG_TOLERANCE:
