@@ -23,7 +23,7 @@ import numpy as np
 from .errors import ConvergenceError, EngineError, MechanismError
 from .mechanics import bond_energy, internal_force, saddle
 from .scaling import jacobi_masses
-from .tangent import AMG_TOLERANCE, Tangent
+from .tangent import AMG_TOLERANCE, Tangent, forcing
 
 log = logging.getLogger(__name__)
 EPS = np.finfo(float).eps
@@ -181,10 +181,9 @@ class NewtonCorrector:
             used, eta = eta or AMG_TOLERANCE, None
             if alpha == 1.0 and contraction <= 10 * used:
                 # the linear solve limited the step: the error left is about the step times
-                # the contraction (taken 10 times), and the next solve needs only the digits
-                # that bring it below `accuracy` (a tenth of it once it is there: a check)
+                # the contraction (taken 10 times); the next solve brings it below `accuracy`
                 left = error * u_scale * 10 * contraction / max(np.abs(u).max(), tiny)
-                eta = float(np.clip(0.1 * opt.accuracy / max(left, tiny), 1e-10, 0.1))
+                eta = forcing(opt.accuracy, left)
             if alpha < 1.0 or contraction > 0.1:
                 lu = None          # the tangent no longer contracts fast: refactor
         state["why"] = f"{opt.max_iterations} corrections"

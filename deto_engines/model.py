@@ -309,7 +309,8 @@ def _materials(case, design_mask, pick):
                         "for every material", str(e))
     _check_level_properties(case, chi_map)
     groups = [VolumeGroup(m.name, design_mask & (material == k), m.volume_fraction,
-                          m.volume_fraction, m.local_radius, m.local_max) for k, m in enumerate(design.materials)]
+                          m.volume_fraction, m.local_radius, m.local_max)
+              for k, m in enumerate(design.materials)]
     empty = [g.name for g in groups if not g.mask.any()]
     if empty:
         raise CaseError(path, "design.materials", "design particles in every material", empty)

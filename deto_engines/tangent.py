@@ -22,6 +22,13 @@ AMG_TOLERANCE = 1e-3      # relative residual of an iterative solve unless the c
 AMG_MAX_ITERATIONS = 2000
 
 
+def forcing(wanted, now):
+    """The relative residual to ask of the next iterative solve when the linear solve, not
+    the nonlinearity, limits a Newton step: what brings the quantity at `now` to a tenth of
+    `wanted`, a tenth of itself (a check) once it is there, never below 1e-10 (round-off)."""
+    return float(np.clip(0.1 * wanted / max(now, np.finfo(float).tiny), 1e-10, 0.1))
+
+
 class Tangent:
     """Assembles K(u) on the free DOFs of a support pattern."""
 

@@ -174,8 +174,8 @@ class LammpsEngine(DemEngine):
         """Bond types from the current levels (pair table) or the model bonds' own, with the
         bonds of `broken` (model bond indices) switched off."""
         self._call("retype_bonds", self.model.n, self._keys, self._level,
-                         len(self.model.chi_map.levels) if self._level is not None else 0,
-                         np.sort(self._keys[np.asarray(broken, dtype=int)]))
+                   len(self.model.chi_map.levels) if self._level is not None else 0,
+                   np.sort(self._keys[np.asarray(broken, dtype=int)]))
 
     def _coeff(self, btype, k, r0):
         return f"bond_coeff {btype} {0.5 * k:.17g} {r0:.17g}"   # harmonic: K = k / 2

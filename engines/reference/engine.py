@@ -14,7 +14,7 @@ from deto_engines.engine import Capabilities, Engine, SimulationResult
 from deto_engines.errors import ConvergenceError
 from deto_engines.mechanics import internal_force, saddle
 from deto_engines.potentials import POTENTIALS
-from deto_engines.tangent import AMG_TOLERANCE, Tangent
+from deto_engines.tangent import AMG_TOLERANCE, Tangent, forcing
 
 log = logging.getLogger("deto_engines.reference")
 
@@ -161,10 +161,9 @@ class ReferenceEngine(Engine):
                 # k0 leaves their positions to eps / 1e-12) is all that is left
                 return True, it, res_rel
             if contraction <= 10 * eta:
-                # the linear solve, not the nonlinearity, limited the step: the next solve
-                # goes to the tolerance itself (to a tenth of the step that checks it once
-                # the residual is there), not three more digits at a time
-                eta = float(np.clip(0.1 * target * scale / max(norm1, tiny), 1e-10, 0.1))
+                # the linear solve limited the step: the next one goes to the tolerance
+                # itself, not three more digits at a time
+                eta = forcing(target * scale, norm1)
             else:
                 eta = AMG_TOLERANCE
             if hasattr(lu, "with_matrix") and contraction > 10 * AMG_TOLERANCE:
