@@ -191,3 +191,49 @@ def test_a_warm_start_that_reaches_a_saddle_is_solved_again_from_rest(engine):
     assert a.strain_energy - a.external_work < 0
     assert a.external_work - a.strain_energy == pytest.approx(
         b.external_work - b.strain_energy, rel=1e-8)
+
+
+def test_saturated_weak_design_is_solved_by_damped_steps_along_the_path():
+    """A Weak-law block between a solid plate and three solid supports, pressed by 0.2 mm
+    (1.2 % of its height): bonds saturate up to 14 % strain (tangent ~1e-48 k), plain
+    Newton-Raphson fails at every load step count (it did before damped steps existed), the
+    damped path reaches an equilibrium: forces balance, the tangent there is positive
+    definite (a stable state, checked by its smallest eigenvalue), and the plate pushes no
+    harder than the bonds under it can."""
+    from scipy.sparse.linalg import eigsh
+
+    from deto_engines.mechanics import internal_force
+    from deto_engines.tangent import Tangent
+
+    supports = [[None, 6.33e-3], [15.0e-3, 24.33e-3], [33.0e-3, None]]
+    plate = [[13.0e-3, 26.33e-3], [16.1e-3, None]]
+    solid = [{"box": [s, [None, 5e-4]]} for s in supports] + [{"box": plate}]
+    data = {
+        "name": "weak-press",
+        "geometry": {"lattice": "hex2d", "nelx": 40, "nely": 20, "diameter": 1e-3},
+        "interaction": {"potential": "weak", "k0": 1e8, "a": 4e5},
+        "design": {"volume_fraction": 0.3, "chi_min": 1e-3,
+                   "fixed": [{"select": sel, "chi": 1.0} for sel in solid]},
+        "supports": [{"select": sel, "fix": ["x", "y"]} for sel in solid[:3]],
+        "simulations": [{"name": "press", "objective": "strain_energy",
+                         "loads": [{"select": solid[3], "displacement": [0.0, -2e-4]}]}],
+    }
+    model = model_of(data)
+    chi = model.initial_design()
+    with ReferenceEngine(force_tolerance=1e-7) as eng:
+        eng.setup(model)
+        res = eng.evaluate(chi).results["press"]
+    assert res.info["damped"]
+    sim, k = model.simulations[0], model.bond_stiffness(chi)
+    fixed = (model.supported | sim.imposed).ravel()
+    f_int, _ = internal_force(model, k, res.displacement)
+    assert np.abs(f_int.ravel()[~fixed]).max() <= 1e-7 * np.abs(f_int).max()
+    K = Tangent(model).matrix(k, res.displacement, Tangent.free_map(fixed))
+    lowest = eigsh(K, k=1, sigma=-1e-3 * abs(K.diagonal()).max(), which="LM",
+                   return_eigenvectors=False)[0]
+    assert lowest > -1e-9 * abs(K.diagonal()).max()
+    # the cut under the 14-particle plate crosses 2 bonds per particle and one more, each
+    # carrying at most chi^2 k0 / a (chi 1 above, 0.3 below), whose vertical part is sin 60
+    plate_force = -f_int[sim.imposed[:, 1], 1].sum()
+    cap = (2 * 14 + 1) * 0.3 ** 2 * 1e8 / 4e5 * np.sin(np.pi / 3)
+    assert 0 < plate_force <= cap

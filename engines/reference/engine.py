@@ -3,20 +3,29 @@
 The oracle the DEM engines are checked against, and the fast path for static lattice cases:
 forces in the deformed configuration, sparse direct solves (SuperLU) of the tangent, a line
 search on the total potential energy, the factorisation reused while it still contracts, load
-stepping when a full step fails, and warm starts from the previous design's equilibrium.
+stepping when a full step fails, damped (Levenberg-Marquardt) steps along the path where
+plain Newton fails at every step count (saturated Weak-law designs), and warm starts from the
+previous design's equilibrium.
 """
 import logging
 import time
 
 import numpy as np
+import scipy.sparse as sp
 
 from deto_engines.engine import Capabilities, Engine, SimulationResult
-from deto_engines.errors import ConvergenceError
+from deto_engines.errors import ConvergenceError, MechanismError
 from deto_engines.mechanics import internal_force, saddle
 from deto_engines.potentials import POTENTIALS
+from deto_engines.scaling import jacobi_masses
 from deto_engines.tangent import AMG_TOLERANCE, Tangent, forcing
 
 log = logging.getLogger("deto_engines.reference")
+
+
+DAMPING_AFTER_HALVINGS = 3   # line-search halvings after which Newton steps give way to damped
+DAMPING_START = 1e-2         # shift of the first damped step, in units of each DOF's stiffness
+DAMPING_END = 1e-8           # below this shift the steps are Newton's again
 
 
 class ReferenceEngine(Engine):
@@ -61,19 +70,24 @@ class ReferenceEngine(Engine):
         target = np.where(sim.imposed, sim.displacement, 0.0)
 
         start = self._warm.get(sim.name) if opt["warm_start"] else None
-        attempts = [(start, 1)] if start is not None else []
-        first = opt["min_load_steps"]
-        attempts += [(None, n) for n in dict.fromkeys((first, 4 * first, 16 * first, 64 * first,
-                                                       opt["max_load_steps"]))
-                     if n <= opt["max_load_steps"]]
+        attempts = [(start, 1, False)] if start is not None else []
+        first, most = opt["min_load_steps"], opt["max_load_steps"]
+        attempts += [(None, n, False) for n in dict.fromkeys((first, 4 * first, 16 * first,
+                                                              64 * first, most)) if n <= most]
+        # last, damped Newton along the path (_damped_step): where plain Newton-Raphson
+        # failed at every load step count (saturated Weak-law designs); kept last so that
+        # what plain Newton reaches, and which equilibrium, does not change
+        attempts += [(None, n, True) for n in dict.fromkeys((4 * first, 64 * first))
+                     if n <= most]
         last_error = None
-        for u0, n_steps in attempts:
+        for u0, n_steps, damped in attempts:
             u = np.zeros_like(sim.force) if u0 is None else u0.copy()
             total_iters, ok = 0, True
             for step in range(1, n_steps + 1):
                 lam = step / n_steps
                 u.ravel()[fixed] = (lam * target).ravel()[fixed]
-                ok, iters, residual = self._newton(sim, k, u, lam * sim.force, fixed, free_map)
+                ok, iters, residual = self._newton(sim, k, u, lam * sim.force, fixed, free_map,
+                                                   damped)
                 total_iters += iters
                 if not ok:
                     last_error = (n_steps, step, residual)
@@ -100,11 +114,48 @@ class ReferenceEngine(Engine):
             bond_energy=energy, displacement=u,
             external_work=float(np.sum(sim.force * u)), strain_energy=float(energy.sum()),
             reaction=np.where(fixed.reshape(u.shape), f_int, 0.0),
-            info={"iterations": total_iters, "load_steps": n_steps, "residual": residual,
+            info={"iterations": total_iters, "load_steps": n_steps, "damped": damped,
+                  "residual": residual,
                   "warm_start": u0 is not None, "seconds": time.perf_counter() - t0})
 
-    def _newton(self, sim, k, u, force, fixed, free_map):
-        """Solve R(u) = f_int(u) - force = 0 on the free DOFs in place; returns (ok, iters, res)."""
+    def _damped_step(self, sim, k, u, R, Pi, mu, free, free_map, residual):
+        """A Levenberg-Marquardt step (K + mu M) du = -R, M each free DOF's undeformed
+        stiffness (scaling.jacobi_masses): mu grows until the energy falls by at least a
+        quarter of the fall its quadratic model predicts, and shrinks after each success (a
+        trust region). Where bonds saturate (Weak laws: the tangent nearly vanishes) or
+        compressed bonds' geometric stiffness makes K indefinite, plain Newton steps
+        overshoot or climb; damped steps still descend to a stable equilibrium, and become
+        Newton steps as mu falls. Returns (trial, residual(trial), du, next mu) or None."""
+        K = self._tangent.matrix(k, u, free_map)
+        M = np.repeat(jacobi_masses(self.model, k), self.model.dim)[free]
+        M = np.maximum(M, 1e-12 * M.max())
+        solver = self._tangent.solver(self.name, sim.name, self.options["linear_solver"],
+                                      free_map)
+        for _ in range(40):
+            try:
+                du = -solver.factor(K + sp.diags(mu * M, format="csc")).solve(R, AMG_TOLERANCE)
+            except MechanismError:
+                du = np.full_like(R, np.nan)
+            model_fall = R @ du + 0.5 * du @ (K @ du)
+            if np.all(np.isfinite(du)) and model_fall < 0:
+                trial = u.copy()
+                trial.ravel()[free] += du
+                with np.errstate(over="ignore", invalid="ignore"):
+                    found = residual(trial)
+                rho = (found[2] - Pi) / model_fall      # the fall got over the fall modelled
+                if np.isfinite(rho) and rho >= 0.25:
+                    mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)     # Nielsen's update
+                    return trial, found, du, (mu if mu >= DAMPING_END else 0.0)
+            mu *= 4.0
+        return None
+
+    def _newton(self, sim, k, u, force, fixed, free_map, damped):
+        """Solve R(u) = f_int(u) - force = 0 on the free DOFs in place; returns (ok, iters, res).
+        damped: Newton steps that overshoot give way to damped ones (_damped_step). Past
+        saturation a Weak-law lattice has several equilibria (shear bands), and which one a
+        solve reaches depends on its path: a Weak block pressed by 0.4 % strain reached
+        2.3 % more energy in one damped step than along 64 load steps, 1.1 % at 0.3 % strain
+        in 4 damped steps (measured)."""
         model, opt = self.model, self.options
         free = ~fixed
         tiny = np.finfo(float).tiny
@@ -118,48 +169,70 @@ class ReferenceEngine(Engine):
         lu, res_rel, step, previous = None, np.abs(R).max() / scale, np.inf, np.inf
         target = min(opt["force_tolerance"], opt["step_tolerance"])
         eta = AMG_TOLERANCE     # an iterative solve's relative residual (forcing term)
+        mu = 0.0                # the damped steps' shift; 0: Newton steps with a line search
         for it in range(1, opt["max_iterations"] + 1):
-            if lu is None:
-                lu = self._tangent.solver(self.name, sim.name, opt["linear_solver"],
-                                          free_map).factor(self._tangent.matrix(k, u, free_map))
-            du = -lu.solve(R, eta)
-            if not np.all(np.isfinite(du)):
-                return False, it, np.inf
-            # steps capped at one diameter or twice the largest displacement: a near-void
-            # cluster's linearised correction can be hundreds of diameters, which the line
-            # search would only halve away; the cap still grows fast for large motions
-            norm0 = np.abs(R).max()
-            cap = max(model.length_scale, 2.0 * np.abs(u).max())
-            alpha = min(1.0, cap / max(np.abs(du).max(), tiny))
-            for _ in range(30):
-                trial = u.copy()
-                trial.ravel()[free] += alpha * du
-                with np.errstate(over="ignore", invalid="ignore"):   # a too-long trial step
-                    R1, scale1, Pi1 = residual(trial)                # is rejected below
-                norm1 = np.abs(R1).max()
-                if np.isfinite(norm1) and (norm1 < norm0 or Pi1 < Pi - 1e-4 * alpha * abs(R @ du)):
-                    break
-                alpha *= 0.5
-            else:   # no step improves: converged only if already at the round-off floor
-                return res_rel <= max(opt["force_tolerance"], opt["floor_tolerance"]), it, \
-                    res_rel
-            contraction = norm1 / max(norm0, tiny)
+            if mu > 0.0:
+                found = self._damped_step(sim, k, u, R, Pi, mu, free, free_map, residual)
+                if found is None:
+                    return res_rel <= max(opt["force_tolerance"], opt["floor_tolerance"]), it, \
+                        res_rel
+                trial, (R1, scale1, Pi1), du, mu = found
+                alpha, contraction = 1.0, np.abs(R1).max() / max(np.abs(R).max(), tiny)
+            else:
+                if lu is None:
+                    lu = self._tangent.solver(self.name, sim.name, opt["linear_solver"],
+                                              free_map).factor(self._tangent.matrix(k, u,
+                                                                                    free_map))
+                du = -lu.solve(R, eta)
+                if not np.all(np.isfinite(du)):
+                    return False, it, np.inf
+                # steps capped at one diameter or twice the largest displacement: a near-void
+                # cluster's linearised correction can be hundreds of diameters, which the line
+                # search would only halve away; the cap still grows fast for large motions
+                norm0 = np.abs(R).max()
+                cap = max(model.length_scale, 2.0 * np.abs(u).max())
+                alpha = min(1.0, cap / max(np.abs(du).max(), tiny))
+                for halvings in range(30):
+                    trial = u.copy()
+                    trial.ravel()[free] += alpha * du
+                    with np.errstate(over="ignore", invalid="ignore"):   # a too-long trial
+                        R1, scale1, Pi1 = residual(trial)                # step is rejected
+                    norm1 = np.abs(R1).max()
+                    if np.isfinite(norm1) and (norm1 < norm0 or
+                                               Pi1 < Pi - 1e-4 * alpha * abs(R @ du)):
+                        break
+                    alpha *= 0.5
+                else:   # no Newton step improves: damped steps from here
+                    if not damped:
+                        return res_rel <= max(opt["force_tolerance"], opt["floor_tolerance"]), \
+                            it, res_rel
+                    mu = DAMPING_START
+                    continue
+                if damped and halvings >= DAMPING_AFTER_HALVINGS:
+                    # the Newton direction overshoots (saturating bonds, whose tangent nearly
+                    # vanishes) or climbs (compressed bonds' negative geometric stiffness):
+                    # this step is kept, the next ones are damped
+                    mu = DAMPING_START
+                contraction = norm1 / max(norm0, tiny)
             log.debug("reference: '%s' Newton iteration %d: relative residual %.2e, step %.2e "
-                      "(line search %.3g, contraction %.2e)", sim.name, it, norm1 / scale1,
-                      alpha * np.abs(du).max(), alpha, contraction)
+                      "(line search %.3g, contraction %.2e, damping %.1e)", sim.name, it,
+                      np.abs(R1).max() / scale1, alpha * np.abs(du).max(), alpha, contraction, mu)
             u[...] = trial
             R, scale, Pi = R1, scale1, Pi1
-            res_rel = norm1 / scale
+            res_rel = np.abs(R).max() / scale
             step, previous = alpha * np.abs(du).max() / max(np.abs(u).max(), tiny), step
             # the error left after a full step that cut the residual by c is about c times
             # the step (taken 10 c: the residual's largest entry need not be the error's)
-            left = step * min(1.0, 10.0 * contraction) if alpha == 1.0 else step
+            left = step * min(1.0, 10.0 * contraction) if alpha == 1.0 and mu == 0 else step
             if res_rel <= opt["force_tolerance"] and (left <= opt["step_tolerance"] or
                                                       step > 0.5 * previous):
                 # the step criterion is met, or the corrections stopped contracting at a
                 # converged residual: round-off in near-void particles (bond stiffness 1e-12
                 # k0 leaves their positions to eps / 1e-12) is all that is left
                 return True, it, res_rel
+            if mu > 0.0:
+                lu = None       # Newton steps again (below DAMPING_END) start a new tangent
+                continue
             if contraction <= 10 * eta:
                 # the linear solve limited the step: the next one goes to the tolerance
                 # itself, not three more digits at a time
