@@ -97,3 +97,12 @@ def test_validation_tables_are_the_committed_summaries():
     assert f"{reference['thresholded_objective']:.6f} J" in text
     assert f"{reference['iterations']} (the case's cap" in text
     assert f"{reference['wall_seconds']:,.0f} s" in text
+    lammps = cantilever["runs"][1]
+    assert f"{lammps['final_objective']:.6f} J" in text
+    assert f"{lammps['thresholded_objective']:.6f} J" in text
+    assert f"{lammps['wall_seconds']:,.0f} s" in text
+    assert f"{100 * cantilever['same_class']:.1f} %" in text
+    assert f"{100 * cantilever['objective_rel_difference']:.2f} %" in text
+    on_reference = cantilever["second_design_on_first_engine"]
+    assert f"{on_reference['objective']:.8f} J" in text
+    assert f"{on_reference['rel_difference']:.1e}" in text

@@ -5,7 +5,8 @@
 Each RUN is the output directory of `deto run cases/cantilever_3d.yaml [--engine lammps ...]`
 (finished: result.json, chi.npy, final.vtu). Writes validation/results/cantilever_3d.json (per
 engine: iterations, stop rule, J, time per iteration, the thresholded design's J; for two runs
-the share of particles in the same class and the relative difference of J), copies the
+the share of particles in the same class, the relative difference of J, the second design's J
+on the first run's engine, and a picture of both J histories), copies the
 reference run's design, stress and convergence pictures to docs/img/validation/ and writes
 its solid particles (chi > 0.5, float32) to docs/cantilever-3d/design_solid.vtu: the whole
 design is 84k points, too large for the repository, and ParaView or OVITO show the solid part
@@ -23,7 +24,8 @@ import numpy as np
 from deto_engines.binary import solid
 from deto_engines.case import load_case
 from deto_engines.model import Model
-from deto_engines.output import plot_stress
+from deto_engines.objectives import combine
+from deto_engines.output import plot_stress, pyplot
 from deto_engines.registry import create_engine
 
 CASE = "cases/cantilever_3d.yaml"
@@ -66,6 +68,35 @@ def stress_picture(model, run):
                     engine.evaluate(np.load(run / "chi.npy")))
 
 
+def design_on_engine(model, run, chi):
+    """J of design chi on the engine, with the options, of `run`."""
+    result = json.loads((run / "result.json").read_text())
+    with create_engine(result["engine"], result.get("engine_options") or {}) as engine:
+        engine.setup(model)
+        return float(combine(model, engine.evaluate(chi), sensitivities=False)[0])
+
+
+def histories_picture(runs, path):
+    """J against iteration of each run, one picture."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    lowest = np.inf
+    for run in runs:
+        with open(run / "history.csv") as f:
+            rows = list(csv.DictReader(f))
+        engine = json.loads((run / "result.json").read_text())["engine"]
+        J = [float(r["objective"]) for r in rows]
+        ax.plot([int(r["iteration"]) for r in rows], J, label=engine)
+        lowest = min(lowest, min(J))
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("J (J)")
+    ax.set_ylim(0.97 * lowest, 1.3 * lowest)     # the start's J is ten times the final one
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main(argv):
     runs = [Path(a) for a in argv]
     if not runs:
@@ -79,6 +110,12 @@ def main(argv):
         ja, jb = (s["final_objective"] for s in out["runs"])
         out["same_class"] = float((solid(model, a) == solid(model, b)).mean())
         out["objective_rel_difference"] = abs(ja - jb) / abs(ja)
+        # the engines or the optimisation paths: the second design on the first run's engine
+        on_first = design_on_engine(model, runs[0], b)
+        out["second_design_on_first_engine"] = {"objective": on_first,
+                                                "rel_difference": abs(on_first - jb) / abs(jb)}
+        histories_picture(runs, ROOT / "docs" / "img" / "validation" /
+                          "cantilever_3d_engines.png")
     if not (runs[0] / "stress.png").exists():       # a run from before stress.png
         stress_picture(model, runs[0])
     img = ROOT / "docs" / "img" / "validation"
