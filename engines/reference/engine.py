@@ -45,12 +45,16 @@ class ReferenceEngine(Engine):
         "min_load_steps": 1,          # load steps from the undeformed state when not warm
                                       # starting: > 1 follows the loading path (bistable cases)
         "warm_start": True,
+        "damped_steps": "last",       # last | first: damped steps tried before plain Newton
+                                      # (and from warm starts), where plain Newton is known
+                                      # to fail (saturated Weak laws): skips its load steps
         "linear_solver": "auto",      # auto (from 30k free DOFs: AMG-CG in 3D, PARDISO in
                                       # 2D when installed; else SuperLU) | superlu | pardiso |
                                       # amg
     }
 
-    option_choices = {"linear_solver": {"auto", "superlu", "pardiso", "amg"}}
+    option_choices = {"linear_solver": {"auto", "superlu", "pardiso", "amg"},
+                      "damped_steps": {"last", "first"}}
 
     @classmethod
     def availability(cls):
@@ -70,15 +74,17 @@ class ReferenceEngine(Engine):
         target = np.where(sim.imposed, sim.displacement, 0.0)
 
         start = self._warm.get(sim.name) if opt["warm_start"] else None
-        attempts = [(start, 1, False)] if start is not None else []
         first, most = opt["min_load_steps"], opt["max_load_steps"]
-        attempts += [(None, n, False) for n in dict.fromkeys((first, 4 * first, 16 * first,
-                                                              64 * first, most)) if n <= most]
-        # last, damped Newton along the path (_damped_step): where plain Newton-Raphson
-        # failed at every load step count (saturated Weak-law designs); kept last so that
-        # what plain Newton reaches, and which equilibrium, does not change
-        attempts += [(None, n, True) for n in dict.fromkeys((4 * first, 64 * first))
-                     if n <= most]
+        plain = [(None, n, False) for n in dict.fromkeys((first, 4 * first, 16 * first,
+                                                          64 * first, most)) if n <= most]
+        # damped Newton along the path (_damped_step), where plain Newton-Raphson fails at
+        # every load step count (saturated Weak-law designs): by default last, so that what
+        # plain Newton reaches, and which equilibrium, does not change
+        damped_path = [(None, n, True) for n in dict.fromkeys((4 * first, 64 * first))
+                       if n <= most]
+        damped_first = opt["damped_steps"] == "first"
+        attempts = [(start, 1, damped_first)] if start is not None else []
+        attempts += damped_path + plain if damped_first else plain + damped_path
         last_error = None
         for u0, n_steps, damped in attempts:
             u = np.zeros_like(sim.force) if u0 is None else u0.copy()
