@@ -159,9 +159,9 @@ class ReferenceEngine(Engine):
         """Solve R(u) = f_int(u) - force = 0 on the free DOFs in place; returns (ok, iters, res).
         damped: Newton steps that overshoot give way to damped ones (_damped_step). Past
         saturation a Weak-law lattice has several equilibria (shear bands), and which one a
-        solve reaches depends on its path: a Weak block pressed by 0.4 % strain reached
-        2.3 % more energy in one damped step than along 64 load steps, 1.1 % at 0.3 % strain
-        in 4 damped steps (measured)."""
+        solve reaches depends on its path: a Weak block pressed by 4 % of its height reached
+        2.3 % more energy in one damped step than along 64 load steps, 1.1 % more at 3 % in
+        4 damped steps (measured)."""
         model, opt = self.model, self.options
         free = ~fixed
         tiny = np.finfo(float).tiny
@@ -183,7 +183,9 @@ class ReferenceEngine(Engine):
                     return res_rel <= max(opt["force_tolerance"], opt["floor_tolerance"]), it, \
                         res_rel
                 trial, (R1, scale1, Pi1), du, mu = found
-                alpha, contraction = 1.0, np.abs(R1).max() / max(np.abs(R).max(), tiny)
+                norm1, lu = np.abs(R1).max(), None      # Newton steps again (mu below
+                alpha = 1.0                             # DAMPING_END) need a new tangent
+                contraction = norm1 / max(np.abs(R).max(), tiny)
             else:
                 if lu is None:
                     lu = self._tangent.solver(self.name, sim.name, opt["linear_solver"],
@@ -222,10 +224,10 @@ class ReferenceEngine(Engine):
                 contraction = norm1 / max(norm0, tiny)
             log.debug("reference: '%s' Newton iteration %d: relative residual %.2e, step %.2e "
                       "(line search %.3g, contraction %.2e, damping %.1e)", sim.name, it,
-                      np.abs(R1).max() / scale1, alpha * np.abs(du).max(), alpha, contraction, mu)
+                      norm1 / scale1, alpha * np.abs(du).max(), alpha, contraction, mu)
             u[...] = trial
             R, scale, Pi = R1, scale1, Pi1
-            res_rel = np.abs(R).max() / scale
+            res_rel = norm1 / scale
             step, previous = alpha * np.abs(du).max() / max(np.abs(u).max(), tiny), step
             # the error left after a full step that cut the residual by c is about c times
             # the step (taken 10 c: the residual's largest entry need not be the error's)
@@ -237,7 +239,6 @@ class ReferenceEngine(Engine):
                 # k0 leaves their positions to eps / 1e-12) is all that is left
                 return True, it, res_rel
             if mu > 0.0:
-                lu = None       # Newton steps again (below DAMPING_END) start a new tangent
                 continue
             if contraction <= 10 * eta:
                 # the linear solve limited the step: the next one goes to the tolerance
