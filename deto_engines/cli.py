@@ -184,7 +184,7 @@ def cmd_compare(args):
 def cmd_study(args):
     from .study import run_study
     rows, out = run_study(args.study, args.out, args.engine, args.max_iter,
-                          None if args.quiet else _Progress())
+                          None if args.quiet else _Progress(), args.resume)
     print((out / "summary.md").read_text())
     print(f"-> {out}")
     return 0
@@ -279,6 +279,8 @@ def _add_study(sub):
     s.add_argument("--engine", help="engine for every variant (overrides the study and cases)")
     s.add_argument("--out", help="output directory (default: the study's output)")
     s.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
+    s.add_argument("--resume", action="store_true",
+                   help="continue each variant from its checkpoint")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_study)
 

@@ -10,8 +10,9 @@
     fit: exponential                       # optional: c(n) = k1 + k2 exp(-n / k3) (Table 4.2)
     output: runs/studies/penalty           # optional
 
-Each variant is a full optimisation written like `deto run` (its own folder); the study adds
-summary.csv, summary.md, designs.png and convergence.png.
+Each variant is a full optimisation written like `deto run` (its own folder, with its
+checkpoint: `deto study --resume` continues an interrupted study); the study adds summary.csv,
+summary.md, designs.png and convergence.png.
 """
 import copy
 import json
@@ -94,7 +95,9 @@ def load_study(path):
     return data, base_path, base, variants
 
 
-def run_study(path, out=None, engine=None, max_iterations=None, progress=None):
+def run_study(path, out=None, engine=None, max_iterations=None, progress=None, resume=False):
+    """Run every variant to its end; each keeps a checkpoint in its folder, from which
+    resume=True continues it (a finished variant costs one evaluation of its last design)."""
     data, base_path, base, variants = load_study(path)
     name = data.get("name", Path(path).stem)
     out = Path(out or data.get("output") or f"runs/studies/{name}")
@@ -114,8 +117,9 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None):
                 eng.setup(model)
                 observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
                 observers += [progress] if progress else []
-                res = Optimiser(model, eng, case.optimiser, observers=observers).run(
-                    max_iterations)
+                res = Optimiser(model, eng, case.optimiser, observers=observers,
+                                checkpoint=folder / "checkpoint.npz").run(max_iterations,
+                                                                          resume)
         except DetoError as e:        # one failed variant is reported, the others still run
             rows.append({"variant": v["label"], "engine": eng_name,
                          "error": str(e).splitlines()[0]})

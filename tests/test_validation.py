@@ -86,6 +86,34 @@ def test_penalty_study_orders_the_objective(tmp_path):
         assert (out / name).is_file()
 
 
+def test_an_interrupted_study_resumes_where_its_variants_stopped(tmp_path):
+    """A study stopped after 3 iterations and resumed to 6 gives each variant the history of
+    a study run straight to 6 (the checkpoints carry chi, history and the optimiser state)."""
+    case = yaml.load((ROOT / "cases/penalty_75x25.yaml").read_text(), Loader=_Loader)
+    case["geometry"].update(nelx=30, nely=10)
+    case["supports"][1]["select"]["nearest"] = [0.03, 0.0]
+    case["simulations"][0]["loads"][0]["select"]["nearest"] = [0.015, 0.0078]
+    case["optimiser"]["stop"] = ["change"]
+    (tmp_path / "case.yaml").write_text(yaml.safe_dump(case))
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({"name": "p", "case": "case.yaml",
+                                     "parameter": "design.penalty", "values": [1, 3]}))
+    run_study(study, tmp_path / "interrupted", max_iterations=3)
+    labels = ("design.penalty=1", "design.penalty=3")
+    before = [(tmp_path / "interrupted" / label / "history.csv").read_text().splitlines()
+              for label in labels]
+    resumed, _ = run_study(study, tmp_path / "interrupted", max_iterations=6, resume=True)
+    straight, _ = run_study(study, tmp_path / "straight", max_iterations=6)
+    for a, b in zip(resumed, straight):
+        assert a["iterations"] == b["iterations"] == 6
+        assert a["final_objective"] == pytest.approx(b["final_objective"], rel=1e-9)
+    for label, first in zip(labels, before):
+        rows = [(tmp_path / d / label / "history.csv").read_text().splitlines()
+                for d in ("interrupted", "straight")]
+        assert len(rows[0]) == len(rows[1]) == 8      # header and iterations 0..6
+        assert rows[0][:4] == first[:4]               # kept, timings too: not run again
+
+
 STATIC_CASES = sorted(p for p in (ROOT / "cases").glob("*.yaml")
                       if load_case(p).engine == "reference")
 
