@@ -124,17 +124,17 @@ class ReferenceEngine(Engine):
                   "residual": residual,
                   "warm_start": u0 is not None, "seconds": time.perf_counter() - t0})
 
-    def _damped_step(self, sim, k, u, R, Pi, mu, free, free_map, residual):
+    def _damped_step(self, sim, k, u, R, Pi, mu, stiffness, free_map, residual):
         """A Levenberg-Marquardt step (K + mu M) du = -R, M each free DOF's undeformed
-        stiffness (scaling.jacobi_masses): mu grows until the energy falls by at least a
+        stiffness (`stiffness`, from scaling.jacobi_masses): mu grows until the energy falls by at least a
         quarter of the fall its quadratic model predicts, and shrinks after each success (a
         trust region). Where bonds saturate (Weak laws: the tangent nearly vanishes) or
         compressed bonds' geometric stiffness makes K indefinite, plain Newton steps
         overshoot or climb; damped steps still descend to a stable equilibrium, and become
         Newton steps as mu falls. Returns (trial, residual(trial), du, next mu) or None."""
         K = self._tangent.matrix(k, u, free_map)
-        M = np.repeat(jacobi_masses(self.model, k), self.model.dim)[free]
-        M = np.maximum(M, 1e-12 * M.max())
+        M = np.maximum(stiffness, 1e-12 * stiffness.max())
+        free = free_map >= 0
         solver = self._tangent.solver(self.name, sim.name, self.options["linear_solver"],
                                       free_map)
         for _ in range(40):
@@ -176,12 +176,15 @@ class ReferenceEngine(Engine):
         target = min(opt["force_tolerance"], opt["step_tolerance"])
         eta = AMG_TOLERANCE     # an iterative solve's relative residual (forcing term)
         mu = 0.0                # the damped steps' shift; 0: Newton steps with a line search
+        stiffness = None        # the damped steps' scaling, made at the first of them
+        floor = max(opt["force_tolerance"], opt["floor_tolerance"])   # where no step improves
         for it in range(1, opt["max_iterations"] + 1):
             if mu > 0.0:
-                found = self._damped_step(sim, k, u, R, Pi, mu, free, free_map, residual)
+                if stiffness is None:
+                    stiffness = np.repeat(jacobi_masses(model, k), model.dim)[free]
+                found = self._damped_step(sim, k, u, R, Pi, mu, stiffness, free_map, residual)
                 if found is None:
-                    return res_rel <= max(opt["force_tolerance"], opt["floor_tolerance"]), it, \
-                        res_rel
+                    return res_rel <= floor, it, res_rel
                 trial, (R1, scale1, Pi1), du, mu = found
                 norm1, lu = np.abs(R1).max(), None      # Newton steps again (mu below
                 alpha = 1.0                             # DAMPING_END) need a new tangent
@@ -212,8 +215,7 @@ class ReferenceEngine(Engine):
                     alpha *= 0.5
                 else:   # no Newton step improves: damped steps from here
                     if not damped:
-                        return res_rel <= max(opt["force_tolerance"], opt["floor_tolerance"]), \
-                            it, res_rel
+                        return res_rel <= floor, it, res_rel
                     mu = DAMPING_START
                     continue
                 if damped and halvings >= DAMPING_AFTER_HALVINGS:
