@@ -22,7 +22,7 @@ LATTICES = ("hex2d", "hcp3d", "file")
 MAX_PARTICLES = 10_000_000     # a lattice beyond this is a typo, not a model (memory)
 SIMULATION_TYPES = ("static", "dynamic")
 OBJECTIVES = ("compliance", "strain_energy", "work", "displacement", "kinetic_energy",
-              "fracture_energy", "expression")
+              "fracture_energy", "flow_energy", "expression")
 LINEAR_OBJECTIVES = ("work", "displacement")      # l.u of the final state: adjoint sensitivity
 # engine quantities: the dimension says how to turn engine (internal) units into the case's
 QUANTITY_DIMENSIONS = {"static": ("none", "energy", "force", "length"),
@@ -30,7 +30,7 @@ QUANTITY_DIMENSIONS = {"static": ("none", "energy", "force", "length"),
                                    "mass")}
 STATISTICS = ("final", "max", "mean")
 SENSITIVITIES = ("direct", "finite_difference")
-LOAD_KINDS = ("force", "displacement", "velocity")
+LOAD_KINDS = ("force", "displacement", "velocity", "motion")
 STOP_RULES = ("change", "window", "objective")
 METHODS = ("oc", "mma")
 AXES = ("x", "y", "z")
@@ -57,6 +57,24 @@ class Interaction:
     break_strain: float | None = None   # dynamic runs: bonds removed beyond this |strain|
     contact: tuple | None = None        # dynamic runs: Hertz contact (young, poisson)
     table: Path | None = None           # a DETO potential file run as given (potfile.py)
+
+
+@dataclass
+class Granular:
+    """A granular bed around the bonded body: grains (a particle file, or a loose hexagonal
+    packing of a box with diameters drawn from [d_min, d_max] by a seeded generator), a
+    container of fixed wall particles (floor and two sides), Hertz-Mindlin contacts with the
+    modulus penalised per particle type (young chi^p, granular.py) and gravity on the grains."""
+    young: float
+    poisson: float
+    restitution: float
+    friction: float
+    gravity: list
+    container: list                     # [[x0, x1], [y0, y1]]: floor at y0, walls at x0, x1
+    file: Path | None = None            # grains: CSV x, y, diameter
+    box: list | None = None             # or a box filled on a hexagonal grid ...
+    diameter: tuple | None = None       # ... with diameters uniform in (d_min, d_max)
+    seed: int = 0
 
 
 @dataclass
@@ -164,6 +182,7 @@ class Case:
     raw: dict = field(repr=False, default_factory=dict)
     warnings: list = field(repr=False, default_factory=list)   # keys read but not used
     filter_type: str = "sensitivity"     # sensitivity (Eq. 3.10) | density (of x)
+    granular: Granular | None = None     # a granular bed the body moves through
 
 
 class _Loader(yaml.SafeLoader):
@@ -333,9 +352,12 @@ def _expression_objective(r, s, key, sim, dim):
     if sim.objective in LINEAR_OBJECTIVES:
         _linear_objective(r, s, key, sim, dim)
         return
+    if sim.objective == "flow_energy":
+        sim.maximise = r.flag(s, "maximise", key)
     if sim.objective != "expression":
-        goes_with = {"expression": "expression", "maximise": "expression, work or displacement",
-                     "output": "displacement"}
+        goes_with = {"expression": "expression", "output": "displacement"}
+        if sim.objective != "flow_energy":
+            goes_with["maximise"] = "expression, work, displacement or flow_energy"
         for k, objectives in goes_with.items():
             if k in s:
                 r.fail(f"{key}.{k}", f"objective: {objectives} to go with it", sim.objective)
@@ -590,15 +612,17 @@ def _simulation(r, s, i, dim, interaction):
             if k in s:
                 r.fail(f"{key}.{k}", "type: dynamic to go with it (a static simulation "
                        "has no time)", s[k])
-    if sim.objective in ("kinetic_energy", "fracture_energy") and sim.type != "dynamic":
+    if sim.objective in ("kinetic_energy", "fracture_energy", "flow_energy") and \
+            sim.type != "dynamic":
         r.fail(key + ".objective", "compliance or strain_energy for a static simulation",
                sim.objective)
     _expression_objective(r, s, key, sim, dim)
     sim.loads = _loads(r, s, key, dim)
     if not sim.loads:
         r.fail(key + ".loads", "at least one load (force, displacement or velocity)", s.get("loads"))
-    if sim.type == "static" and any(ld.kind == "velocity" for ld in sim.loads):
-        r.fail(key + ".loads", "force or displacement loads in a static simulation", "velocity")
+    for kind in ("velocity", "motion"):
+        if sim.type == "static" and any(ld.kind == kind for ld in sim.loads):
+            r.fail(key + ".loads", "force or displacement loads in a static simulation", kind)
     if sim.type == "static" and sim.objective == "strain_energy" and \
             sim.sensitivity == "direct" and any(ld.kind == "force" for ld in sim.loads):
         # J = -U would rise while OC lowers U: its direct sensitivity holds for imposed
@@ -621,7 +645,7 @@ def _loads(r, s, key, dim):
         r.section(ld, lkey, ("select",) + LOAD_KINDS, required=("select",))
         kinds = [k for k in LOAD_KINDS if k in ld]
         if len(kinds) != 1:
-            r.fail(lkey, "exactly one of force / displacement / velocity", sorted(ld))
+            r.fail(lkey, "exactly one of force / displacement / velocity / motion", sorted(ld))
         kind = kinds[0]
         vec = r.vector(ld[kind], f"{lkey}.{kind}", dim, allow_none=(kind == "displacement"))
         out.append(Load(r.selection(ld["select"], lkey + ".select", dim), kind, vec))
@@ -741,7 +765,7 @@ def parse_case(data, path=None, overrides=None):
     data = _merge(data if isinstance(data, dict) else r.fail("(top level)", "a mapping", data),
                   overrides)
     r.section(data, "", ("name", "engine", "geometry", "interaction", "design", "filter",
-                         "supports", "simulations", "optimiser", "output"),
+                         "supports", "simulations", "optimiser", "output", "granular"),
               required=("name", "geometry", "interaction", "design", "simulations"))
     base = path.parent if path else Path(".")
     name = data["name"]
@@ -769,7 +793,78 @@ def parse_case(data, path=None, overrides=None):
         if interaction.contact is not None:
             r.fail("interaction.contact", "no contacts with a potential table (contacts follow "
                    "the chi law)", "contact")
+    granular = _granular_section(r, data, base, dim, interaction, design, simulations)
     return Case(name, path, engine, engine_options, geometry, interaction, design, filter_radius,
                 _supports_section(r, data, dim), simulations,
                 _optimiser_section(r, data, simulations, design), _output_section(r, data, name),
-                raw=data, warnings=r.warnings, filter_type=filter_type)
+                raw=data, warnings=r.warnings, filter_type=filter_type, granular=granular)
+
+
+def _granular_section(r, data, base, dim, interaction, design, simulations):
+    """granular: the bed, its container, contact law and gravity; motion loads and the
+    flow_energy objective need it, and it needs plane models with a level chi map (one
+    particle type per level carries the penalised modulus)."""
+    uses = [i for i, s in enumerate(simulations)
+            if s.objective == "flow_energy" or any(ld.kind == "motion" for ld in s.loads)]
+    if data.get("granular") is None:
+        if uses:
+            r.fail(f"simulations[{uses[0]}]", "a granular section (motion loads and the "
+                   "flow_energy objective drive a body through a granular bed)", "none")
+        return None
+    key = "granular"
+    g = r.section(data["granular"], key, ("bed", "container", "young", "poisson",
+                                          "restitution", "friction", "gravity"),
+                  required=("bed", "container", "young", "gravity"))
+    if dim != 2:
+        r.fail(key, "a 2D (hex2d or plane particle file) body: granular runs are plane", dim)
+    if design.chi_map.kind != "levels" or design.materials:
+        r.fail("design.chi_map", "{levels: N} with one material: each level is a particle "
+               "type with its own contact modulus", design.chi_map.kind)
+    if interaction.density is None:
+        r.fail("interaction.density", "a particle density for the granular bed")
+    for k in ("contact", "table", "break_strain"):
+        if getattr(interaction, k) is not None:
+            r.fail(f"interaction.{k}", "none with a granular section (granular.young is the "
+                   "contact law)", k)
+    container = g["container"]
+    if not isinstance(container, list) or len(container) != 2:
+        r.fail(f"{key}.container", "[[x0, x1], [y0, y1]]", container)
+    container = [r.vector(b, f"{key}.container[{d}]", 2) for d, b in enumerate(container)]
+    if not all(lo < hi for lo, hi in container):
+        r.fail(f"{key}.container", "lo < hi on both axes", container)
+    out = Granular(young=r.number(g, "young", key, positive=True),
+                   poisson=r.number(g, "poisson", key, 0.3, lo=-0.99, hi=0.49),
+                   restitution=r.number(g, "restitution", key, 0.5, lo=1e-3, hi=1.0),
+                   friction=r.number(g, "friction", key, 0.5, lo=0.0),
+                   gravity=r.vector(g["gravity"], f"{key}.gravity", 2), container=container)
+    bed = r.section(g["bed"], f"{key}.bed", ("file", "box", "diameter", "seed"))
+    if "file" in bed:
+        if not isinstance(bed["file"], str) or not (base / bed["file"]).is_file():
+            r.fail(f"{key}.bed.file", "an existing CSV of the grains (x, y, diameter)",
+                   bed.get("file"))
+        out.file = (base / bed["file"]).resolve()
+    elif "box" in bed:
+        box = bed["box"]
+        if not isinstance(box, list) or len(box) != 2:
+            r.fail(f"{key}.bed.box", "[[x0, x1], [y0, y1]]", box)
+        out.box = [r.vector(b, f"{key}.bed.box[{d}]", 2) for d, b in enumerate(box)]
+        d = r.vector(bed.get("diameter"), f"{key}.bed.diameter", 2)
+        if not 0 < d[0] <= d[1]:
+            r.fail(f"{key}.bed.diameter", "[d_min, d_max] with 0 < d_min <= d_max", d)
+        out.diameter = tuple(d)
+        out.seed = int(r.number(bed, "seed", f"{key}.bed", 0, integer=True, lo=0))
+    else:
+        r.fail(f"{key}.bed", "file: grains.csv, or box: [[x0, x1], [y0, y1]] with diameter: "
+               "[d_min, d_max]", sorted(bed))
+    for i, s in enumerate(simulations):
+        key_s = f"simulations[{i}]"
+        motion = any(ld.kind == "motion" for ld in s.loads)
+        if s.type != "dynamic":
+            r.fail(f"{key_s}.type", "dynamic: a granular bed is a dynamic run", s.type)
+        if s.objective == "flow_energy" and not motion:
+            r.fail(f"{key_s}.loads", "a motion load (flow_energy is the work the motion does)",
+                   [ld.kind for ld in s.loads])
+        if s.steps % s.record_every:
+            r.fail(f"{key_s}.record_every", f"a divisor of steps ({s.steps}): the motion's work "
+                   "is summed over whole recording windows", s.record_every)
+    return out

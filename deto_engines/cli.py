@@ -170,6 +170,21 @@ def cmd_curve(args):
     return 0
 
 
+def cmd_settle(args):
+    from .granular import settle, write_bed
+    case = load_case(args.case)
+    model = Model.from_case(case)
+    if model.granular is None or not any(s.driven is not None for s in model.simulations):
+        raise DetoError(f"{case.path}: no granular section with a motion load to settle")
+    engine_name, engine = _engine_for(case, args)
+    with engine:
+        x, d, speed = settle(engine, model, args.steps)
+    write_bed(args.out, x, d)
+    print(f"{len(x)} grains settled on {engine_name} for {args.steps} steps (rms speed at the "
+          f"end {speed:.3g}) -> {args.out}")
+    return 0
+
+
 def cmd_compare(args):
     from .compare import compare
     case = load_case(args.case)
@@ -315,6 +330,15 @@ def _add_curve(sub):
 
 
 def _add_engines(sub):
+    b = sub.add_parser("settle", help="settle a granular case's bed under gravity and write it "
+                       "as a bed file (granular.bed.file)")
+    b.add_argument("case")
+    b.add_argument("--engine", help="engine to settle on (default: the case's)")
+    b.add_argument("--engine-option", action="append", metavar="KEY=VALUE")
+    b.add_argument("--steps", type=int, default=20000, help="steps of the case's timestep")
+    b.add_argument("-o", "--out", required=True, help="CSV to write: x, y, diameter")
+    b.set_defaults(func=cmd_settle)
+
     g = sub.add_parser("engines", help="list registered engines")
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.set_defaults(func=cmd_engines)

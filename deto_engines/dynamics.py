@@ -9,7 +9,8 @@ energy it dissipated, int c m v^2 dt by the trapezoidal rule over the records (e
 record_every -> 1), and total = kinetic + strain + contact - work + damped, which is conserved
 without fracture; with
 breakable bonds, broken bonds hold no energy and fracture = total(0) - total(t) is the energy
-the breaks took out (U_frac = E_in - E_final, Ch. 5.5).
+the breaks took out (U_frac = E_in - E_final, Ch. 5.5). Granular runs (granular.py) add
+flow, the work their motion loads did, which the engine sums at every step.
 """
 from dataclasses import dataclass
 
@@ -25,6 +26,7 @@ class Trajectory:
     displacement: np.ndarray    # (R, n, dim)
     velocity: np.ndarray        # (R, n, dim)
     intact: np.ndarray | None = None   # (R, m) bool: bonds not yet broken (None: all intact)
+    flow: np.ndarray | None = None     # (R,) granular runs: work the motion loads did so far
 
 
 def energy_series(model, sim, chi, trajectory):
@@ -43,10 +45,13 @@ def energy_series(model, sim, chi, trajectory):
     power = 2.0 * sim.damping * kinetic                      # c sum m v^2
     damped = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(time))])
     total = kinetic + strain + contact - work + damped
-    return {"step": trajectory.steps, "time": time,
-            "kinetic": kinetic, "strain": strain, "contact": contact, "work": work,
-            "damped": damped, "total": total,
-            "fracture": total[0] - total, "broken": (~intact).sum(1)}
+    series = {"step": trajectory.steps, "time": time,
+              "kinetic": kinetic, "strain": strain, "contact": contact, "work": work,
+              "damped": damped, "total": total,
+              "fracture": total[0] - total, "broken": (~intact).sum(1)}
+    if trajectory.flow is not None:
+        series["flow"] = np.asarray(trajectory.flow, dtype=float)
+    return series
 
 
 def dynamic_result(model, sim, chi, trajectory, info):
@@ -72,4 +77,6 @@ def initial_state(model, sim):
     held = model.supported | sim.imposed
     u = np.where(sim.imposed, sim.displacement, 0.0)
     v = np.where(held, 0.0, sim.velocity)
+    if sim.driven is not None:
+        v[sim.driven] = sim.motion[sim.driven]
     return u, v

@@ -48,6 +48,7 @@ class Capabilities:
     chi_maps: frozenset = frozenset({"continuous", "levels"})
     breakable_bonds: bool = False
     contacts: bool = False
+    granular: bool = False               # granular beds (case section granular, motion loads)
     quantities: str | None = None        # the language of engine quantities, e.g. "LAMMPS variable"
     damping: bool = False                # viscous damping in dynamic runs (simulation.damping)
     level_columns: frozenset = frozenset()   # chi-map columns applied per level in dynamic runs
@@ -68,6 +69,8 @@ class Capabilities:
         if model.contact is not None and not self.contacts and \
                 any(s.type == "dynamic" for s in model.simulations):
             out.append("contacts (interaction.contact)")
+        if model.granular is not None and not self.granular:
+            out.append("granular beds (case section granular)")
         lacking = sorted(set(model.level_columns) - self.level_columns)
         if lacking and any(s.type == "dynamic" for s in model.simulations):
             out.append(f"per-level chi map columns {lacking} in dynamic runs (applies "
@@ -81,7 +84,7 @@ class Capabilities:
             if s.type not in self.simulation_types:
                 out.append(f"{s.type} simulation '{s.name}' (supports {sorted(self.simulation_types)})")
             used = {"force": s.force.any(), "displacement": s.imposed.any(),
-                    "velocity": s.velocity.any()}
+                    "velocity": s.velocity.any(), "motion": s.driven is not None}
             for k, v in used.items():
                 if v and k not in self.load_kinds:
                     out.append(f"{k} loads in simulation '{s.name}' (supports {sorted(self.load_kinds)})")

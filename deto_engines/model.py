@@ -3,7 +3,7 @@
 All arrays are in particle order (0-based index i; dumps and `ids` selections use id = i + 1).
 """
 import logging
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 
 import numpy as np
@@ -12,6 +12,7 @@ from .case import AXES, Case
 from .chimap import ChiMap, MaterialChiMap, read_materials
 from .errors import CaseError
 from .geometry import find_bonds, hcp3d, hex2d, lattice_volume, read_particles, select
+from .granular import bed_particles, granular_model
 from .potentials import make_potential
 
 log = logging.getLogger(__name__)
@@ -40,6 +41,8 @@ class SimulationModel:
     quantities: dict = field(default_factory=dict)   # name -> (engine expression, dimension)
     damping: float = 0.0                              # dynamic: F = -damping m v
     output: np.ndarray | None = None  # objective work / displacement: C = sum(output * u)
+    motion: np.ndarray | None = None  # granular: velocity the driven particles move at
+    driven: np.ndarray | None = None  # granular: bool (n,), particles a motion load drives
 
     @property
     def load_scale(self):
@@ -85,6 +88,7 @@ class Model:
     case: Case = field(repr=False, default=None)
     groups: list = field(default_factory=list)   # [VolumeGroup]; one unless several materials
     table: object = None             # potfile.BondTable: a DETO potential file run as given
+    granular: object = None          # granular.GranularModel: grains and walls after the body
 
     @property
     def n(self):
@@ -104,6 +108,14 @@ class Model:
     @property
     def length_scale(self):
         return float(np.median(self.diameters))
+
+    @property
+    def filter_groups(self):
+        """Particles filtered together: each material's, and the body apart from a granular
+        bed (grains are no neighbours of the design), or None: all together."""
+        if self.granular is None:
+            return self.material
+        return (self.granular.grains | self.granular.walls).astype(int)
 
     @property
     def material(self):
@@ -171,6 +183,18 @@ class Model:
                 supported[idx, AXES.index(a)] = True
         sims = [_simulation_arrays(case, i, s, n, dim, supported, pick)
                 for i, s in enumerate(case.simulations)]
+        granular = None
+        if case.granular is not None:
+            extra, extra_diam, n_grains = bed_particles(case, pos, diam)
+            granular = granular_model(case, n, n_grains, len(extra) - n_grains)
+            pos, diam = np.vstack([pos, extra]), np.concatenate([diam, extra_diam])
+            design_mask = np.concatenate([design_mask, np.zeros(len(extra), dtype=bool)])
+            fixed_chi = np.concatenate([fixed_chi, np.ones(len(extra))])
+            supported = np.vstack([supported, np.repeat(granular.walls[n:, None], dim, 1)])
+            sims = [_padded(s, len(extra)) for s in sims]
+            groups = [VolumeGroup(g.name, np.concatenate([g.mask, np.zeros(len(extra), bool)]),
+                                  g.fraction, g.start, g.local_radius, g.local_max)
+                      for g in groups]
         model = cls(name=case.name, dim=dim, positions=pos, diameters=diam, bonds=bonds,
                    rest_length=r0, potential=make_potential(it.potential, it.a), k0=it.k0,
                    penalty=design.penalty, chi_min=design.chi_min, chi_map=chi_map,
@@ -179,7 +203,8 @@ class Model:
                    masses=None if it.density is None else it.density * np.pi / 6 * diam ** 3,
                    break_strain=it.break_strain, contact=it.contact,
                    filter_radius=case.filter_radius, case=case, groups=groups,
-                   table=_bond_table(case, chi_map, bonds, design_mask, fixed_chi, pick))
+                   table=_bond_table(case, chi_map, bonds, design_mask, fixed_chi, pick),
+                   granular=granular)
         _check_start_volume(model)
         return model
 
@@ -392,6 +417,7 @@ def _simulation_arrays(case, i, s, n, dim, supported, pick):
     imposed = np.zeros((n, dim), dtype=bool)
     disp = np.zeros((n, dim))
     vel = np.zeros((n, dim))
+    motion, driven = np.zeros((n, dim)), np.zeros(n, dtype=bool)
     for j, ld in enumerate(s.loads):
         idx = pick(ld.select, f"simulations[{i}].loads[{j}].select")
         vec = ld.vector
@@ -408,6 +434,9 @@ def _simulation_arrays(case, i, s, n, dim, supported, pick):
             elif ld.kind == "displacement":
                 imposed[idx, d] = True
                 disp[idx, d] = vec[d]
+            elif ld.kind == "motion":
+                driven[idx] = True
+                motion[idx, d] = vec[d]
             else:
                 vel[idx, d] = vec[d]
     if s.type == "static" and not (force.any() or (imposed & (disp != 0)).any()):
@@ -426,4 +455,17 @@ def _simulation_arrays(case, i, s, n, dim, supported, pick):
     return SimulationModel(**{k: getattr(s, k) for k in shared
                               if k not in ("quantities", "output")},
                            quantities=dict(s.quantities), force=force, imposed=imposed,
-                           displacement=disp, velocity=vel, output=output)
+                           displacement=disp, velocity=vel, output=output,
+                           motion=motion if driven.any() else None,
+                           driven=driven if driven.any() else None)
+
+
+def _padded(sim, extra):
+    """A simulation's arrays with `extra` unloaded particles (grains, walls) appended."""
+    def pad(a):
+        if a is None:
+            return None
+        return np.concatenate([a, np.zeros((extra,) + a.shape[1:], dtype=a.dtype)])
+    return replace(sim, force=pad(sim.force), imposed=pad(sim.imposed),
+                   displacement=pad(sim.displacement), velocity=pad(sim.velocity),
+                   output=pad(sim.output), motion=pad(sim.motion), driven=pad(sim.driven))

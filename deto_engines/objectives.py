@@ -11,6 +11,8 @@ quantities to minimise and -1 for those to maximise.
 - work (F.u, the end compliance) and displacement (an output selection's mean u.direction,
   compliant mechanisms): linear in u; their direct sensitivity is the adjoint one (adjoint.py),
   exact with geometric nonlinearity.
+- flow_energy: the work a granular run's motion loads do on the body and bed (the flow energy
+  a powder rheometer measures, granular.py), minimised or maximised; finite differences only.
 - expression: a user formula over a run's quantities (`expression.py`), e.g.
   `max(kinetic) + 0.1 * broken` or a LAMMPS variable declared in `quantities`; finite
   differences only.
@@ -37,13 +39,12 @@ class Objective:
         if result.series is None or statistic == "final":
             if self.name == "compliance":
                 return result.external_work - result.strain_energy
-            if self.name in ("kinetic_energy", "fracture_energy"):
-                key = "kinetic" if self.name == "kinetic_energy" else "fracture"
-                return float(result.series[key][-1])
+            if self.name in SERIES:
+                return float(result.series[SERIES[self.name]][-1])
             return result.strain_energy
         s = result.series
-        series = {"compliance": s["work"] - s["strain"], "strain_energy": s["strain"],
-                  "kinetic_energy": s["kinetic"], "fracture_energy": s["fracture"]}[self.name]
+        series = s["work"] - s["strain"] if self.name == "compliance" else \
+            s[SERIES.get(self.name, "strain")]
         return float(series.max() if statistic == "max" else series.mean())
 
 
@@ -81,8 +82,14 @@ class LinearObjective:
         return float(np.sum(self.output * result.displacement))
 
 
+# dynamic objectives read from one energy series of the run (dynamics.py)
+SERIES = {"kinetic_energy": "kinetic", "fracture_energy": "fracture", "flow_energy": "flow"}
+
+
 def objective_of(sim):
     """The objective of a simulation (built-in, linear in u, or its expression)."""
+    if sim.objective == "flow_energy":
+        return Objective("flow_energy", -1 if sim.maximise else +1)
     if sim.objective == "expression":
         return ExpressionObjective(sim.expression, -1 if sim.maximise else +1)
     if sim.objective in LINEAR_OBJECTIVES:

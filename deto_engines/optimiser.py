@@ -104,7 +104,7 @@ class Optimiser:
     def __init__(self, model, engine, settings, checkpoint=None, observers=(), workers=None):
         self.model, self.engine, self.settings = model, engine, settings
         self.workers = workers or settings.workers
-        self.filter = SensitivityFilter(model.positions, model.filter_radius, model.material)
+        self.filter = SensitivityFilter(model.positions, model.filter_radius, model.filter_groups)
         self.local = [(g, LocalVolume(model.positions, g.mask, g.local_radius, g.local_max))
                       for g in model.groups if g.local_radius is not None]
         density = model.case is not None and model.case.filter_type == "density"

@@ -21,9 +21,11 @@ from deto_engines.dynamics import Trajectory, bonds_to_break, dynamic_result, in
 from deto_engines.dem import DemEngine, StaticState
 from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
+from deto_backends.granular_family import granular_script, read_granular_run, \
+    write_granular_data
 from deto_backends.lammps_family import box, support_and_load_commands, write_data
 from deto_engines.mechanics import hertz_scale
-from deto_engines.mpi import group_communicator
+from deto_engines.mpi import group_communicator, self_communicator
 from deto_engines.potentials import POTENTIALS
 from deto_engines.scaling import jacobi_masses
 
@@ -46,9 +48,10 @@ class LammpsEngine(DemEngine):
     stop_followers = staticmethod(stop_followers)
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset(POTENTIALS),
-                                load_kinds=frozenset({"force", "displacement", "velocity"}),
+                                load_kinds=frozenset({"force", "displacement", "velocity",
+                                                      "motion"}),
                                 chi_maps=frozenset({"continuous", "levels"}),
-                                breakable_bonds=True, contacts=True,
+                                breakable_bonds=True, contacts=True, granular=True,
                                 quantities="LAMMPS equal-style variable formula", damping=True,
                                 level_columns=frozenset({"mass"}))
     default_options = {
@@ -104,6 +107,10 @@ class LammpsEngine(DemEngine):
         except ImportError as e:
             raise EngineUnavailable(f"engine 'lammps': {e}") from None
         self.workdir = self._make_workdir("deto-lammps-")
+        self._lammps_class = lammps
+        if model.granular is not None:      # granular runs start an instance of their own
+            self.lammps = None
+            return
         self.lammps = Instance(["-log", str(self.workdir / "log.lammps"), "-screen", "none",
                                 "-nocite"], group_communicator())
         self.lmp = self.lammps.lmp          # the leader's part: global values, thermo
@@ -307,6 +314,8 @@ class LammpsEngine(DemEngine):
 
     def _run_dynamic(self, sim, chi):
         """Velocity Verlet (fix nve) with physical masses, constant loads and held DOFs."""
+        if self.model.granular is not None:
+            return self._run_granular(sim, chi)
         t0 = time.perf_counter()
         self._place_dynamic_state(sim, chi)
         with self._dynamic_fixes(sim):
@@ -444,6 +453,29 @@ class LammpsEngine(DemEngine):
         imposed displacements; velocities zero."""
         self._put("x", self.x0 + self._start(sim, start))
         self._put("v", np.zeros((self.model.n, 3)))
+
+    def _run_granular(self, sim, chi):
+        """A granular run (granular_family.py) in an instance of its own, on this rank."""
+        model, t0 = self.model, time.perf_counter()
+        u0, _ = initial_state(model, sim)
+        write_granular_data(self.workdir / "granular.data", model, chi, u0)
+        script = self.workdir / "granular.in"
+        script.write_text(granular_script(model, sim, "lammps", self.workdir / "granular.data",
+                                          self.workdir / "records.dump"))
+        log = self.workdir / "granular.log"
+        lmp = self._lammps_class(cmdargs=["-log", str(log), "-screen", "none", "-nocite"],
+                                 comm=self_communicator())
+        try:
+            lmp.file(str(script))
+        except Exception as e:
+            raise EngineError(self.name, f"granular simulation '{sim.name}' of case "
+                              f"'{model.name}': {e}", FIX_HINT) from None
+        finally:
+            lmp.close()
+        trajectory = read_granular_run(model, sim, log.read_text(errors="replace"),
+                                       self.workdir / "records.dump")
+        return dynamic_result(model, sim, chi, trajectory,
+                              {"steps": sim.steps, "seconds": time.perf_counter() - t0})
 
     def _stop_reason(self):
         try:

@@ -30,6 +30,8 @@ from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
 from deto_engines.dem import DemEngine, StaticState
 from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
+from deto_backends.granular_family import granular_script, read_granular_run, \
+    write_granular_data
 from deto_backends.lammps_family import box, read_frames, support_and_load_commands, write_data
 from deto_engines.processes import CommandWorker, run_process, tail
 
@@ -46,8 +48,10 @@ class LiggghtsEngine(DemEngine):
     name = "liggghts"
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset({"harmonic"}),
-                                load_kinds=frozenset({"force", "displacement", "velocity"}),
-                                chi_maps=frozenset({"continuous", "levels"}), damping=True)
+                                load_kinds=frozenset({"force", "displacement", "velocity",
+                                                      "motion"}),
+                                chi_maps=frozenset({"continuous", "levels"}), damping=True,
+                                granular=True)
     default_options = {
         **DemEngine.default_options,  # static_solver newton: LIGGGHTS's forces (run 0) driven
                                       # to zero by the core; minimize: LIGGGHTS's CG
@@ -236,9 +240,32 @@ class LiggghtsEngine(DemEngine):
                               f"LIGGGHTS reported an error:\n{tail(log)}", HINT)
         return text, out
 
+    def _run_granular(self, sim, chi):
+        """A granular run (granular_family.py): one LIGGGHTS process."""
+        model, t0 = self.model, time.perf_counter()
+        u0, _ = initial_state(model, sim)
+        write_granular_data(self.workdir / "granular.data", model, chi, u0)
+        (self.workdir / "granular.in").write_text(
+            granular_script(model, sim, "liggghts", "granular.data", "records.dump"))
+        log = self.workdir / "liggghts.out"
+        (self.workdir / "records.dump").unlink(missing_ok=True)
+        run_process(self.name, self.argv + ["-in", "granular.in", "-log", "log.liggghts",
+                                            "-nocite"],
+                    self.workdir, self.options["timeout"], log, self.env, HINT,
+                    program="LIGGGHTS")
+        text = log.read_bytes().decode("utf-8", errors="replace")
+        if "ERROR" in text or not (self.workdir / "records.dump").is_file():
+            raise EngineError(self.name, f"granular simulation '{sim.name}' of case "
+                              f"'{model.name}': LIGGGHTS reported an error:\n{tail(log)}", HINT)
+        trajectory = read_granular_run(model, sim, text, self.workdir / "records.dump")
+        return dynamic_result(model, sim, chi, trajectory,
+                              {"steps": sim.steps, "seconds": time.perf_counter() - t0})
+
     def _run_dynamic(self, sim, chi):
         """Velocity Verlet (fix nve, fix viscous where damped) with the true stiffness (no chi
         floor)."""
+        if self.model.granular is not None:
+            return self._run_granular(sim, chi)
         model, units, t0 = self.model, self.units, time.perf_counter()
         if np.ptp(model.masses) > 1e-12 * model.masses.mean():
             raise UnsupportedCase(f"engine 'liggghts': dynamic simulation '{sim.name}' needs equal "

@@ -1,0 +1,148 @@
+"""Granular beds: a bonded body (the design) moving through grains.
+
+The model's particles are the body's (lattice or particle file, bonded, design and non-design),
+then the grains, then the container's wall particles (fixed). Grains and walls carry chi = 1
+and no bonds. Every particle pair closer than the sum of its radii is in Hertz-Mindlin
+contact (bonded body pairs included), with each particle type's Young's modulus penalised like
+the bonds,
+
+    E_t = young * chi_t^p        (t: the chi-map level of the particle),
+
+and pairs mixed the way LIGGGHTS and LAMMPS do natively, 1/E* = (1 - nu^2)/E_a + (1 - nu^2)/E_b,
+so that void body material (chi_min) lets grains pass through while solid material pushes
+them. Normal damping gives the coefficient of restitution `restitution`; tangential springs
+8 G* sqrt(R* delta) with Coulomb friction `friction`; gravity acts on the grains only (the
+body is carried by the particles its motion loads drive at a set velocity, rotation held).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import CaseError
+from .geometry import read_particles
+
+
+@dataclass
+class GranularModel:
+    young: float
+    poisson: float
+    restitution: float
+    friction: float
+    gravity: np.ndarray          # (dim,)
+    grains: np.ndarray           # bool (n,)
+    walls: np.ndarray            # bool (n,)
+
+    def type_young(self, levels, penalty):
+        """Young's modulus of each particle type (chi-map level)."""
+        return self.young * np.asarray(levels, dtype=float) ** penalty
+
+
+def loose_packing(box, diameters, seed):
+    """Grain centres on a hexagonal grid of pitch d_max inside box [[x0, x1], [y0, y1]], each
+    with a diameter uniform in [d_min, d_max] (numpy generator `seed`): a loose, ordered start
+    that gravity settles (`deto settle` writes the settled packing as a file)."""
+    d_min, d_max = diameters
+    (x0, x1), (y0, y1) = box
+    rows = int(np.floor((y1 - y0 - d_max) / (d_max * np.sqrt(3) / 2))) + 1
+    pos = []
+    for j in range(max(rows, 0)):
+        shift = 0.5 * d_max * (j % 2)
+        xs = np.arange(x0 + 0.5 * d_max + shift, x1 - 0.5 * d_max + 1e-12 * d_max, d_max)
+        pos += [(x, y0 + 0.5 * d_max + j * d_max * np.sqrt(3) / 2) for x in xs]
+    pos = np.array(pos).reshape(-1, 2)
+    diam = np.random.default_rng(seed).uniform(d_min, d_max, len(pos))
+    return pos, diam
+
+
+def container_walls(container, diameter):
+    """Fixed wall particles of one diameter: the floor along y0 and the sides at x0, x1, up to
+    y1, centres at most one diameter apart and half a diameter outside the container."""
+    (x0, x1), (y0, y1) = container
+    r = 0.5 * diameter
+    xs = np.linspace(x0 - r, x1 + r, int(np.ceil((x1 - x0) / diameter)) + 2)
+    ys = np.arange(y0 - r + diameter, y1 + 1e-9 * diameter, diameter)
+    floor = np.column_stack([xs, np.full(len(xs), y0 - r)])
+    left = np.column_stack([np.full(len(ys), x0 - r), ys])
+    right = np.column_stack([np.full(len(ys), x1 + r), ys])
+    pos = np.vstack([floor, left, right])
+    return pos, np.full(len(pos), float(diameter))
+
+
+def bed_particles(case, body_positions, body_diameters):
+    """(positions, diameters, number of grains) of the grains, then the wall particles, added
+    to the body: grains overlapping the body are left out, grains outside the container
+    refused."""
+    g, path = case.granular, case.path
+    if g.file is not None:
+        try:
+            pos, diam, dim = read_particles(g.file)
+        except (OSError, ValueError) as e:
+            raise CaseError(path, "granular.bed.file", "a CSV of x, y, diameter", str(e))
+        if dim != 2 or diam is None:
+            raise CaseError(path, "granular.bed.file", "columns x, y, diameter (plane grains)",
+                            f"{dim}D, diameters {'missing' if diam is None else 'given'}")
+    else:
+        pos, diam = loose_packing(g.box, g.diameter, g.seed)
+    (x0, x1), (y0, _) = g.container
+    # centres: a settled grain nestles between the wall particles, below their tops
+    outside = (pos[:, 0] < x0) | (pos[:, 0] > x1) | (pos[:, 1] < y0)
+    if outside.any():
+        raise CaseError(path, "granular.bed", "grain centres inside the container (above its "
+                        "floor, between its walls)", f"{int(outside.sum())} outside, e.g. "
+                        f"{pos[outside][0].tolist()}")
+    tree = cKDTree(body_positions)
+    reach = 0.5 * (diam.max() + body_diameters.max())
+    pairs = cKDTree(pos).sparse_distance_matrix(tree, reach, output_type="ndarray")
+    overlap = pairs["v"] < 0.5 * (diam[pairs["i"]] + body_diameters[pairs["j"]])
+    keep = np.ones(len(pos), dtype=bool)
+    keep[pairs["i"][overlap]] = False
+    if not keep.any():
+        raise CaseError(path, "granular.bed", "grains outside the body", "all overlap it")
+    wall_pos, wall_diam = container_walls(g.container, float(np.median(body_diameters)))
+    positions = np.vstack([pos[keep], wall_pos])
+    diameters = np.concatenate([diam[keep], wall_diam])
+    ng = int(keep.sum())
+    return positions, diameters, ng
+
+
+def granular_model(case, n_body, n_grains, n_walls):
+    g = case.granular
+    n = n_body + n_grains + n_walls
+    grains, walls = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    grains[n_body:n_body + n_grains] = True
+    walls[n_body + n_grains:] = True
+    return GranularModel(g.young, g.poisson, g.restitution, g.friction,
+                         np.asarray(g.gravity, dtype=float), grains, walls)
+
+
+def tangential_damping_ratio(poisson):
+    """eta_t / eta_n of Hertz-Mindlin with restitution damping (LIGGGHTS's model): the root of
+    the tangential over the normal contact stiffness, 8 G* / (2 E*) = 2 (1 - nu) / (2 - nu) for
+    equal Poisson's ratios (LAMMPS's pair granular asks for it)."""
+    return float(np.sqrt(2.0 * (1.0 - poisson) / (2.0 - poisson)))
+
+
+def settle(engine, model, steps):
+    """The grains of `model` settled under gravity for `steps` steps of its first granular
+    simulation, the body solid (chi = 1) and held where it is: (positions, diameters, the
+    grains' root-mean-square speed at the end). Every design then starts from the same
+    packing."""
+    from dataclasses import replace
+    sim = next(s for s in model.simulations if s.driven is not None)
+    body = ~(model.granular.grains | model.granular.walls)
+    held = replace(sim, name="settle", steps=steps, record_every=steps,
+                   motion=np.zeros_like(sim.motion), driven=body, objective="flow_energy",
+                   weight=1.0, statistic="final")
+    engine.setup(replace(model, simulations=[held]))
+    result = engine.evaluate(np.ones(model.n)).results["settle"]
+    grains = model.granular.grains
+    x = model.positions[grains] + result.displacement[grains]
+    speed = float(np.sqrt(2 * result.series["kinetic"][-1] / model.masses[grains].sum()))
+    return x, model.diameters[grains], speed
+
+
+def write_bed(path, positions, diameters):
+    """A bed file (granular.bed.file): x, y, diameter, one grain per row."""
+    np.savetxt(path, np.column_stack([positions, diameters]), delimiter=",", fmt="%.17g",
+               header="x,y,diameter", comments="")

@@ -1,0 +1,208 @@
+"""Granular design: a bonded body driven through a bed of grains (real LIGGGHTS and LAMMPS
+runs), its case keys, the flow energy against an energy balance, and the engines against each
+other."""
+import copy
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from deto_engines.case import parse_case
+from deto_engines.errors import CaseError, UnsupportedCase
+from deto_engines.granular import settle
+from deto_engines.model import Model
+from deto_engines.optimiser import Optimiser
+from deto_backends.lammps import LammpsEngine
+from deto_backends.liggghts import LiggghtsEngine
+from deto_backends.reference import ReferenceEngine
+
+liggghts_ok, _, liggghts_why = LiggghtsEngine.availability()
+lammps_ok, _, lammps_why = LammpsEngine.availability()
+needs_liggghts = pytest.mark.skipif(not liggghts_ok, reason=f"LIGGGHTS is not installed here: "
+                                    f"{liggghts_why}")
+needs_both = pytest.mark.skipif(not (liggghts_ok and lammps_ok), reason="LIGGGHTS and LAMMPS "
+                                f"are both needed: {liggghts_why or lammps_why}")
+D = 2.0e-3
+
+
+def paddle(steps=1500, friction=0.5, restitution=0.5, gravity=(0.0, -9.81), speed=0.25,
+           **granular):
+    """A 3 x 8 paddle (20 particles, its top row driven) in a loose bed of 1.6-2 mm grains,
+    30 x 16 mm."""
+    top = 7 * D * np.sqrt(3) / 2 - 0.1 * D
+    return {
+        "name": "paddle",
+        "engine": "liggghts",
+        "geometry": {"lattice": "hex2d", "nelx": 3, "nely": 8, "diameter": D},
+        "interaction": {"potential": "harmonic", "k0": 2000.0, "density": 2500.0},
+        "design": {"volume_fraction": 0.5, "chi_min": 1e-3, "chi_map": {"levels": 11},
+                   "fixed": [{"select": {"box": [[None, None], [top, None]]}, "chi": 1.0}]},
+        "filter": {"radius": 1.5 * D},
+        "granular": {"bed": {"box": [[-0.012, 0.018], [-0.008, 0.008]],
+                             "diameter": [1.6e-3, 2.0e-3], "seed": 3},
+                     "container": [[-0.012, 0.018], [-0.008, 0.02]], "young": 5e6,
+                     "poisson": 0.3, "restitution": restitution, "friction": friction,
+                     "gravity": list(gravity), **granular},
+        "simulations": [{"name": "stir", "type": "dynamic", "objective": "flow_energy",
+                         "maximise": True, "timestep": 5e-6, "steps": steps,
+                         "record_every": 100, "fd_step": 0.1,
+                         "loads": [{"select": {"box": [[None, None], [top, None]]},
+                                    "motion": [speed, 0.0]}]}],
+        "optimiser": {"max_iterations": 3, "move_limit": 0.2},
+    }
+
+
+def run(engine, model, chi):
+    with engine:
+        engine.setup(model)
+        return engine.simulate("stir", chi)
+
+
+def test_case_keys_are_checked():
+    data = paddle()
+    parse_case(data)
+    bad = copy.deepcopy(data)
+    del bad["granular"]
+    with pytest.raises(CaseError, match="granular section"):
+        parse_case(bad)
+    bad = copy.deepcopy(data)
+    bad["design"]["chi_map"] = {"kind": "continuous"}
+    with pytest.raises(CaseError, match="design.chi_map"):
+        parse_case(bad)
+    bad = copy.deepcopy(data)
+    bad["simulations"][0]["record_every"] = 7
+    with pytest.raises(CaseError, match="record_every"):
+        parse_case(bad)
+    bad = copy.deepcopy(data)
+    bad["granular"]["container"] = [[0.0, -1.0], [0.0, 1.0]]
+    with pytest.raises(CaseError, match="granular.container"):
+        parse_case(bad)
+    bad = copy.deepcopy(data)
+    bad["granular"]["bed"]["box"] = [[-0.05, 0.018], [-0.008, 0.008]]
+    with pytest.raises(CaseError, match="granular.bed"):
+        Model.from_case(parse_case(bad))
+    bad = copy.deepcopy(data)
+    bad["simulations"][0]["type"] = "static"
+    del bad["simulations"][0]["timestep"], bad["simulations"][0]["steps"]
+    del bad["simulations"][0]["record_every"]
+    with pytest.raises(CaseError):
+        parse_case(bad)
+
+
+def test_the_model_holds_body_grains_and_walls():
+    m = Model.from_case(parse_case(paddle()))
+    g = m.granular
+    body = ~(g.grains | g.walls)
+    assert body.sum() == 20 and g.grains.sum() > 100 and g.walls.sum() > 30
+    assert (m.bonds < body.sum()).all()                    # bonds only within the body
+    assert m.supported[g.walls].all() and not m.supported[~g.walls].any()
+    assert not m.design_mask[~body].any() and (m.initial_design()[~body] == 1.0).all()
+    # no grain overlaps the body or another grain at the start
+    x, r = m.positions, m.diameters / 2
+    pairs = cKDTree(x).query_pairs(2 * r.max(), output_type="ndarray")
+    gap = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1) - r[pairs].sum(1)
+    involves_grain = g.grains[pairs].any(1)
+    assert gap[involves_grain].min() > -1e-12
+    sim = m.simulations[0]
+    top = np.isclose(m.positions[:, 1], m.positions[body, 1].max()) & body
+    assert np.array_equal(sim.driven, top) and (sim.motion[top] == [0.25, 0.0]).all()
+
+
+def test_engines_without_granular_runs_refuse_the_case():
+    m = Model.from_case(parse_case(paddle()))
+    with pytest.raises(UnsupportedCase, match="granular"):
+        ReferenceEngine().setup(m)
+
+
+def hertz_energy(model, chi, x):
+    """Elastic energy of every overlapping pair: 8/15 E* sqrt(R*) delta^2.5, with E_t =
+    young chi^p per particle and 1/E* = (1 - nu^2) (1/E_a + 1/E_b)."""
+    g = model.granular
+    young = g.young * model.chi_map.quantise(chi) ** model.penalty
+    r = model.diameters / 2
+    pairs = cKDTree(x).query_pairs(2 * r.max(), output_type="ndarray")
+    a, b = pairs.T
+    delta = r[a] + r[b] - np.linalg.norm(x[a] - x[b], axis=1)
+    on = delta > 0
+    a, b, delta = a[on], b[on], delta[on]
+    e_star = 1.0 / ((1 - g.poisson ** 2) * (1 / young[a] + 1 / young[b]))
+    r_star = r[a] * r[b] / (r[a] + r[b])
+    return float(np.sum(8 / 15 * e_star * np.sqrt(r_star) * delta ** 2.5))
+
+
+@needs_both
+@pytest.mark.parametrize("engine", [LiggghtsEngine, LammpsEngine], ids=["liggghts", "lammps"])
+def test_flow_energy_balances_the_energy_the_run_stores(engine):
+    """Elastic contacts (restitution 1), no friction, no gravity: the motion's work is the
+    kinetic, bond and Hertz energy the run gains, formed here from the recorded positions and
+    velocities (the Hertz part with the per-type modulus law)."""
+    m = Model.from_case(parse_case(paddle(steps=2000, friction=0.0, restitution=1.0,
+                                          gravity=(0.0, 0.0), speed=1.0)))
+    chi = m.initial_design()
+    body = ~(m.granular.grains | m.granular.walls)
+    chi[np.flatnonzero(body)[::3]] = 1.0                  # several levels in contact
+    r = run(engine(), m, chi)
+    s = r.series
+    x_end = m.positions + r.displacement
+    stored = (s["kinetic"][-1] - s["kinetic"][0] + s["strain"][-1] - s["strain"][0]
+              + hertz_energy(m, chi, x_end) - hertz_energy(m, chi, m.positions))
+    assert s["flow"][-1] > 0
+    assert abs(s["flow"][-1] - stored) < 2e-3 * s["flow"][-1]
+
+
+@needs_both
+def test_liggghts_and_lammps_agree_on_a_granular_run():
+    """Without friction the two engines run the same Hertz law with the same damping and
+    moduli mixing: the same trajectory to round-off growth. With friction the tangential
+    models differ in how they slip, and the chaotic bed then spreads the two runs: their flow
+    energies stay within 5 % over this horizon (1,500 steps, 7.5 mm of travel; measured:
+    3.2e-7 without friction, 2.9 % with)."""
+    for friction, tolerance in ((0.0, 1e-6), (0.5, 5e-2)):
+        m = Model.from_case(parse_case(paddle(friction=friction, speed=1.0)))
+        chi = m.initial_design()
+        chi[np.flatnonzero(m.design_mask)[::2]] = 0.1
+        a, b = run(LiggghtsEngine(), m, chi), run(LammpsEngine(), m, chi)
+        fa, fb = a.series["flow"], b.series["flow"]
+        assert fa[-1] > 0
+        assert np.abs(fa - fb).max() < tolerance * fa[-1], friction
+
+
+@needs_liggghts
+def test_runs_repeat_exactly_and_a_level_step_changes_them():
+    """Finite differences need the run to be a function of chi: the same design twice gives
+    the same flow energy bit for bit; a one-level step of one particle changes it."""
+    m = Model.from_case(parse_case(paddle()))
+    chi = m.initial_design()
+    with LiggghtsEngine() as e:
+        e.setup(m)
+        a, b = e.simulate("stir", chi), e.simulate("stir", chi)
+        up = chi.copy()
+        up[np.flatnonzero(m.design_mask)[0]] += 0.1
+        c = e.simulate("stir", up)
+    assert np.array_equal(a.series["flow"], b.series["flow"])
+    assert c.series["flow"][-1] != a.series["flow"][-1]
+
+
+@needs_liggghts
+def test_a_settled_bed_is_at_rest_and_keeps_its_grains(tmp_path):
+    m = Model.from_case(parse_case(paddle()))
+    with LiggghtsEngine() as e:
+        x, d, speed = settle(e, m, 20000)
+    g = m.granular.grains
+    assert len(x) == g.sum() and np.array_equal(d, m.diameters[g])
+    assert speed < 0.01                        # 1 cm/s after 0.1 s; it fell ~0.5 mm
+    assert x[:, 1].min() > -0.008 - 0.5 * D and x[:, 1].mean() < m.positions[g, 1].mean()
+
+
+@needs_liggghts
+def test_a_paddle_optimisation_raises_the_flow_energy():
+    """Three OC iterations with finite differences over the 18 design particles: the flow
+    energy (maximised) rises above the uniform design's by more than the run-to-run spread of
+    single-level perturbations."""
+    case = parse_case(paddle())
+    m = Model.from_case(case)
+    with LiggghtsEngine() as e:
+        e.setup(m)
+        result = Optimiser(m, e, case.optimiser).run()
+    flows = [-h["objective"] for h in result.history]
+    assert flows[-1] > 1.05 * flows[0], flows
