@@ -1,11 +1,5 @@
-# Granular design: a paddle pushed sideways through a bed of grains, designed for the largest
-# flow energy (the work the drive does, as a powder rheometer measures it) at half its volume.
-# Plane run: spheres at z = 0. The paddle is a 4 x 14 hex lattice of 2 mm particles; its top two
-# rows are solid and driven at 0.25 m/s; the rest is the design, bonded (k0) and in
-# Hertz-Mindlin contact with the grains with its modulus penalised, E = young chi^p per level.
-# The bed: ~600 grains of 1.6-2.0 mm in a 60 x 30 mm container, settled once under gravity
-# (`deto settle cases/granular_paddle.yaml -o cases/data/paddle_bed.csv`), so that every
-# design starts from the same packing. Finite differences over the 48 design particles.
+# cases/granular_paddle.yaml with the loose bed its settled bed file was made from:
+# deto settle cases/granular_paddle_loose.yaml --steps 60000 -o cases/data/paddle_bed.csv
 name: granular-paddle
 engine: liggghts
 geometry: {lattice: hex2d, nelx: 4, nely: 14, diameter: 2.0e-3}

@@ -99,17 +99,26 @@ def write_vtu(path, model, chi, evaluation):
                                         point_data=particle_fields(model, chi, evaluation)))
 
 
-def draw_design(fig, ax, model, chi):
-    """Particles shaded by chi (2D: disks to scale; 3D: the solid particles, chi > 0.5)."""
+def draw_design(fig, ax, model, chi, bed=True):
+    """Particles shaded by chi (2D: disks to scale; 3D: the solid particles, chi > 0.5); a
+    granular bed's grains in sand colour and its walls in grey around the body (bed=False:
+    the body alone)."""
     p, d = model.positions, float(np.median(model.diameters))
+    g = model.granular
+    body = np.ones(model.n, dtype=bool) if g is None else ~(g.grains | g.walls)
     if model.dim == 2:
-        ax.set_xlim(p[:, 0].min() - d, p[:, 0].max() + d)
-        ax.set_ylim(p[:, 1].min() - d, p[:, 1].max() + d)
+        shown = p if bed else p[body]
+        ax.set_xlim(shown[:, 0].min() - d, shown[:, 0].max() + d)
+        ax.set_ylim(shown[:, 1].min() - d, shown[:, 1].max() + d)
         ax.set_aspect("equal")
         fig.canvas.draw()
         ppd = ax.transData.transform([(d, 0)])[0][0] - ax.transData.transform([(0, 0)])[0][0]
-        ax.scatter(p[:, 0], p[:, 1], c=chi, cmap="gray_r", vmin=0, vmax=1,
-                   s=(ppd * 72 / fig.dpi) ** 2, linewidths=0)
+        size = (ppd * 72 / fig.dpi * model.diameters / d) ** 2
+        if g is not None and bed:
+            for mask, colour in ((g.grains, "#e8d9b5"), (g.walls, "0.55")):
+                ax.scatter(p[mask, 0], p[mask, 1], s=size[mask], color=colour, linewidths=0)
+        ax.scatter(p[body, 0], p[body, 1], c=chi[body], cmap="gray_r", vmin=0, vmax=1,
+                   s=size[body], linewidths=0)
         ax.axis("off")
     else:
         solid = chi > 0.5

@@ -206,3 +206,56 @@ def test_a_paddle_optimisation_raises_the_flow_energy():
         result = Optimiser(m, e, case.optimiser).run()
     flows = [-h["objective"] for h in result.history]
     assert flows[-1] > 1.05 * flows[0], flows
+
+
+def resting_grains(tmp_path, d_grain=1.6e-3):
+    """A row of 12 body particles held in place, chi of each pair its own level, and one
+    grain resting in the gap of each pair: (case dict, grain x positions)."""
+    gaps = np.arange(6) * 2 * D + D                     # between body particles 2k and 2k + 1
+    y0 = np.sqrt((0.5 * (D + d_grain)) ** 2 - (0.5 * D) ** 2) + 1e-7
+    bed = tmp_path / "grains.csv"
+    np.savetxt(bed, np.column_stack([gaps, np.full(6, y0), np.full(6, d_grain)]),
+               delimiter=",", header="x,y,diameter", comments="")
+    data = paddle(steps=20000, friction=0.0)      # friction would carry part of the weight
+    data["geometry"] = {"lattice": "hex2d", "nelx": 12, "nely": 1, "diameter": D}
+    data["design"].pop("fixed")
+    data["granular"]["bed"] = {"file": str(bed)}
+    data["granular"]["container"] = [[-0.004, 0.026], [-0.004, 0.01]]
+    data["simulations"][0]["loads"] = [{"select": {"box": [[None, None], [None, 0.0005]]},
+                                        "motion": [0.0, 0.0]}]
+    data["simulations"][0]["record_every"] = 20000
+    return data, gaps
+
+
+@needs_both
+@pytest.mark.parametrize("engine", [LiggghtsEngine, LammpsEngine], ids=["liggghts", "lammps"])
+def test_grains_rest_at_the_hertz_overlap_of_their_mixed_modulus(engine, tmp_path):
+    """Each grain (chi 1) settles in a gap of two body particles of one chi level: its height
+    balances its weight against two Hertz forces 4/3 E* sqrt(R*) delta^1.5 along the contact
+    normals, with 1/E* = (1 - nu^2) (1/E0 + 1/(E0 chi^p)): the per-type modulus law and the
+    engines' mixing (measured: 3e-12 of the overlap on both)."""
+    from scipy.optimize import brentq
+    data, gaps = resting_grains(tmp_path)
+    m = Model.from_case(parse_case(data))
+    g = m.granular
+    chi = np.ones(m.n)
+    levels = np.array([0.2, 0.3, 0.5, 0.7, 0.9, 1.0])
+    chi[:12] = np.repeat(levels, 2)
+    x = m.positions + run(engine(), m, chi).displacement
+    grains = np.flatnonzero(g.grains)
+    rg, rb = m.diameters[grains] / 2, D / 2
+    weight = m.masses[grains] * 9.81
+    e_star = 1 / ((1 - g.poisson ** 2) * (1 / g.young + 1 / (g.young * levels ** 2)))
+    r_star = rg * rb / (rg + rb)
+
+    def excess(delta, k):
+        dist = rg[k] + rb - delta
+        cos = np.sqrt(dist ** 2 - (D / 2) ** 2) / dist
+        return 2 * 4 / 3 * e_star[k] * np.sqrt(r_star[k]) * delta ** 1.5 * cos - weight[k]
+    expected = np.array([brentq(excess, 1e-15, 1e-4, args=(k,), xtol=1e-18)
+                         for k in range(len(grains))])
+    dist = np.hypot(x[grains, 0] - x[2 * np.arange(6), 0], x[grains, 1] - x[2 * np.arange(6), 1])
+    overlap = rg + rb - dist
+    assert np.allclose(x[grains, 0], gaps, atol=1e-9)
+    assert np.abs(overlap / expected - 1).max() < 1e-6
+    assert overlap.max() / overlap.min() > 3                   # the levels really differ

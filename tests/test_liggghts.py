@@ -87,25 +87,3 @@ def test_full_optimisation_matches_reference():
     # chi_min = 1e-3: voids handled by the engine's chi floor
     same, dJ = optimisation_agreement(LiggghtsEngine, 60, 20)
     assert same >= 0.95 and dJ < 0.02
-
-
-def test_granular_smoke_hertz_overlap_per_type():
-    """256 spheres settle under gravity on a floor; each one's overlap is the Hertz solution
-    for its chi-map type's Young's modulus E0 chi^p."""
-    from deto_engines.chimap import ChiMap
-    from deto_backends.liggghts.granular import hertz_overlap, settle
-    R, rho, E0 = 1e-3, 2500.0, 1e8
-    grid = np.arange(16) * 4 * R
-    xx, yy = np.meshgrid(grid, grid)
-    start = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, 1.2 * R)])
-    chi_map = ChiMap.uniform(5, 0.2)
-    chi = np.random.default_rng(0).uniform(0.2, 1.0, len(start))
-    x, types, young = settle(start, R, rho, chi, chi_map, E0, steps=20_000)
-    assert np.allclose(young, E0 * chi_map.levels ** 2)
-    assert np.array_equal(types, chi_map.level_index(chi))
-    weight = rho * 4 / 3 * np.pi * R ** 3 * 9.81
-    expected = hertz_overlap(weight, R, young[types], 0.3, young[0], 0.3)
-    overlap = R - x[:, 2]
-    assert np.abs(overlap / expected - 1).max() < 1e-3
-    assert overlap.max() / overlap.min() > 1.5                 # the types really differ
-    assert np.allclose(x[:, :2], start[:, :2], atol=1e-9)        # no contacts between spheres
