@@ -115,16 +115,13 @@ def cmd_evaluate(args):
     model = Model.from_case(case)
     name, engine = _engine_for(case, args)
     chi = _read_design(args.chi, model) if args.chi else model.initial_design()
-    fd = [s for s in model.simulations if s.sensitivity == "finite_difference"]
     with engine:
         engine.setup(model)
         ev = engine.evaluate(chi)
         gradients = {}
-        if fd and not args.no_sensitivity:
-            from .finite_difference import fd_gradient
-            from .pools import PerturbationPool
-            with PerturbationPool(name, engine.options, model, args.workers) as pool:
-                gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd}
+        if not args.no_sensitivity:
+            from .finite_difference import fd_gradients
+            gradients = fd_gradients(engine, model, chi, args.workers)
         J, dJ, values = combine(model, ev, gradients, not args.no_sensitivity)
     out = {"engine": name, "objective": J, "simulations": values,
            "sensitivity": None if dJ is None else dJ.tolist(),

@@ -8,6 +8,7 @@ import numpy as np
 
 from .binary import solid
 from .errors import DetoError
+from .finite_difference import fd_gradients
 from .objectives import combine
 from .optimiser import Optimiser
 from .output import draw_design, pyplot
@@ -32,7 +33,9 @@ def run_engine(name, case, model, evaluate_only, max_iterations=None):
         with engine:
             engine.setup(model)
             chi0 = model.initial_design()
-            J0, dJ0, _ = combine(model, engine.evaluate(chi0))
+            ev = engine.evaluate(chi0)
+            J0, dJ0, _ = combine(model, ev, fd_gradients(engine, model, chi0,
+                                                         case.optimiser.workers, ev.results))
             out.update(initial_objective=J0, initial_sensitivity=dJ0)
             if not evaluate_only:
                 res = Optimiser(model, engine, case.optimiser).run(max_iterations)

@@ -68,3 +68,16 @@ def fd_gradient(pool, model, sim, chi):
         c_down = C[keys[(i, down[i])]] if down[i] != chi[i] else C[0]
         grad[i] = (c_up - c_down) / (up[i] - down[i])
     return grad, len(designs)
+
+
+def fd_gradients(engine, model, chi, workers=1, names=None):
+    """{simulation: dC/dchi} of every simulation that asks for finite differences (those in
+    `names` if given), its runs on a PerturbationPool of `workers` instances of `engine`'s
+    kind and options."""
+    from .pools import PerturbationPool
+    fd = [s for s in model.simulations if s.sensitivity == "finite_difference"
+          and (names is None or s.name in names)]
+    if not fd:
+        return {}
+    with PerturbationPool(engine.name, engine.options, model, workers) as pool:
+        return {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd}
