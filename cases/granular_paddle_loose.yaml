@@ -9,7 +9,7 @@ design:
   penalty: 2
   chi_min: 1.0e-3
   chi_map: {levels: 11}
-  fixed: [{select: {box: [[null, null], [0.0205, null]]}, chi: 1.0}]
+  fixed: [{select: {box: [[null, null], [0.015, null]]}, chi: 1.0}]
 filter: {radius: 3.0e-3}
 granular:
   bed: {box: [[-0.02, 0.045], [-0.012, 0.02]], diameter: [1.6e-3, 2.0e-3], seed: 1}
@@ -28,6 +28,6 @@ simulations:
     steps: 6000
     record_every: 200
     fd_step: 0.1
-    loads: [{select: {box: [[null, null], [0.0205, null]]}, motion: [0.25, 0.0]}]
+    loads: [{select: {box: [[null, null], [0.015, null]]}, motion: [0.25, 0.0]}]
 optimiser: {move_limit: 0.2, max_iterations: 20, tolerance: 0.01, workers: 2}
 output: {directory: runs/granular-paddle, dump_every: 0}

@@ -17,8 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from deto_engines.case import load_case
+from deto_engines.filter import SensitivityFilter
+from deto_engines.finite_difference import fd_gradient
 from deto_engines.model import Model
 from deto_engines.output import draw_design, pyplot
+from deto_engines.pools import PerturbationPool
 from deto_engines.registry import create_engine
 from deto_backends.lammps_family import read_frames
 
@@ -66,20 +69,12 @@ def trajectory(engine_name, model, chi):
     return r.series["time"], r.series["flow"], frames[-1][1]
 
 
-def fd_slopes(engine_name, model, chi, levels):
-    """Forward-difference slopes dJ/dchi of every design particle, `levels` chi levels up (or
-    down from the top level)."""
-    step = levels / (len(model.chi_map.levels) - 1) * (1 - model.chi_min)
-    with create_engine(engine_name) as e:
-        e.setup(model)
-        base = e.simulate("stir", chi).series["flow"][-1]
-        out = []
-        for i in np.flatnonzero(model.design_mask):
-            c = chi.copy()
-            h = step if c[i] + step <= 1 + 1e-12 else -step
-            c[i] += h
-            out.append((e.simulate("stir", c).series["flow"][-1] - base) / h)
-    return np.array(out)
+def fd_gradient_of(engine_name, model, chi):
+    """The finite-difference gradient of the flow energy (one chi level per step), as the
+    optimiser forms it."""
+    e = create_engine(engine_name)
+    with PerturbationPool(engine_name, e.options, model, model.case.optimiser.workers) as pool:
+        return fd_gradient(pool, model, model.simulations[0], chi)[0]
 
 
 def correlation(a, b):
@@ -118,6 +113,11 @@ def main(out_json="validation/results/granular_paddle.json", img="docs/img/valid
             summary["runs"][name]["on_engines"][other] = float(flow[-1])
     if len(finals) == 2:
         summary["same_class"] = same_class(model, *finals.values())
+    # the bound of a paddle all solid (twice the volume), on each engine
+    solid = start.copy()
+    solid[model.design_mask] = 1.0
+    summary["solid_paddle_flow_energy"] = {e: float(trajectory(e, model, solid)[1][-1])
+                                           for e in ENGINES}
     # the engines on the start design, over time
     series = {e: trajectory(e, model, start) for e in ENGINES}
     t, fa, frame_start = series["liggghts"]
@@ -127,16 +127,19 @@ def main(out_json="validation/results/granular_paddle.json", img="docs/img/valid
         "time": [float(t[i]) for i in quarter],
         "liggghts": [float(fa[i]) for i in quarter], "lammps": [float(fb[i]) for i in quarter],
         "rel_difference": [float(abs(fa[i] - fb[i]) / fa[i]) for i in quarter]}
-    # finite-difference noise at the start design: one level against two, and the engines
-    one, two = fd_slopes("liggghts", model, start, 1), fd_slopes("liggghts", model, start, 2)
-    other = fd_slopes("lammps", model, start, 1)
+    # finite-difference noise at the start design: the two engines' gradients differ by the
+    # chaos of their runs (their true gradients are the same), raw and filtered
+    grads = {e: fd_gradient_of(e, model, start) for e in ENGINES}
+    d = model.design_mask
+    filt = SensitivityFilter(model.positions, model.filter_radius, model.filter_groups)
+    raw = [grads[e][d] for e in ENGINES]
+    filtered = [filt(start, grads[e])[d] for e in ENGINES]
     summary["fd_noise"] = {
-        "step_levels": [1, 2], "step": 1 / (len(model.chi_map.levels) - 1),
-        "correlation_one_vs_two_levels": correlation(one, two),
-        "correlation_liggghts_vs_lammps": correlation(one, other),
-        "rms_slope": float(np.sqrt(np.mean(one ** 2))),
-        "rms_difference_one_vs_two_levels": float(np.sqrt(np.mean((one - two) ** 2))),
-        "rms_difference_engines": float(np.sqrt(np.mean((one - other) ** 2)))}
+        "step": "one chi level", "filter_radius": model.filter_radius,
+        "correlation_raw": correlation(*raw), "correlation_filtered": correlation(*filtered),
+        "rel_difference_raw": float(np.linalg.norm(raw[0] - raw[1]) / np.linalg.norm(raw[0])),
+        "rel_difference_filtered": float(np.linalg.norm(filtered[0] - filtered[1])
+                                         / np.linalg.norm(filtered[0]))}
     (ROOT / out_json).write_text(json.dumps(summary, indent=2) + "\n")
     pictures(model, runs, finals, start, frame_start, series, img)
     print(json.dumps(summary, indent=2))
