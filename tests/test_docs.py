@@ -91,6 +91,20 @@ def test_validation_tables_are_the_committed_summaries():
     assert f"{short(-inverter['output_displacement_mm'])} mm" in text
     assert f"{short(-inverter['thresholded']['objective'])} mm" in text
     assert f"{short(inverter['input_displacement_mm'])} mm" in text
+    granular = json.loads((root / "validation/results/granular_paddle.json").read_text())
+    for name, run in granular["runs"].items():
+        assert f"{1e6 * run['final_flow_energy']:.2f} uJ (+{100 * run['gain']:.1f} %)" in text
+        assert f"{1e6 * run['thresholded_flow_energy']:.2f} uJ" in text
+        assert f"{run['iterations']} ({run['stopped_by']}), {run['wall_seconds']:.0f} s" in text
+        for value in run["on_engines"].values():
+            assert f"{1e6 * value:.2f} uJ" in text
+    assert f"grey level {granular['runs']['liggghts']['grey_level']:.2f}" in text
+    assert f"{100 * granular['same_class']:.0f} % of the design particles" in text
+    noise = granular["fd_noise"]
+    assert f"correlate {noise['correlation_raw']:.2f} raw and {noise['correlation_filtered']:.2f}" \
+        in text
+    gaps = " / ".join(f"{100 * r:.1f}" for r in granular["start_design_engines"]["rel_difference"])
+    assert f"differs by {gaps} %" in text
     cantilever = json.loads((root / "validation/results/cantilever_3d.json").read_text())
     reference = cantilever["runs"][0]
     assert f"{reference['final_objective']:.6f} J" in text

@@ -102,7 +102,7 @@ def main(out_json="validation/results/granular_paddle.json", img="docs/img/valid
                 np.median([s for _, _, s in h])),
             "start_flow_energy": h[0][1], "final_flow_energy": h[-1][1],
             "best_flow_energy": max(f for _, f, _ in h),
-            "gain": h[-1][1] / h[0][1] - 1.0,
+            "gain": h[-1][1] / h[0][1] - 1.0, "grey_level": res["grey_level"],
             "thresholded_flow_energy": (res["thresholded"] or {}).get("simulations", {}).get(
                 "stir")}
     # every final design on every engine
