@@ -14,7 +14,7 @@ them. Normal damping gives the coefficient of restitution `restitution`; tangent
 8 G* sqrt(R* delta) with Coulomb friction `friction`; gravity acts on the grains only (the
 body is carried by the particles its motion loads drive at a set velocity, rotation held).
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -107,6 +107,7 @@ def bed_particles(case, body_positions, body_diameters):
 
 
 def granular_model(case, n_body, n_grains, n_walls):
+    """The GranularModel of a model whose particles are n_body, then n_grains, then n_walls."""
     g = case.granular
     n = n_body + n_grains + n_walls
     grains, walls = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
@@ -128,7 +129,6 @@ def settle(engine, model, steps):
     simulation, the body solid (chi = 1) and held where it is: (positions, diameters, the
     grains' root-mean-square speed at the end). Every design then starts from the same
     packing."""
-    from dataclasses import replace
     sim = next(s for s in model.simulations if s.driven is not None)
     body = ~(model.granular.grains | model.granular.walls)
     held = replace(sim, name="settle", steps=steps, record_every=steps,
