@@ -27,7 +27,6 @@ simulations:
     timestep: 5.0e-6
     steps: 6000
     record_every: 200
-    fd_step: 0.1
     loads: [{select: {box: [[null, null], [0.015, null]]}, motion: [0.25, 0.0]}]
 optimiser: {move_limit: 0.2, max_iterations: 20, tolerance: 0.01, workers: 2}
 output: {directory: runs/granular-paddle, dump_every: 0}

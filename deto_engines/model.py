@@ -173,6 +173,11 @@ class Model:
             raise CaseError(path, "interaction.bond_cutoff", "a cutoff that creates bonds", 0)
         design_mask, fixed_chi = _design_arrays(case, n, pick)
         chi_map, groups = _materials(case, design_mask, pick)
+        if chi_map.levels is not None:
+            for i, s in enumerate(case.simulations):
+                if s.fd_step is not None:
+                    _warn(case, f"simulations[{i}].fd_step is not used: with a level chi map "
+                                "every finite-difference step is one level")
         supported = np.zeros((n, dim), dtype=bool)
         for i, (sel, axes) in enumerate(case.supports):
             idx = pick(sel, f"supports[{i}].select")

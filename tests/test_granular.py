@@ -45,7 +45,7 @@ def paddle(steps=1500, friction=0.5, restitution=0.5, gravity=(0.0, -9.81), spee
                      "gravity": list(gravity), **granular},
         "simulations": [{"name": "stir", "type": "dynamic", "objective": "flow_energy",
                          "maximise": True, "timestep": 5e-6, "steps": steps,
-                         "record_every": 100, "fd_step": 0.1,
+                         "record_every": 100,
                          "loads": [{"select": {"box": [[None, None], [top, None]]},
                                     "motion": [speed, 0.0]}]}],
         "optimiser": {"max_iterations": 3, "move_limit": 0.2},
