@@ -29,7 +29,7 @@ def paddle(steps=1500, friction=0.5, restitution=0.5, gravity=(0.0, -9.81), spee
            **granular):
     """A 3 x 8 paddle (20 particles, its top row driven) in a loose bed of 1.6-2 mm grains,
     30 x 16 mm."""
-    top = 7 * D * np.sqrt(3) / 2 - 0.1 * D
+    top = float(7 * D * np.sqrt(3) / 2 - 0.1 * D)
     return {
         "name": "paddle",
         "engine": "liggghts",
@@ -259,3 +259,27 @@ def test_grains_rest_at_the_hertz_overlap_of_their_mixed_modulus(engine, tmp_pat
     assert np.allclose(x[grains, 0], gaps, atol=1e-9)
     assert np.abs(overlap / expected - 1).max() < 1e-6
     assert overlap.max() / overlap.min() > 3                   # the levels really differ
+
+
+@needs_both
+@pytest.mark.parametrize("engine", ["liggghts", "lammps"])
+def test_finite_differences_over_processes_and_mpi_ranks_have_the_serial_bits(engine, tmp_path):
+    """The flow energy's finite-difference gradient, serial, on two local worker processes
+    and on two mpirun ranks: the same bits (every run from the same packing, from rest)."""
+    import json
+    import subprocess
+    import sys
+    import yaml
+    from test_finite_difference import _mpirun
+    mpirun = _mpirun()
+    case = tmp_path / "paddle.yaml"
+    case.write_text(yaml.safe_dump(paddle(steps=600)))
+    deto = [sys.executable, "-m", "deto_engines", "evaluate", str(case), "--engine", engine,
+            "--json"]
+    grads = []
+    for launch, extra in (([], []), ([], ["--workers", "2"]), ([mpirun, "-n", "2"], [])):
+        proc = subprocess.run(launch + deto + extra, capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        grads.append(np.array(json.loads(proc.stdout.strip().splitlines()[-1])["sensitivity"]))
+    assert np.abs(grads[0]).max() > 0
+    assert np.array_equal(grads[0], grads[1]) and np.array_equal(grads[0], grads[2])
