@@ -192,6 +192,8 @@ def plot_stress(path, model, chi, evaluation):
     if not names:
         return
     solid = np.asarray(chi) > 0.5
+    if model.granular is not None:           # bond stress: the body's; grains have no bonds
+        solid &= ~(model.granular.grains | model.granular.walls)
     p, d = model.positions, float(np.median(model.diameters))
     three = model.dim == 3
     fig = plt.figure(figsize=(7 * len(names), 6 if three else 3.5))
