@@ -9,8 +9,9 @@ type 1 as LIGGGHTS requires, each with Young's modulus young chi_level^p.
 Bonded pairs are also in contact (special_bonds lj 1 1 1), as in the other dynamic runs.
 Particles a motion load drives are frozen (fix freeze: no force, no torque) after their
 velocity is set, so they keep it; the force the rest exerts on them is what freeze reports,
-and the motion's power -sum F.v, averaged over each recording window by fix ave/time, is
-printed with the records: flow(t) = sum of window averages * window duration, exact per step.
+and the motion's power -sum F.v, averaged over each recording window by fix ave/time, goes to
+the thermo output at every record: flow(t) = sum of window averages * window duration, the
+sum over every step.
 """
 import numpy as np
 
@@ -18,8 +19,6 @@ from deto_engines.dynamics import Trajectory
 from deto_engines.granular import tangential_damping_ratio
 
 from .lammps_family import id_ranges, read_frames
-
-DIALECTS = ("liggghts", "lammps")
 
 
 def write_granular_data(path, model, chi, u0):
