@@ -13,9 +13,11 @@ and the motion's power -sum F.v, averaged over each recording window by fix ave/
 the thermo output at every record: flow(t) = sum of window averages * window duration, the
 sum over every step.
 """
+import time
+
 import numpy as np
 
-from deto_engines.dynamics import Trajectory
+from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
 from deto_engines.granular import tangential_damping_ratio
 
 from .lammps_family import id_ranges, read_frames
@@ -134,3 +136,17 @@ def read_granular_run(model, sim, log_text, dump_path):
     window = sim.record_every * sim.timestep
     flow = np.cumsum([0.0 if s == 0 else power[s] * window for s in steps])
     return Trajectory(steps, x - model.positions, v, flow=flow)
+
+
+def run_granular(model, sim, chi, dialect, workdir, execute):
+    """One granular run: the data file and script written in `workdir`, `execute(script)`
+    (the engine's way to run it, returning its log text or raising), the result read back."""
+    t0 = time.perf_counter()
+    u0, _ = initial_state(model, sim)
+    data, dump, script = (workdir / f for f in ("granular.data", "records.dump", "granular.in"))
+    write_granular_data(data, model, chi, u0)
+    dump.unlink(missing_ok=True)
+    script.write_text(granular_script(model, sim, dialect, data, dump))
+    trajectory = read_granular_run(model, sim, execute(script), dump)
+    return dynamic_result(model, sim, chi, trajectory,
+                          {"steps": sim.steps, "seconds": time.perf_counter() - t0})

@@ -21,8 +21,7 @@ from deto_engines.dynamics import Trajectory, bonds_to_break, dynamic_result, in
 from deto_engines.dem import DemEngine, StaticState
 from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
-from deto_backends.granular_family import granular_script, read_granular_run, \
-    write_granular_data
+from deto_backends.granular_family import run_granular
 from deto_backends.lammps_family import box, support_and_load_commands, write_data
 from deto_engines.mechanics import hertz_scale
 from deto_engines.mpi import group_communicator, self_communicator
@@ -456,26 +455,19 @@ class LammpsEngine(DemEngine):
 
     def _run_granular(self, sim, chi):
         """A granular run (granular_family.py) in an instance of its own, on this rank."""
-        model, t0 = self.model, time.perf_counter()
-        u0, _ = initial_state(model, sim)
-        write_granular_data(self.workdir / "granular.data", model, chi, u0)
-        script = self.workdir / "granular.in"
-        script.write_text(granular_script(model, sim, "lammps", self.workdir / "granular.data",
-                                          self.workdir / "records.dump"))
-        log = self.workdir / "granular.log"
-        lmp = self._lammps_class(cmdargs=["-log", str(log), "-screen", "none", "-nocite"],
-                                 comm=self_communicator())
-        try:
-            lmp.file(str(script))
-        except Exception as e:
-            raise EngineError(self.name, f"granular simulation '{sim.name}' of case "
-                              f"'{model.name}': {e}", FIX_HINT) from None
-        finally:
-            lmp.close()
-        trajectory = read_granular_run(model, sim, log.read_text(errors="replace"),
-                                       self.workdir / "records.dump")
-        return dynamic_result(model, sim, chi, trajectory,
-                              {"steps": sim.steps, "seconds": time.perf_counter() - t0})
+        def execute(script):
+            log = self.workdir / "granular.log"
+            lmp = self._lammps_class(cmdargs=["-log", str(log), "-screen", "none", "-nocite"],
+                                     comm=self_communicator())
+            try:
+                lmp.file(str(script))
+            except Exception as e:
+                raise EngineError(self.name, f"granular simulation '{sim.name}' of case "
+                                  f"'{self.model.name}': {e}", FIX_HINT) from None
+            finally:
+                lmp.close()
+            return log.read_text(errors="replace")
+        return run_granular(self.model, sim, chi, "lammps", self.workdir, execute)
 
     def _stop_reason(self):
         try:

@@ -30,8 +30,7 @@ from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
 from deto_engines.dem import DemEngine, StaticState
 from deto_engines.engine import Capabilities
 from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
-from deto_backends.granular_family import granular_script, read_granular_run, \
-    write_granular_data
+from deto_backends.granular_family import run_granular
 from deto_backends.lammps_family import box, read_frames, support_and_load_commands, write_data
 from deto_engines.processes import CommandWorker, run_process, tail
 
@@ -242,24 +241,19 @@ class LiggghtsEngine(DemEngine):
 
     def _run_granular(self, sim, chi):
         """A granular run (granular_family.py): one LIGGGHTS process."""
-        model, t0 = self.model, time.perf_counter()
-        u0, _ = initial_state(model, sim)
-        write_granular_data(self.workdir / "granular.data", model, chi, u0)
-        (self.workdir / "granular.in").write_text(
-            granular_script(model, sim, "liggghts", "granular.data", "records.dump"))
-        log = self.workdir / "liggghts.out"
-        (self.workdir / "records.dump").unlink(missing_ok=True)
-        run_process(self.name, self.argv + ["-in", "granular.in", "-log", "log.liggghts",
-                                            "-nocite"],
-                    self.workdir, self.options["timeout"], log, self.env, HINT,
-                    program="LIGGGHTS")
-        text = log.read_bytes().decode("utf-8", errors="replace")
-        if "ERROR" in text or not (self.workdir / "records.dump").is_file():
-            raise EngineError(self.name, f"granular simulation '{sim.name}' of case "
-                              f"'{model.name}': LIGGGHTS reported an error:\n{tail(log)}", HINT)
-        trajectory = read_granular_run(model, sim, text, self.workdir / "records.dump")
-        return dynamic_result(model, sim, chi, trajectory,
-                              {"steps": sim.steps, "seconds": time.perf_counter() - t0})
+        def execute(script):
+            log = self.workdir / "liggghts.out"
+            run_process(self.name, self.argv + ["-in", str(script), "-log", "log.liggghts",
+                                                "-nocite"],
+                        self.workdir, self.options["timeout"], log, self.env, HINT,
+                        program="LIGGGHTS")
+            text = log.read_bytes().decode("utf-8", errors="replace")
+            if "ERROR" in text or not (self.workdir / "records.dump").is_file():
+                raise EngineError(self.name, f"granular simulation '{sim.name}' of case "
+                                  f"'{self.model.name}': LIGGGHTS reported an error:\n"
+                                  f"{tail(log)}", HINT)
+            return text
+        return run_granular(self.model, sim, chi, "liggghts", self.workdir, execute)
 
     def _run_dynamic(self, sim, chi):
         """Velocity Verlet (fix nve, fix viscous where damped) with the true stiffness (no chi
