@@ -3,7 +3,12 @@
 DETO ?= .venv/bin/deto
 PYTHON ?= .venv/bin/python
 
-.PHONY: validate validate-fast
+RESULTS = validation/results
+STUDIES = penalty filter volume-fraction mesh geometric-nonlinearity material-nonlinearity \
+          settlement doubly-fixed-beam impact-fracture
+RUNS = simply-supported-beam pinned-beam l-shape two-load-cantilever
+
+.PHONY: validate validate-fast results
 validate-fast:
 	$(DETO) study studies/penalty.yaml --quiet
 	$(DETO) study studies/geometric_nonlinearity.yaml --quiet --max-iter 40
@@ -35,3 +40,12 @@ validate: validate-fast
 	$(PYTHON) validation/cross_material.py studies/material_nonlinearity_lammps.yaml
 	$(DETO) run cases/force_inverter.yaml --quiet
 	$(PYTHON) bench/oc_vs_mma.py --engines reference,lammps --csv validation/results/oc_vs_mma.csv
+	$(MAKE) results
+
+# The small files docs/validation.md is checked against (tests/test_docs.py): each study's
+# summary.json and each run's result.json (versions, engine options, command inputs, figures).
+results:
+	for s in $(STUDIES); do f=runs/studies/$$s/summary.json; \
+	  if [ -f $$f ]; then cp $$f $(RESULTS)/study-$$s.json; fi; done
+	for r in $(RUNS); do f=runs/$$r/result.json; \
+	  if [ -f $$f ]; then cp $$f $(RESULTS)/run-$$r.json; fi; done

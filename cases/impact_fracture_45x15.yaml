@@ -5,7 +5,7 @@
 # 1 us let the impact wave cross the three-times-longer beam about as often as 2,000 do on the
 # 15 x 5 beam. Weights: 0.5 / U_frac and 0.5 / U* of the uniform design (1.013e-5 J, 2.294e-7 J;
 # studies/impact_fracture.yaml shows how to sweep alpha, beta). Cost: one impact run takes
-# ~0.6 s here, finite differences need ~670 of them per iteration: run it on many cores, e.g.
+# ~1.7 s here, finite differences need ~670 of them per iteration: run it on many cores, e.g.
 # mpirun -n 32 deto run cases/impact_fracture_45x15.yaml (one LAMMPS instance per rank).
 name: impact-fracture-45x15
 engine: {name: lammps, options: {force_tolerance: 1.0e-6}}
@@ -34,5 +34,8 @@ simulations:
     objective: compliance
     weight: 2.18e6          # 0.5 / 2.294e-7 J
     loads: [{select: {nearest: [0.0225, 0.01212]}, force: [0.0, -1.0e-3]}]
-optimiser: {move_limit: 0.2, max_iterations: 20, tolerance: 4.0e-3, stop: [change]}
+# Move limit 0.1, one chi level per iteration: with 0.2 the combined run swung with period two
+# (U* between 1.9e-7 and 9.0e-7 J over 7 iterations) as the fracture term took the particle
+# under the static load down two levels and the compliance term put it back.
+optimiser: {move_limit: 0.1, max_iterations: 20, tolerance: 4.0e-3, stop: [change]}
 output: {directory: runs/impact-fracture-45x15, dump_every: 0}

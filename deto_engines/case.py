@@ -61,18 +61,19 @@ class Interaction:
 
 @dataclass
 class Granular:
-    """A granular bed around the bonded body: grains (a particle file, or a loose hexagonal
-    packing of a box with diameters drawn from [d_min, d_max] by a seeded generator), a
-    container of fixed wall particles (floor and two sides), Hertz-Mindlin contacts with the
-    modulus penalised per particle type (young chi^p, granular.py) and gravity on the grains."""
+    """A granular bed around the bonded body: grains (a particle file, or a loose packing of a
+    box with diameters drawn from [d_min, d_max] by a seeded generator), a container of fixed
+    wall particles (a floor across the last axis, y in 2D and z in 3D, and a side wall at each
+    end of the other axes), Hertz-Mindlin contacts with the modulus penalised per particle type
+    (young chi^p, granular.py) and gravity on the grains."""
     young: float
     poisson: float
     restitution: float
     friction: float
     gravity: list
-    container: list                     # [[x0, x1], [y0, y1]]: floor at y0, walls at x0, x1
-    file: Path | None = None            # grains: CSV x, y, diameter
-    box: list | None = None             # or a box filled on a hexagonal grid ...
+    container: list                     # [[lo, hi]] per axis: floor at the last axis's lo
+    file: Path | None = None            # grains: CSV x, y[, z], diameter
+    box: list | None = None             # or a box filled on a grid ...
     diameter: tuple | None = None       # ... with diameters uniform in (d_min, d_max)
     seed: int = 0
 
@@ -800,10 +801,20 @@ def parse_case(data, path=None, overrides=None):
                 raw=data, warnings=r.warnings, filter_type=filter_type, granular=granular)
 
 
+def _granular_box(r, value, key, dim, axes):
+    """[[lo, hi], ...] of a granular box (container or bed), one pair per axis, lo < hi."""
+    if not isinstance(value, list) or len(value) != dim:
+        r.fail(key, axes, value)
+    box = [r.vector(b, f"{key}[{d}]", 2) for d, b in enumerate(value)]
+    if not all(lo < hi for lo, hi in box):
+        r.fail(key, "lo < hi on every axis", box)
+    return box
+
+
 def _granular_section(r, data, base, dim, interaction, design, simulations):
     """granular: the bed, its container, contact law and gravity; motion loads and the
-    flow_energy objective need it, and it needs plane models with a level chi map (one
-    particle type per level carries the penalised modulus)."""
+    flow_energy objective need it, and it needs a level chi map (one particle type per level
+    carries the penalised modulus)."""
     uses = [i for i, s in enumerate(simulations)
             if s.objective == "flow_energy" or any(ld.kind == "motion" for ld in s.loads)]
     if data.get("granular") is None:
@@ -815,8 +826,8 @@ def _granular_section(r, data, base, dim, interaction, design, simulations):
     g = r.section(data["granular"], key, ("bed", "container", "young", "poisson",
                                           "restitution", "friction", "gravity"),
                   required=("bed", "container", "young", "gravity"))
-    if dim != 2:
-        r.fail(key, "a 2D (hex2d or plane particle file) body: granular runs are plane", dim)
+    if dim not in (2, 3):
+        r.fail(key, "a 2D or 3D body", dim)
     if design.chi_map.kind != "levels" or design.materials:
         r.fail("design.chi_map", "{levels: N} with one material: each level is a particle "
                "type with its own contact modulus", design.chi_map.kind)
@@ -826,35 +837,29 @@ def _granular_section(r, data, base, dim, interaction, design, simulations):
         if getattr(interaction, k) is not None:
             r.fail(f"interaction.{k}", "none with a granular section (granular.young is the "
                    "contact law)", k)
-    container = g["container"]
-    if not isinstance(container, list) or len(container) != 2:
-        r.fail(f"{key}.container", "[[x0, x1], [y0, y1]]", container)
-    container = [r.vector(b, f"{key}.container[{d}]", 2) for d, b in enumerate(container)]
-    if not all(lo < hi for lo, hi in container):
-        r.fail(f"{key}.container", "lo < hi on both axes", container)
+    axes = "[[x0, x1], [y0, y1]]" if dim == 2 else "[[x0, x1], [y0, y1], [z0, z1]]"
+    container = _granular_box(r, g["container"], f"{key}.container", dim, axes)
     out = Granular(young=r.number(g, "young", key, positive=True),
                    poisson=r.number(g, "poisson", key, 0.3, lo=-0.99, hi=0.49),
                    restitution=r.number(g, "restitution", key, 0.5, lo=1e-3, hi=1.0),
                    friction=r.number(g, "friction", key, 0.5, lo=0.0),
-                   gravity=r.vector(g["gravity"], f"{key}.gravity", 2), container=container)
+                   gravity=r.vector(g["gravity"], f"{key}.gravity", dim), container=container)
     bed = r.section(g["bed"], f"{key}.bed", ("file", "box", "diameter", "seed"))
+    columns = "x, y, diameter" if dim == 2 else "x, y, z, diameter"
     if "file" in bed:
         if not isinstance(bed["file"], str) or not (base / bed["file"]).is_file():
-            r.fail(f"{key}.bed.file", "an existing CSV of the grains (x, y, diameter)",
+            r.fail(f"{key}.bed.file", f"an existing CSV of the grains ({columns})",
                    bed.get("file"))
         out.file = (base / bed["file"]).resolve()
     elif "box" in bed:
-        box = bed["box"]
-        if not isinstance(box, list) or len(box) != 2:
-            r.fail(f"{key}.bed.box", "[[x0, x1], [y0, y1]]", box)
-        out.box = [r.vector(b, f"{key}.bed.box[{d}]", 2) for d, b in enumerate(box)]
+        out.box = _granular_box(r, bed["box"], f"{key}.bed.box", dim, axes)
         d = r.vector(bed.get("diameter"), f"{key}.bed.diameter", 2)
         if not 0 < d[0] <= d[1]:
             r.fail(f"{key}.bed.diameter", "[d_min, d_max] with 0 < d_min <= d_max", d)
         out.diameter = tuple(d)
         out.seed = int(r.number(bed, "seed", f"{key}.bed", 0, integer=True, lo=0))
     else:
-        r.fail(f"{key}.bed", "file: grains.csv, or box: [[x0, x1], [y0, y1]] with diameter: "
+        r.fail(f"{key}.bed", f"file: grains.csv, or box: {axes} with diameter: "
                "[d_min, d_max]", sorted(bed))
     for i, s in enumerate(simulations):
         key_s = f"simulations[{i}]"

@@ -39,33 +39,50 @@ class GranularModel:
 
 
 def loose_packing(box, diameters, seed):
-    """Grain centres on a hexagonal grid of pitch d_max inside box [[x0, x1], [y0, y1]], each
-    with a diameter uniform in [d_min, d_max] (numpy generator `seed`): a loose, ordered start
-    that gravity settles (`deto settle` writes the settled packing as a file)."""
+    """Grain centres inside box [[lo, hi], ...] in layers one d_max apart along the last axis,
+    each layer a grid of pitch d_max shifted by d_max / 2 from the one below (hexagonal rows in
+    2D, offset square layers in 3D), so that every grain can nestle in the gaps of the layer
+    under it; each diameter is uniform in [d_min, d_max] (numpy generator `seed`). A loose,
+    ordered start that gravity settles (`deto settle` writes the settled packing as a file)."""
     d_min, d_max = diameters
-    (x0, x1), (y0, y1) = box
-    rows = int(np.floor((y1 - y0 - d_max) / (d_max * np.sqrt(3) / 2))) + 1
+    lo, hi = np.array(box, dtype=float).T
+    dim = len(lo)
+    rise = d_max * np.sqrt(3) / 2 if dim == 2 else d_max
+    layers = int(np.floor((hi[-1] - lo[-1] - d_max) / rise)) + 1
     pos = []
-    for j in range(max(rows, 0)):
+    for j in range(max(layers, 0)):
         shift = 0.5 * d_max * (j % 2)
-        xs = np.arange(x0 + 0.5 * d_max + shift, x1 - 0.5 * d_max + 1e-12 * d_max, d_max)
-        pos += [(x, y0 + 0.5 * d_max + j * d_max * np.sqrt(3) / 2) for x in xs]
-    pos = np.array(pos).reshape(-1, 2)
+        axes = [np.arange(a + 0.5 * d_max + shift, b - 0.5 * d_max + 1e-12 * d_max, d_max)
+                for a, b in zip(lo[:-1], hi[:-1])]
+        axes.append(np.array([lo[-1] + 0.5 * d_max + j * rise]))
+        pos.append(np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim))
+    pos = np.vstack(pos) if pos else np.zeros((0, dim))
     diam = np.random.default_rng(seed).uniform(d_min, d_max, len(pos))
     return pos, diam
 
 
 def container_walls(container, diameter):
-    """Fixed wall particles of one diameter: the floor along y0 and the sides at x0, x1, up to
-    y1, centres at most one diameter apart and half a diameter outside the container."""
-    (x0, x1), (y0, y1) = container
-    r = 0.5 * diameter
-    xs = np.linspace(x0 - r, x1 + r, int(np.ceil((x1 - x0) / diameter)) + 2)
-    ys = np.arange(y0 - r + diameter, y1 + 1e-9 * diameter, diameter)
-    floor = np.column_stack([xs, np.full(len(xs), y0 - r)])
-    left = np.column_stack([np.full(len(ys), x0 - r), ys])
-    right = np.column_stack([np.full(len(ys), x1 + r), ys])
-    pos = np.vstack([floor, left, right])
+    """Fixed wall particles of one diameter: the floor across the last axis (y in 2D, z in 3D)
+    at its lower bound, and a side wall at both ends of every other axis up to the last axis's
+    upper bound; centres at most one diameter apart and half a diameter outside the
+    container."""
+    lo, hi = np.array(container, dtype=float).T
+    dim, r = len(lo), 0.5 * diameter
+    across = [np.linspace(lo[a] - r, hi[a] + r, int(np.ceil((hi[a] - lo[a]) / diameter)) + 2)
+              for a in range(dim - 1)]
+    up = np.arange(lo[-1] - r + diameter, hi[-1] + 1e-9 * diameter, diameter)
+
+    def grid(axes):
+        return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
+
+    parts = [grid(across + [np.array([lo[-1] - r])])]
+    for a in range(dim - 1):
+        for at in (lo[a] - r, hi[a] + r):
+            axes = across[:a] + [np.array([at])] + across[a + 1:] + [up]
+            parts.append(grid(axes))
+    pos = np.vstack(parts)
+    _, first = np.unique(pos, axis=0, return_index=True)     # 3D: edges shared by two walls
+    pos = pos[np.sort(first)]
     return pos, np.full(len(pos), float(diameter))
 
 
@@ -74,19 +91,22 @@ def bed_particles(case, body_positions, body_diameters):
     to the body: grains overlapping the body are left out, grains outside the container
     refused."""
     g, path = case.granular, case.path
+    dim = body_positions.shape[1]
+    columns = "x, y, diameter" if dim == 2 else "x, y, z, diameter"
     if g.file is not None:
         try:
-            pos, diam, dim = read_particles(g.file)
+            pos, diam, file_dim = read_particles(g.file)
         except (OSError, ValueError) as e:
-            raise CaseError(path, "granular.bed.file", "a CSV of x, y, diameter", str(e))
-        if dim != 2 or diam is None:
-            raise CaseError(path, "granular.bed.file", "columns x, y, diameter (plane grains)",
-                            f"{dim}D, diameters {'missing' if diam is None else 'given'}")
+            raise CaseError(path, "granular.bed.file", f"a CSV of {columns}", str(e))
+        if file_dim != dim or diam is None:
+            raise CaseError(path, "granular.bed.file", f"columns {columns} (grains of the "
+                            f"{dim}D body)", f"{file_dim}D, diameters "
+                            f"{'missing' if diam is None else 'given'}")
     else:
         pos, diam = loose_packing(g.box, g.diameter, g.seed)
-    (x0, x1), (y0, _) = g.container
+    lo, hi = np.array(g.container, dtype=float).T
     # centres: a settled grain nestles between the wall particles, below their tops
-    outside = (pos[:, 0] < x0) | (pos[:, 0] > x1) | (pos[:, 1] < y0)
+    outside = (pos[:, :-1] < lo[:-1]).any(1) | (pos[:, :-1] > hi[:-1]).any(1) | (pos[:, -1] < lo[-1])
     if outside.any():
         raise CaseError(path, "granular.bed", "grain centres inside the container (above its "
                         "floor, between its walls)", f"{int(outside.sum())} outside, e.g. "
@@ -143,6 +163,7 @@ def settle(engine, model, steps):
 
 
 def write_bed(path, positions, diameters):
-    """A bed file (granular.bed.file): x, y, diameter, one grain per row."""
+    """A bed file (granular.bed.file): x, y[, z], diameter, one grain per row."""
+    header = ",".join("xyz"[:positions.shape[1]]) + ",diameter"
     np.savetxt(path, np.column_stack([positions, diameters]), delimiter=",", fmt="%.17g",
-               header="x,y,diameter", comments="")
+               header=header, comments="")

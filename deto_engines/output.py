@@ -100,9 +100,9 @@ def write_vtu(path, model, chi, evaluation):
 
 
 def draw_design(fig, ax, model, chi, bed=True):
-    """Particles shaded by chi (2D: disks to scale; 3D: the solid particles, chi > 0.5); a
-    granular bed's grains in sand colour and its walls in grey around the body (bed=False:
-    the body alone)."""
+    """Particles shaded by chi (2D: disks to scale; 3D: the body's solid particles,
+    chi > 0.5); in 2D a granular bed's grains in sand colour and its walls in grey around the
+    body (bed=False: the body alone)."""
     p, d = model.positions, float(np.median(model.diameters))
     g = model.granular
     body = np.ones(model.n, dtype=bool) if g is None else ~(g.grains | g.walls)
@@ -121,9 +121,9 @@ def draw_design(fig, ax, model, chi, bed=True):
                    s=size[body], linewidths=0)
         ax.axis("off")
     else:
-        solid = chi > 0.5
+        solid = (chi > 0.5) & body
         ax.scatter(*p[solid].T, c=chi[solid], cmap="gray_r", vmin=0, vmax=1, s=4)
-        ax.set_box_aspect(np.ptp(p, axis=0) + d)
+        ax.set_box_aspect(np.ptp(p[body], axis=0) + d)
 
 
 def pyplot():
@@ -204,7 +204,7 @@ def plot_stress(path, model, chi, evaluation):
         art = ax.scatter(*p[solid].T, c=hyd, cmap="coolwarm", vmin=-limit, vmax=limit,
                          s=4 if three else 8, linewidths=0)
         if three:
-            ax.set_box_aspect(np.ptp(p, axis=0) + d)
+            ax.set_box_aspect(np.ptp(p[body], axis=0) + d)
         else:
             ax.set_aspect("equal")
             ax.axis("off")

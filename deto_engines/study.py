@@ -125,7 +125,9 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None, r
                          "error": str(e).splitlines()[0]})
             continue
         history = [r["objective"] for r in res.history]
-        row = {"variant": v["label"], "engine": eng_name, "final_objective": res.final_objective,
+        row = {"variant": v["label"], "engine": eng_name,
+               "engine_version": type(eng).availability()[1],
+               "final_objective": res.final_objective,
                "iterations": res.iterations, "stopped_by": res.stopped_by,
                "volume_fraction": float(res.chi[model.design_mask].mean()),
                "seconds": round(res.wall_seconds, 2)}
@@ -134,7 +136,7 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None, r
             row.update(zip(("k1", "k2", "k3"), fit_exponential(history)))
         rows.append(row)
         designs.append((v["label"], model, res.chi, history))
-    _write_summary(out, name, rows, designs)
+    _write_summary(out, name, rows, designs, path)
     return rows, out
 
 
@@ -142,14 +144,19 @@ def _slug(label):
     return re.sub(r"[^A-Za-z0-9_.=-]+", "_", str(label)).strip("_")
 
 
-def _write_summary(out, name, rows, designs):
+def _write_summary(out, name, rows, designs, path):
+    """summary.csv / .md / .json (the rows with the study, its file and the version that ran
+    it: the small file a result is traced to) and the designs' and histories' pictures."""
+    from . import __version__
     plt = pyplot()
     keys = write_rows(out / "summary.csv", rows)
     fmt = lambda x: f"{x:.6g}" if isinstance(x, float) else str(x)  # noqa: E731
     md = [f"# Study {name}", "", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     md += ["| " + " | ".join(fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
     (out / "summary.md").write_text("\n".join(md) + "\n")
-    (out / "summary.json").write_text(json.dumps(rows, indent=2))
+    (out / "summary.json").write_text(json.dumps(
+        {"study": name, "study_file": str(path), "deto_version": __version__, "rows": rows},
+        indent=2) + "\n")
     if not designs:
         return
     ncol = min(3, len(designs))

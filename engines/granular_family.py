@@ -1,11 +1,12 @@
 """Granular runs on the LAMMPS family: one input script and data file for LIGGGHTS and LAMMPS,
 which differ only in the atom style and in how the contact law is declared.
 
-The run is plane: spheres at z = 0 in a 3D box, so that every force stays in the x-y plane
-(the engines' granular styles are 3D). Units are the case's own (declared `si`: nothing in the
-run depends on the unit name). The body's bonds are harmonic, one bond type per bond
-(K = k_ij / 2); particle types are chi-map levels, the top level (chi = 1, grains and walls)
-type 1 as LIGGGHTS requires, each with Young's modulus young chi_level^p.
+A plane case runs as spheres at z = 0 in a 3D box, so that every force stays in the x-y plane
+(the engines' granular styles are 3D); a 3D case runs as it is. Units are the case's own
+(declared `si`: nothing in the run depends on the unit name). The body's bonds are harmonic,
+one bond type per bond (K = k_ij / 2); particle types are chi-map levels, the top level
+(chi = 1, grains and walls) type 1 as LIGGGHTS requires, each with Young's modulus
+young chi_level^p.
 Bonded pairs are also in contact (special_bonds lj 1 1 1), as in the other dynamic runs.
 Particles a motion load drives are frozen (fix freeze: no force, no torque) after their
 velocity is set, so they keep it; the force the rest exerts on them is what freeze reports,
@@ -28,10 +29,11 @@ def write_granular_data(path, model, chi, u0):
     sphere + bond, types = chi-map levels), one bond type per bond with its coefficients."""
     types = len(model.chi_map.levels) - model.chi_map.level_index(chi)     # 1: chi = 1
     x = np.zeros((model.n, 3))
-    x[:, :2] = model.positions + u0
+    x[:, :model.dim] = model.positions + u0
     reach = np.ptp(model.positions, axis=0).max() + 10 * model.length_scale
     lo, hi = x.min(0) - reach, x.max(0) + reach
-    lo[2], hi[2] = -model.length_scale, model.length_scale
+    if model.dim == 2:
+        lo[2], hi[2] = -model.length_scale, model.length_scale
     k = model.bond_stiffness(chi)
     density = model.masses / (np.pi / 6 * model.diameters ** 3)
     m = len(model.bonds)
@@ -91,19 +93,21 @@ def granular_script(model, sim, dialect, data="model.data", dump="records.dump")
              f"group walls id {id_ranges(np.flatnonzero(g.walls) + 1)}",
              f"group grains id {id_ranges(np.flatnonzero(g.grains) + 1)}",
              "group mobile subtract all walls"]
+
+    def xyz(v):
+        return " ".join(f"{c:.17g}" for c in (*v, 0.0)[:3])
+
     gmag = float(np.linalg.norm(g.gravity))
     if gmag > 0:
-        gx, gy = g.gravity / gmag
-        lines.append(f"fix gravity grains gravity {gmag:.17g} vector {gx:.17g} {gy:.17g} 0.0")
+        lines.append(f"fix gravity grains gravity {gmag:.17g} vector {xyz(g.gravity / gmag)}")
     power = []
     driven = np.flatnonzero(sim.driven)
     velocities, which = np.unique(sim.motion[driven], axis=0, return_inverse=True)
     for k, v in enumerate(velocities):
         ids = driven[which.ravel() == k] + 1
-        lines += [f"group drive{k} id {id_ranges(ids)}",
-                  f"velocity drive{k} set {v[0]:.17g} {v[1]:.17g} 0.0",
+        lines += [f"group drive{k} id {id_ranges(ids)}", f"velocity drive{k} set {xyz(v)}",
                   f"fix drive{k} drive{k} freeze"]
-        power.append(f"f_drive{k}[1]*({v[0]:.17g})+f_drive{k}[2]*({v[1]:.17g})")
+        power.append("+".join(f"f_drive{k}[{a + 1}]*({c:.17g})" for a, c in enumerate(v)))
     lines += ["fix integrate mobile nve/sphere",
               f"variable power equal -({'+'.join(power)})",
               f"fix power all ave/time 1 {every} {every} v_power",
@@ -121,8 +125,9 @@ def read_granular_run(model, sim, log_text, dump_path):
     """The Trajectory of a granular run from its dump and the power column of its log."""
     frames = read_frames(dump_path, model.n)
     steps = np.array([f[0] for f in frames])
-    x = np.array([f[1][:, 1:3] for f in frames])
-    v = np.array([f[1][:, 4:6] for f in frames])
+    dim = model.dim
+    x = np.array([f[1][:, 1:1 + dim] for f in frames])
+    v = np.array([f[1][:, 4:4 + dim] for f in frames])
     rows, lines = [], log_text.splitlines()
     for i, line in enumerate(lines):
         if line.split()[:1] == ["Step"]:

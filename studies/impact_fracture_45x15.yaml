@@ -2,7 +2,7 @@
 # C = alpha U_frac + beta U* with (alpha, beta) = (0, 1), (0.5, 0.5), (1, 0); weights are
 # alpha / U_frac and beta / U* of the uniform design (cases/impact_fracture_45x15.yaml).
 # Finite differences over every design particle for the impact (~670 runs per iteration,
-# ~7 min on one core), direct for the static load; each variant checkpoints every iteration
+# ~20 min on one core), direct for the static load; each variant checkpoints every iteration
 # under validation/impact-45x15/, so `deto study studies/impact_fracture_45x15.yaml --resume`
 # continues where an interrupted run stopped.
 name: impact-fracture-45x15

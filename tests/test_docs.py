@@ -105,6 +105,20 @@ def test_validation_tables_are_the_committed_summaries():
         in text
     gaps = " / ".join(f"{100 * r:.1f}" for r in granular["start_design_engines"]["rel_difference"])
     assert f"differs by {gaps} %" in text
+    halves = " / ".join(f"{1e6 * granular['half_solid_paddles'][k]['flow_energy']:.1f}"
+                        for k in ("front", "middle", "back"))
+    assert f"gives {halves} uJ" in text
+    blade = json.loads((root / "validation/results/granular_blade_3d.json").read_text())
+    assert f"{blade['particles']['total']:,} particles" in text
+    assert f"{blade['particles']['grains']:,} grains" in text
+    for name in ("liggghts", "lammps"):
+        run = blade["engines"][name]
+        assert f"| {run['seconds_per_run']:.1f} s" in text or f"{run['seconds_per_run']:.1f} s |" \
+            in text
+        assert f"{1e6 * run['flow_energy']:.2f} uJ" in text
+        assert f"{run['seconds_per_iteration_one_core'] / 3600:.1f} h" in text
+    gaps = " / ".join(f"{100 * r:.1f}" for r in blade["start_design_engines"]["rel_difference"])
+    assert f"differ by {gaps} %" in text
     cantilever = json.loads((root / "validation/results/cantilever_3d.json").read_text())
     reference = cantilever["runs"][0]
     assert f"{reference['final_objective']:.6f} J" in text

@@ -167,6 +167,76 @@ def test_liggghts_and_lammps_agree_on_a_granular_run():
         assert np.abs(fa - fb).max() < tolerance * fa[-1], friction
 
 
+
+def paddle_3d(steps=1000, restitution=1.0, gravity=(0.0, 0.0, 0.0)):
+    """A 3 x 2 x 6 HCP blade (30 particles, its top layer driven along x) in a loose 3D bed of
+    1.6-2 mm grains, 22 x 16 x 10 mm; the floor across z, walls at both ends of x and y."""
+    top = 0.0065
+    up = [[None, None], [None, None], [top, None]]
+    return {
+        "name": "paddle-3d",
+        "engine": "liggghts",
+        "geometry": {"lattice": "hcp3d", "nelx": 3, "nely": 2, "nelz": 6, "diameter": D},
+        "interaction": {"potential": "harmonic", "k0": 2000.0, "density": 2500.0},
+        "design": {"volume_fraction": 0.5, "chi_min": 1e-3, "chi_map": {"levels": 11},
+                   "fixed": [{"select": {"box": up}, "chi": 1.0}]},
+        "filter": {"radius": 1.5 * D},
+        "granular": {"bed": {"box": [[-0.008, 0.014], [-0.006, 0.01], [-0.006, 0.004]],
+                             "diameter": [1.6e-3, 2.0e-3], "seed": 3},
+                     "container": [[-0.008, 0.014], [-0.006, 0.01], [-0.006, 0.02]],
+                     "young": 5e6, "poisson": 0.3, "restitution": restitution,
+                     "friction": 0.0, "gravity": list(gravity)},
+        "simulations": [{"name": "stir", "type": "dynamic", "objective": "flow_energy",
+                         "maximise": True, "timestep": 5e-6, "steps": steps,
+                         "record_every": 100,
+                         "loads": [{"select": {"box": up}, "motion": [1.0, 0.0, 0.0]}]}],
+    }
+
+
+def test_a_3d_bed_has_a_floor_across_z_and_four_walls():
+    data = paddle_3d()
+    m = Model.from_case(parse_case(data))
+    g = m.granular
+    body = ~(g.grains | g.walls)
+    assert body.sum() == 30 and g.grains.sum() > 300
+    w, r = m.positions[g.walls], 0.5 * D
+    assert np.isclose(w[:, 2].min(), -0.006 - r) and w[:, 2].max() <= 0.02
+    for axis, (lo, hi) in enumerate([(-0.008, 0.014), (-0.006, 0.01)]):
+        assert np.isclose(w[:, axis].min(), lo - r) and np.isclose(w[:, axis].max(), hi + r)
+    assert len(np.unique(w, axis=0)) == len(w)             # the walls' shared edges once
+    assert (m.positions[g.grains, 2] > -0.006).all()
+    bad = copy.deepcopy(data)
+    bad["granular"]["container"] = bad["granular"]["container"][:2]
+    with pytest.raises(CaseError, match="granular.container"):
+        parse_case(bad)
+    bad = copy.deepcopy(data)
+    bad["granular"]["gravity"] = [0.0, -9.81]
+    with pytest.raises(CaseError, match="granular.gravity"):
+        parse_case(bad)
+
+
+@needs_both
+def test_a_3d_run_balances_its_flow_energy_on_both_engines_and_they_agree():
+    """The 3D blade through a 3D bed, elastic contacts, no friction or gravity: on each engine
+    the flow energy is the kinetic, bond and Hertz energy gained (measured 9e-4 with 2,000
+    steps, the Hertz part most of it), and the two engines' flow energies agree to round-off
+    growth."""
+    m = Model.from_case(parse_case(paddle_3d()))
+    chi = m.initial_design()
+    body = ~(m.granular.grains | m.granular.walls)
+    chi[np.flatnonzero(body)[::3]] = 1.0
+    flows = []
+    for engine in (LiggghtsEngine, LammpsEngine):
+        r = run(engine(), m, chi)
+        s = r.series
+        stored = (s["kinetic"][-1] - s["kinetic"][0] + s["strain"][-1] - s["strain"][0]
+                  + hertz_energy(m, chi, m.positions + r.displacement)
+                  - hertz_energy(m, chi, m.positions))
+        assert s["flow"][-1] > 0
+        assert abs(s["flow"][-1] - stored) < 2e-3 * s["flow"][-1], engine.name
+        flows.append(s["flow"])
+    assert np.abs(flows[0] - flows[1]).max() < 1e-6 * flows[0][-1]
+
 @needs_liggghts
 def test_runs_repeat_exactly_and_a_level_step_changes_them():
     """Finite differences need the run to be a function of chi: the same design twice gives

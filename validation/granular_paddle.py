@@ -77,6 +77,22 @@ def fd_gradient_of(engine_name, model, chi):
         return fd_gradient(pool, model, model.simulations[0], chi)[0]
 
 
+def half_solid_paddles(model, engine="liggghts"):
+    """{part: flow energy} of 0-1 paddles at about the start's volume: only the front, middle
+    or back half of the design particles (by x) solid, the rest void."""
+    d = np.flatnonzero(model.design_mask)
+    x = model.positions[d, 0]
+    mid = np.median(x)
+    out = {}
+    for part, pick in {"front": x > mid, "middle": np.abs(x - mid) < 0.55 * model.length_scale,
+                       "back": x < mid}.items():
+        chi = model.initial_design()
+        chi[d] = np.where(pick, 1.0, model.chi_min)
+        out[part] = {"solid_particles": int(pick.sum()),
+                     "flow_energy": float(trajectory(engine, model, chi)[1][-1])}
+    return out
+
+
 def correlation(a, b):
     return float(np.corrcoef(a, b)[0, 1])
 
@@ -118,6 +134,7 @@ def main(out_json="validation/results/granular_paddle.json", img="docs/img/valid
     solid[model.design_mask] = 1.0
     summary["solid_paddle_flow_energy"] = {e: float(trajectory(e, model, solid)[1][-1])
                                            for e in ENGINES}
+    summary["half_solid_paddles"] = half_solid_paddles(model)
     # the engines on the start design, over time
     series = {e: trajectory(e, model, start) for e in ENGINES}
     t, fa, frame_start = series["liggghts"]
