@@ -12,7 +12,7 @@ design:
   fixed: [{select: {box: [[null, null], [null, null], [0.016, null]]}, chi: 1.0}]
 filter: {radius: 5.0e-3}
 granular:
-  bed: {box: [[-0.03, 0.05], [-0.006, 0.024], [-0.006, 0.03]], diameter: [1.6e-3, 2.0e-3],
+  bed: {box: [[-0.03, 0.05], [-0.006, 0.024], [-0.006, 0.029]], diameter: [1.6e-3, 2.0e-3],
         seed: 1}
   container: [[-0.03, 0.05], [-0.006, 0.024], [-0.006, 0.036]]
   young: 5.0e6

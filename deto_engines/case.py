@@ -826,8 +826,9 @@ def _granular_section(r, data, base, dim, interaction, design, simulations):
     g = r.section(data["granular"], key, ("bed", "container", "young", "poisson",
                                           "restitution", "friction", "gravity"),
                   required=("bed", "container", "young", "gravity"))
-    if dim not in (2, 3):
-        r.fail(key, "a 2D or 3D body", dim)
+    if dim is None:          # a particle file, read with the model: the container says which
+        given = g["container"]
+        dim = len(given) if isinstance(given, list) and len(given) in (2, 3) else 2
     if design.chi_map.kind != "levels" or design.materials:
         r.fail("design.chi_map", "{levels: N} with one material: each level is a particle "
                "type with its own contact modulus", design.chi_map.kind)

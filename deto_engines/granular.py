@@ -48,17 +48,24 @@ def loose_packing(box, diameters, seed):
     lo, hi = np.array(box, dtype=float).T
     dim = len(lo)
     rise = d_max * np.sqrt(3) / 2 if dim == 2 else d_max
-    layers = int(np.floor((hi[-1] - lo[-1] - d_max) / rise)) + 1
+    layers = int(np.floor((hi[-1] - lo[-1] - d_max) / rise + 1e-9)) + 1
     pos = []
     for j in range(max(layers, 0)):
         shift = 0.5 * d_max * (j % 2)
-        axes = [np.arange(a + 0.5 * d_max + shift, b - 0.5 * d_max + 1e-12 * d_max, d_max)
+        axes = [_row(a + 0.5 * d_max + shift, b - 0.5 * d_max, d_max)
                 for a, b in zip(lo[:-1], hi[:-1])]
         axes.append(np.array([lo[-1] + 0.5 * d_max + j * rise]))
         pos.append(np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim))
     pos = np.vstack(pos) if pos else np.zeros((0, dim))
     diam = np.random.default_rng(seed).uniform(d_min, d_max, len(pos))
     return pos, diam
+
+
+def _row(first, last, pitch):
+    """first, first + pitch, ... up to last, as numpy.arange spaces them, but counted from the
+    span: a box moved far from the origin or given in other units holds the same points."""
+    count = max(int(np.floor((last - first) / pitch + 1e-9)) + 1, 0)
+    return first + ((first + pitch) - first) * np.arange(count)
 
 
 def container_walls(container, diameter):
@@ -68,9 +75,10 @@ def container_walls(container, diameter):
     container."""
     lo, hi = np.array(container, dtype=float).T
     dim, r = len(lo), 0.5 * diameter
-    across = [np.linspace(lo[a] - r, hi[a] + r, int(np.ceil((hi[a] - lo[a]) / diameter)) + 2)
+    across = [np.linspace(lo[a] - r, hi[a] + r,
+                          int(np.ceil((hi[a] - lo[a]) / diameter - 1e-9)) + 2)
               for a in range(dim - 1)]
-    up = np.arange(lo[-1] - r + diameter, hi[-1] + 1e-9 * diameter, diameter)
+    up = _row(lo[-1] - r + diameter, hi[-1], diameter)
 
     def grid(axes):
         return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
@@ -92,6 +100,9 @@ def bed_particles(case, body_positions, body_diameters):
     refused."""
     g, path = case.granular, case.path
     dim = body_positions.shape[1]
+    if len(g.container) != dim:
+        raise CaseError(path, "granular.container", f"{dim} [lo, hi] pairs (the body is {dim}D)",
+                        g.container)
     columns = "x, y, diameter" if dim == 2 else "x, y, z, diameter"
     if g.file is not None:
         try:

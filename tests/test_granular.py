@@ -168,6 +168,50 @@ def test_liggghts_and_lammps_agree_on_a_granular_run():
 
 
 
+
+def in_mm_far_away(data, body, shift, folder):
+    """The paddle case in (mm, ms, g) units with its body as a particle file, every position
+    moved by `shift` (m): forces in N, energies in mJ, speeds unchanged (m/s = mm/ms)."""
+    d, L = copy.deepcopy(data), 1e3
+
+    def box(b):
+        return [[None if v is None else (v + s) * L for v in axis] for axis, s in zip(b, shift)]
+    path = folder / "body.csv"
+    np.savetxt(path, (body + shift) * L, delimiter=",", header="x,y", comments="")
+    d["geometry"] = {"lattice": "file", "file": str(path), "diameter": D * L}
+    d["interaction"].update(k0=data["interaction"]["k0"] / L,              # N/mm
+                            density=data["interaction"]["density"] / L ** 2)   # g/mm^3
+    d["design"]["fixed"][0]["select"]["box"] = box(data["design"]["fixed"][0]["select"]["box"])
+    d["filter"]["radius"] *= L
+    g = d["granular"]
+    g["bed"].update(box=box(g["bed"]["box"]), diameter=[v * L for v in g["bed"]["diameter"]])
+    g.update(container=box(g["container"]), young=g["young"] / L ** 2,    # N/mm^2
+             gravity=[v / L for v in g["gravity"]])                       # mm/ms^2
+    s = d["simulations"][0]
+    s["timestep"] *= L                                                    # ms
+    s["loads"][0]["select"]["box"] = box(s["loads"][0]["select"]["box"])
+    return d
+
+
+@needs_both
+@pytest.mark.parametrize("engine", [LiggghtsEngine, LammpsEngine], ids=["liggghts", "lammps"])
+def test_units_and_the_origin_do_not_change_a_granular_run(engine, tmp_path):
+    """The paddle with friction and gravity in SI at the origin, and as a particle file in
+    (mm, ms, g) 37 m away: the same bed and the same flow energy (in mJ there) to round-off
+    growth (measured 4e-7 .. 1e-6)."""
+    data = paddle(speed=1.0)
+    m = Model.from_case(parse_case(data))
+    body = ~(m.granular.grains | m.granular.walls)
+    far = Model.from_case(parse_case(in_mm_far_away(data, m.positions[body],
+                                                    np.array([37.0, -12.0]), tmp_path)))
+    assert far.n == m.n and np.array_equal(far.design_mask, m.design_mask)
+    assert np.allclose(far.positions / 1e3 - [37.0, -12.0], m.positions, rtol=0, atol=1e-12)
+    chi = m.initial_design()
+    chi[np.flatnonzero(m.design_mask)[::2]] = 0.1
+    a = run(engine(), m, chi).series["flow"]
+    b = run(engine(), far, chi).series["flow"] / 1e3
+    assert a[-1] > 0 and np.abs(a - b).max() < 1e-5 * a[-1]
+
 def paddle_3d(steps=1000, restitution=1.0, gravity=(0.0, 0.0, 0.0)):
     """A 3 x 2 x 6 HCP blade (30 particles, its top layer driven along x) in a loose 3D bed of
     1.6-2 mm grains, 22 x 16 x 10 mm; the floor across z, walls at both ends of x and y."""
@@ -193,7 +237,7 @@ def paddle_3d(steps=1000, restitution=1.0, gravity=(0.0, 0.0, 0.0)):
     }
 
 
-def test_a_3d_bed_has_a_floor_across_z_and_four_walls():
+def test_a_3d_bed_has_a_floor_across_z_and_four_walls(tmp_path):
     data = paddle_3d()
     m = Model.from_case(parse_case(data))
     g = m.granular
@@ -213,6 +257,14 @@ def test_a_3d_bed_has_a_floor_across_z_and_four_walls():
     bad["granular"]["gravity"] = [0.0, -9.81]
     with pytest.raises(CaseError, match="granular.gravity"):
         parse_case(bad)
+    plane = tmp_path / "plane.csv"                  # a plane particle file in a 3D container
+    np.savetxt(plane, m.positions[body, :2], delimiter=",", header="x,y", comments="")
+    bad = copy.deepcopy(data)
+    bad["geometry"] = {"lattice": "file", "file": str(plane), "diameter": D}
+    bad["design"]["fixed"][0]["select"] = {"ids": [1]}
+    bad["simulations"][0]["loads"][0] = {"select": {"ids": [1]}, "motion": [1.0, 0.0]}
+    with pytest.raises(CaseError, match=r"granular.container.*2 \[lo, hi\] pairs"):
+        Model.from_case(parse_case(bad))
 
 
 @needs_both

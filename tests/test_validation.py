@@ -1,6 +1,7 @@
 """The shipped validation cases and studies: they load, and the fast ones reproduce the
 thesis's qualitative findings."""
 import copy
+import json
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +85,10 @@ def test_penalty_study_orders_the_objective(tmp_path):
     assert all(r["k3"] > 0 for r in rows)
     for name in ("summary.csv", "summary.md", "designs.png", "convergence.png"):
         assert (out / name).is_file()
+    summary = json.loads((out / "summary.json").read_text())   # what a result is traced to
+    assert summary["study_file"] == str(study) and summary["deto_version"]
+    assert [r["final_objective"] for r in summary["rows"]] == c
+    assert all(r["engine_version"].startswith("scipy") for r in summary["rows"])
 
 
 def test_an_interrupted_study_resumes_where_its_variants_stopped(tmp_path):
