@@ -134,3 +134,52 @@ def test_validation_tables_are_the_committed_summaries():
     on_reference = cantilever["second_design_on_first_engine"]
     assert f"{on_reference['objective']:.8f} J" in text
     assert f"{on_reference['rel_difference']:.1e}" in text
+
+
+def _row(text, start):
+    """The docs' table row that starts with `start`."""
+    rows = [line for line in text.splitlines() if line.startswith(f"| {start}")]
+    assert len(rows) == 1, start
+    return rows[0]
+
+
+def test_chapter_4_table_is_the_committed_study_and_run_summaries():
+    """The Chapter 4 table of docs/validation.md quotes the studies' summary.json and the
+    runs' result.json that `make validate` copies to validation/results (versions, engine,
+    options and figures in each)."""
+    import json
+    results = DOCS.parent / "validation/results"
+    text = (DOCS / "validation.md").read_text()
+
+    def rows(study):
+        return json.loads((results / f"study-{study}.json").read_text())["rows"]
+
+    def run(name):
+        return json.loads((results / f"run-{name}.json").read_text())
+
+    def g4(v):
+        return f"{v:.4g}"
+    penalty = rows("penalty")
+    line = _row(text, "penalty p = 1 / 2 / 3")
+    assert " / ".join(g4(r["final_objective"]) for r in penalty) + " J" in line
+    assert " / ".join(str(r["iterations"]) for r in penalty) + " it." in line
+    fits = "; ".join(f"p{p}: {r['k1']:.4g}, {r['k2']:.3g}, {r['k3']:.3g}"
+                     for p, r in zip((1, 2, 3), penalty))
+    assert fits in _row(text, "Table 4.2 fits")
+    line = _row(text, "filter r_min off")
+    labels = ["off", "1.1 D", "1.5 D", "2 D", "2.5 D", "3 D"]
+    for label, r in zip(labels, rows("filter")):
+        assert f"{label} {g4(r['final_objective'])}" in line, label
+    line = _row(text, "volume fraction 0.5 .. 0.7")
+    assert ", ".join(g4(r["final_objective"]) for r in rows("volume-fraction")) + " J" in line
+    line = _row(text, "mesh, r_min 1.5 mm")
+    for r in rows("mesh"):
+        assert f"{g4(r['final_objective'])} J" in line, r["variant"]
+    for start, name, digits in (("simply supported beam", "simply-supported-beam", 5),
+                                ("pinned beam", "pinned-beam", 4),
+                                ("two-load cantilever", "two-load-cantilever", 4)):
+        r = run(name)
+        shown = f"{r['final_objective']:.{digits}g} J, {r['iterations']} it."
+        assert shown in _row(text, start), name
+        assert r["engine_version"] and r["deto_version"]
+    assert f"{run('l-shape')['final_objective']:#.3g} J" in _row(text, "L-shape")
