@@ -117,7 +117,8 @@ def bed_particles(case, body_positions, body_diameters):
         pos, diam = loose_packing(g.box, g.diameter, g.seed)
     lo, hi = np.array(g.container, dtype=float).T
     # centres: a settled grain nestles between the wall particles, below their tops
-    outside = (pos[:, :-1] < lo[:-1]).any(1) | (pos[:, :-1] > hi[:-1]).any(1) | (pos[:, -1] < lo[-1])
+    across = pos[:, :-1]
+    outside = (across < lo[:-1]).any(1) | (across > hi[:-1]).any(1) | (pos[:, -1] < lo[-1])
     if outside.any():
         raise CaseError(path, "granular.bed", "grain centres inside the container (above its "
                         "floor, between its walls)", f"{int(outside.sum())} outside, e.g. "
@@ -161,9 +162,8 @@ def settle(engine, model, steps):
     grains' root-mean-square speed at the end). Every design then starts from the same
     packing."""
     sim = next(s for s in model.simulations if s.driven is not None)
-    body = ~(model.granular.grains | model.granular.walls)
     held = replace(sim, name="settle", steps=steps, record_every=steps,
-                   motion=np.zeros_like(sim.motion), driven=body, objective="flow_energy",
+                   motion=np.zeros_like(sim.motion), driven=model.body, objective="flow_energy",
                    weight=1.0, statistic="final")
     engine.setup(replace(model, simulations=[held]))
     result = engine.evaluate(np.ones(model.n)).results["settle"]

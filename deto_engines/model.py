@@ -110,12 +110,20 @@ class Model:
         return float(np.median(self.diameters))
 
     @property
+    def body(self):
+        """The bonded body's particles: all of them, or all but a granular bed's grains and
+        walls."""
+        if self.granular is None:
+            return np.ones(self.n, dtype=bool)
+        return ~(self.granular.grains | self.granular.walls)
+
+    @property
     def filter_groups(self):
         """Particles filtered together: each material's, and the body apart from a granular
         bed (grains are no neighbours of the design), or None: all together."""
         if self.granular is None:
             return self.material
-        return (self.granular.grains | self.granular.walls).astype(int)
+        return (~self.body).astype(int)
 
     @property
     def material(self):

@@ -104,8 +104,7 @@ def draw_design(fig, ax, model, chi, bed=True):
     chi > 0.5); in 2D a granular bed's grains in sand colour and its walls in grey around the
     body (bed=False: the body alone)."""
     p, d = model.positions, float(np.median(model.diameters))
-    g = model.granular
-    body = np.ones(model.n, dtype=bool) if g is None else ~(g.grains | g.walls)
+    g, body = model.granular, model.body
     if model.dim == 2:
         shown = p if bed else p[body]
         ax.set_xlim(shown[:, 0].min() - d, shown[:, 0].max() + d)
@@ -191,9 +190,8 @@ def plot_stress(path, model, chi, evaluation):
     names = [name for name in fields if name.startswith("shyd_")]
     if not names:
         return
-    solid = np.asarray(chi) > 0.5
-    if model.granular is not None:           # bond stress: the body's; grains have no bonds
-        solid &= ~(model.granular.grains | model.granular.walls)
+    body = model.body                        # bond stress: grains have no bonds
+    solid = (np.asarray(chi) > 0.5) & body
     p, d = model.positions, float(np.median(model.diameters))
     three = model.dim == 3
     fig = plt.figure(figsize=(7 * len(names), 6 if three else 3.5))

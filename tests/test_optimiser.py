@@ -12,7 +12,7 @@ from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict
+from conftest import beam_dict, block_dict
 
 
 class Interrupt:
@@ -99,6 +99,18 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     assert [r["objective"] for r in rows2[:5]] == [r["objective"] for r in rows]
     assert json.loads((out / "result.json").read_text())["iterations"] == 6
 
+
+
+def test_a_3d_run_draws_its_design_and_stress(tmp_path):
+    """3D pictures: the solid particles in 3D axes, the hydrostatic stress likewise."""
+    data = block_dict(nelx=6, nely=4, nelz=3)
+    data["optimiser"] = {"max_iterations": 2}
+    data["output"] = {"directory": str(tmp_path / "out"), "dump_every": 0}
+    case = tmp_path / "block.yaml"
+    case.write_text(yaml.safe_dump(data))
+    assert main(["run", str(case), "--quiet"]) == 0
+    for f in ("design.png", "stress.png", "final.vtu"):
+        assert (tmp_path / "out" / f).stat().st_size > 1000, f
 
 def test_cli_evaluate_json(tmp_path, capsys):
     data = beam_dict(nelx=10, nely=4)

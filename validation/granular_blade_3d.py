@@ -45,7 +45,7 @@ def main(out_json="validation/results/granular_blade_3d.json", img="docs/img/val
         "case": "cases/granular_blade_3d.yaml",
         "command": "python validation/granular_blade_3d.py",
         "machine": {"cores": os.cpu_count(), "load_average_before": load},
-        "particles": {"total": model.n, "body": int((~(g.grains | g.walls)).sum()),
+        "particles": {"total": model.n, "body": int(model.body.sum()),
                       "design": design, "grains": int(g.grains.sum()),
                       "walls": int(g.walls.sum())},
         "steps": model.simulations[0].steps,
@@ -68,7 +68,7 @@ def picture(model, rows, path):
     middle seen from the side, grains coloured by speed, the blade dark."""
     plt = pyplot()
     g = model.granular
-    body = ~(g.grains | g.walls)
+    body = model.body
     x, v = rows[:, 1:4], np.linalg.norm(rows[:, 4:7], axis=1)
     mid = 0.5 * (model.positions[body, 1].min() + model.positions[body, 1].max())
     slab = np.abs(x[:, 1] - mid) < 2e-3
