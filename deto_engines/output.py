@@ -289,24 +289,23 @@ class RunWriter:
                 "" if np.isnan(r["change"]) else f"{r['change']:.6g}", f"{r['seconds']:.4f}"] + \
             [f"{r['simulations'][s]:.12g}" for s in self.sim_names]
 
+    def _write_history(self, rows, mode):
+        """history.csv opened for each write, so that the file on disk is always the one
+        written to (a checkout or copy that replaces it during a run does not cut it off)."""
+        with open(self.dir / "history.csv", mode, newline="") as fh:
+            csv.writer(fh).writerows(rows)
+
     def on_start(self, model, history, max_iterations):
-        self.csv = open(self.dir / "history.csv", "w", newline="")
-        self.writer = csv.writer(self.csv)
-        self.writer.writerow(["iteration", "objective", "volume_fraction", "change", "seconds"]
-                             + self.sim_names)
-        for r in history:
-            self.writer.writerow(self._row(r))
-        self.csv.flush()
+        header = ["iteration", "objective", "volume_fraction", "change", "seconds"]
+        self._write_history([header + self.sim_names] + [self._row(r) for r in history], "w")
 
     def on_iteration(self, it, chi, evaluation, row):
-        self.writer.writerow(self._row(row))
-        self.csv.flush()
+        self._write_history([self._row(row)], "a")
         if self.dump_every and it % self.dump_every == 0:
             write_dump(self.dir / "dumps" / f"design.{it:05d}.lammpstrj", self.model, chi,
                        evaluation, it)
 
     def on_finish(self, result):
-        self.csv.close()
         model = self.model
         np.save(self.dir / "chi.npy", result.chi)
         write_dump(self.dir / "dumps" / f"design.{result.iterations:05d}.lammpstrj", model,

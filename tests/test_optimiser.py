@@ -1,6 +1,8 @@
 """The optimiser end to end on the reference engine: convergence, resume, CLI outputs."""
 import csv
 import json
+import os
+import shutil
 
 import numpy as np
 import pytest
@@ -111,6 +113,34 @@ def test_a_3d_run_draws_its_design_and_stress(tmp_path):
     assert main(["run", str(case), "--quiet"]) == 0
     for f in ("design.png", "stress.png", "final.vtu"):
         assert (tmp_path / "out" / f).stat().st_size > 1000, f
+
+
+class ReplaceHistory:
+    """Replaces history.csv by a copy of itself during the run, as a checkout would."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def on_iteration(self, it, chi, ev, row):
+        if it == 1:
+            copy = self.path.with_suffix(".copy")
+            shutil.copy(self.path, copy)
+            os.replace(copy, self.path)
+
+
+def test_history_csv_keeps_every_row_when_the_file_is_replaced_during_a_run(tmp_path):
+    from deto_engines.output import RunWriter
+    data = beam_dict(nelx=20, nely=6)
+    data["optimiser"] = {"max_iterations": 4, "stop": ["change"], "tolerance": 0.0}
+    case = parse_case(data)
+    model = Model.from_case(case)
+    writer = RunWriter(tmp_path, model, "reference", dump_every=0)
+    with ReferenceEngine() as eng:
+        eng.setup(model)
+        Optimiser(model, eng, case.optimiser, None,
+                  [writer, ReplaceHistory(tmp_path / "history.csv")]).run()
+    rows = list(csv.DictReader(open(tmp_path / "history.csv")))
+    assert [r["iteration"] for r in rows] == ["0", "1", "2", "3", "4"]
 
 def test_cli_evaluate_json(tmp_path, capsys):
     data = beam_dict(nelx=10, nely=4)
