@@ -119,6 +119,14 @@ def test_validation_tables_are_the_committed_summaries():
         assert f"{run['seconds_per_iteration_one_core'] / 3600:.1f} h" in text
     gaps = " / ".join(f"{100 * r:.1f}" for r in blade["start_design_engines"]["rel_difference"])
     assert f"differ by {gaps} %" in text
+    noise = json.loads((root / "validation/results/impact_45x15_fd_noise.json").read_text())
+    large = noise["large"]
+    assert f"{large['count']} of them" in text and f"for {len(noise['particles'])} particles" \
+        in text
+    assert f"Of those {large['count']}, only {round(large['sign_agreement'] * large['count'])}" \
+        in text
+    assert f"The other {len(noise['particles']) - large['count']}" in text
+    assert f"median {100 * noise['small_rel_mismatch']:.0f} %" in text
     cantilever = json.loads((root / "validation/results/cantilever_3d.json").read_text())
     reference = cantilever["runs"][0]
     assert f"{reference['final_objective']:.6f} J" in text
