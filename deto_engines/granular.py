@@ -55,7 +55,7 @@ def loose_packing(box, diameters, seed):
         axes = [_row(a + 0.5 * d_max + shift, b - 0.5 * d_max, d_max)
                 for a, b in zip(lo[:-1], hi[:-1])]
         axes.append(np.array([lo[-1] + 0.5 * d_max + j * rise]))
-        pos.append(np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim))
+        pos.append(_grid(axes))
     pos = np.vstack(pos) if pos else np.zeros((0, dim))
     diam = np.random.default_rng(seed).uniform(d_min, d_max, len(pos))
     return pos, diam
@@ -66,6 +66,11 @@ def _row(first, last, pitch):
     span: a box moved far from the origin or given in other units holds the same points."""
     count = max(int(np.floor((last - first) / pitch + 1e-9)) + 1, 0)
     return first + ((first + pitch) - first) * np.arange(count)
+
+
+def _grid(axes):
+    """Every combination of the axes' coordinates, one point per row, the last axis fastest."""
+    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
 
 
 def container_walls(container, diameter):
@@ -79,15 +84,11 @@ def container_walls(container, diameter):
                           int(np.ceil((hi[a] - lo[a]) / diameter - 1e-9)) + 2)
               for a in range(dim - 1)]
     up = _row(lo[-1] - r + diameter, hi[-1], diameter)
-
-    def grid(axes):
-        return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
-
-    parts = [grid(across + [np.array([lo[-1] - r])])]
+    parts = [_grid(across + [np.array([lo[-1] - r])])]
     for a in range(dim - 1):
         for at in (lo[a] - r, hi[a] + r):
             axes = across[:a] + [np.array([at])] + across[a + 1:] + [up]
-            parts.append(grid(axes))
+            parts.append(_grid(axes))
     pos = np.vstack(parts)
     _, first = np.unique(pos, axis=0, return_index=True)     # 3D: edges shared by two walls
     pos = pos[np.sort(first)]

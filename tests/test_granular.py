@@ -92,7 +92,7 @@ def test_case_keys_are_checked():
 def test_the_model_holds_body_grains_and_walls():
     m = Model.from_case(parse_case(paddle()))
     g = m.granular
-    body = ~(g.grains | g.walls)
+    body = m.body
     assert body.sum() == 20 and g.grains.sum() > 100 and g.walls.sum() > 30
     assert (m.bonds < body.sum()).all()                    # bonds only within the body
     assert m.supported[g.walls].all() and not m.supported[~g.walls].any()
@@ -139,7 +139,7 @@ def test_flow_energy_balances_the_energy_the_run_stores(engine):
     m = Model.from_case(parse_case(paddle(steps=2000, friction=0.0, restitution=1.0,
                                           gravity=(0.0, 0.0), speed=1.0)))
     chi = m.initial_design()
-    body = ~(m.granular.grains | m.granular.walls)
+    body = m.body
     chi[np.flatnonzero(body)[::3]] = 1.0                  # several levels in contact
     r = run(engine(), m, chi)
     s = r.series
@@ -201,7 +201,7 @@ def test_units_and_the_origin_do_not_change_a_granular_run(engine, tmp_path):
     growth (measured 4e-7 .. 1e-6)."""
     data = paddle(speed=1.0)
     m = Model.from_case(parse_case(data))
-    body = ~(m.granular.grains | m.granular.walls)
+    body = m.body
     far = Model.from_case(parse_case(in_mm_far_away(data, m.positions[body],
                                                     np.array([37.0, -12.0]), tmp_path)))
     assert far.n == m.n and np.array_equal(far.design_mask, m.design_mask)
@@ -241,7 +241,7 @@ def test_a_3d_bed_has_a_floor_across_z_and_four_walls(tmp_path):
     data = paddle_3d()
     m = Model.from_case(parse_case(data))
     g = m.granular
-    body = ~(g.grains | g.walls)
+    body = m.body
     assert body.sum() == 30 and g.grains.sum() > 300
     w, r = m.positions[g.walls], 0.5 * D
     assert np.isclose(w[:, 2].min(), -0.006 - r) and w[:, 2].max() <= 0.02
@@ -275,7 +275,7 @@ def test_a_3d_run_balances_its_flow_energy_on_both_engines_and_they_agree():
     growth."""
     m = Model.from_case(parse_case(paddle_3d()))
     chi = m.initial_design()
-    body = ~(m.granular.grains | m.granular.walls)
+    body = m.body
     chi[np.flatnonzero(body)[::3]] = 1.0
     flows = []
     for engine in (LiggghtsEngine, LammpsEngine):
