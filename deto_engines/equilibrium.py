@@ -23,7 +23,7 @@ import numpy as np
 from .errors import ConvergenceError, EngineError, MechanismError
 from .mechanics import bond_energy, internal_force, saddle
 from .scaling import jacobi_masses
-from .tangent import AMG_TOLERANCE, Tangent, forcing
+from .tangent import AMG_TOLERANCE, Tangent, forcing, predict
 
 log = logging.getLogger(__name__)
 EPS = np.finfo(float).eps
@@ -58,6 +58,7 @@ class NewtonCorrector:
         fixed = (model.supported | sim.imposed).ravel()
         free = ~fixed
         free_map = Tangent.free_map(fixed)
+        target = np.where(sim.imposed, sim.displacement, 0.0)
         if extent is None:
             extent = float(np.abs(model.positions - 0.5 * (model.positions.min(0) +
                                                            model.positions.max(0))).max())
@@ -68,8 +69,9 @@ class NewtonCorrector:
             u = np.zeros((model.n, model.dim)) if u0 is None else u0.copy()
             for step in range(1, n_steps + 1):
                 lam = step / n_steps
-                u[sim.imposed] = lam * sim.displacement[sim.imposed]
-                u[model.supported & ~sim.imposed] = 0.0
+                predict(self.tangent, self.tangent.solver(self.engine, sim.name,
+                                                          opt.linear_solver, free_map),
+                        k, u, lam * target, fixed, free_map)
 
                 def f_net(uu, lam=lam):
                     # the engine applies the full load; a load step removes (1 - lam) of it

@@ -71,19 +71,90 @@ class Tangent:
                                    (flat % n_free).astype(np.int32), n_free)
         return self._patterns[key]
 
-    def matrix(self, k, u, free_map):
-        dim = self.model.dim
+    def _bond_blocks(self, k, u):
+        """Each bond's (dim, dim) stiffness block at displacements u."""
         _, r, n, s = bond_geometry(self.model, u)
         pot = self.model.potential
         kn = k * pot.stiffness(s)
         kt = k * pot.force(s) / r
         nn = n[:, :, None] * n[:, None, :]
-        kb = kn[:, None, None] * nn + kt[:, None, None] * (np.eye(dim) - nn)
+        return kn[:, None, None] * nn + kt[:, None, None] * (np.eye(self.model.dim) - nn)
+
+    def apply(self, k, u, v):
+        """K(u) v over all DOFs, (n, dim), without assembling K: how the internal forces
+        change to first order when the particles move by v."""
+        b = self.model.bonds
+        t = np.einsum("bij,bj->bi", self._bond_blocks(k, u), v[b[:, 0]] - v[b[:, 1]])
+        out = np.zeros_like(v)
+        np.add.at(out, b[:, 0], t)
+        np.add.at(out, b[:, 1], -t)
+        return out
+
+    def matrix(self, k, u, free_map):
+        kb = self._bond_blocks(k, u)
         block = np.concatenate([np.concatenate([kb, -kb], axis=2),
                                 np.concatenate([-kb, kb], axis=2)], axis=1)
         keep, slot, indptr, indices, n_free = self._pattern(free_map)
         data = np.bincount(slot, block.ravel()[keep], minlength=len(indices))
         return sp.csc_matrix((data, indices, indptr), shape=(n_free, n_free))
+
+
+def predict(tangent, solver, k, u, imposed, fixed, free_map):
+    """Moves the fixed DOFs of u (n, dim) to `imposed` and the free ones, in place, by the
+    tangent's first-order response to that move: the predictor of path following. Without
+    it a load step starts where only the imposed particles moved: the bonds at them take the
+    whole increment, a Weak-law lattice saturates there and Newton crawls (the doubly fixed
+    beam's uniform Weak-T design: a first load step of 8 failed after 60 Newton iterations,
+    32 steps took 514, 155 s; with the predictor 8 steps take 50, 5.6 s, to the same energy),
+    or a geometrically exact lattice lands on another equilibrium (the same beam under the
+    linear law from rest in one step: 8.56 J instead of the loading path's 0.0488 J; one
+    predicted step reaches 0.0488 J). `solver` is a TangentSolver."""
+    delta = np.zeros_like(u)
+    delta.ravel()[fixed] = imposed.ravel()[fixed] - u.ravel()[fixed]
+    if np.any(delta):
+        free = ~fixed
+        du = -solver.factor(tangent.matrix(k, u, free_map)).solve(
+            tangent.apply(k, u, delta).ravel()[free], AMG_TOLERANCE)
+        # capped like a Newton step: a near-void cluster's linear response can be huge
+        cap = max(tangent.model.length_scale, 2.0 * np.abs(imposed).max())
+        if np.all(np.isfinite(du)):
+            u.ravel()[free] += du * min(1.0, cap / max(np.abs(du).max(), np.finfo(float).tiny))
+    u.ravel()[fixed] = imposed.ravel()[fixed]
+
+
+def unstable(tangent, k, u, free_map):
+    """Whether the equilibrium u lies on a saddle: the tangent on the free DOFs has a
+    negative eigenvalue. Plain Newton-Raphson converges to any equilibrium: a Weak-law
+    block pressed past saturation reached one along 16 predicted load steps (measured).
+
+    The count comes from Sylvester's law of inertia: a symmetric LU without pivoting of the
+    Jacobi-scaled tangent has as many negative pivots as the tangent has negative
+    eigenvalues (0.3 s on the 109 x 45 pinned beam; shift-invert Lanczos took 55 s there,
+    and did not converge on the unscaled tangent's 1e12 void contrast). Checked only where
+    a load-carrying bond has softened below half its rest stiffness or a compressed one's
+    geometric stiffness exceeds 1 % of its axial one (elsewhere each bond block is positive
+    definite to within that; global buckling of slender members at smaller strains is not
+    screened), and only where the tangent is solved directly (not for 3D tangents solved by
+    AMG-CG, whose factor would not fit in memory)."""
+    _, r, _, s = bond_geometry(tangent.model, u)
+    pot = tangent.model.potential
+    kn, kt = pot.stiffness(s), pot.force(s) / r
+    carries = k >= 1e-6 * k.max()       # void bonds do not decide a structure's stability
+    if not np.any(carries & ((kn < 0.5 * pot.stiffness(np.zeros(1))) |
+                             (-kt > 1e-2 * np.abs(kn)))):
+        return False
+    K = tangent.matrix(k, u, free_map)
+    if tangent.model.dim == 3 and K.shape[0] >= ITERATIVE_FROM:
+        return False
+    d = sp.diags(_jacobi(K))
+    try:
+        lu = splu((d @ K @ d).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+    except RuntimeError:        # a zero pivot: singular, which Newton's own solves report
+        return False
+    if not np.array_equal(lu.perm_r, lu.perm_c):     # pivoted after all: no inertia
+        return False
+    return bool(np.any(lu.U.diagonal() < -1e-8))
 
 
 class TangentSolver:

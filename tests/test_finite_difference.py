@@ -184,7 +184,7 @@ def test_mpirun_reports_an_engine_failure_on_any_rank(tmp_path):
     proc = subprocess.run([mpirun, "-n", "2", sys.executable, "-m", "deto_engines", "evaluate",
                            str(case)], capture_output=True, text=True, timeout=300)
     assert proc.returncode != 0
-    assert "Newton-Raphson did not reach equilibrium" in proc.stderr
+    assert "Newton-Raphson did not reach a stable equilibrium" in proc.stderr
 
 
 MPI_POOL_SCRIPT = """

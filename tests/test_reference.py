@@ -193,13 +193,15 @@ def test_a_warm_start_that_reaches_a_saddle_is_solved_again_from_rest(engine):
         b.external_work - b.strain_energy, rel=1e-8)
 
 
-def test_saturated_weak_design_is_solved_by_damped_steps_along_the_path():
+@pytest.mark.parametrize("damped_first", [False, True])
+def test_saturated_weak_design_reaches_a_stable_equilibrium(damped_first):
     """A Weak-law block between a solid plate and three solid supports, pressed by 0.2 mm
-    (1.2 % of its height): bonds saturate up to 14 % strain (tangent ~1e-48 k), plain
-    Newton-Raphson fails at every load step count (it did before damped steps existed), the
-    damped path reaches an equilibrium: forces balance, the tangent there is positive
-    definite (a stable state, checked by its smallest eigenvalue), and the plate pushes no
-    harder than the bonds under it can."""
+    (1.2 % of its height): bonds saturate up to 14 % strain (tangent ~1e-48 k). Plain
+    Newton-Raphson from rest fails at 1 and 4 predicted load steps and reaches a saddle
+    along 16 (a negative tangent eigenvalue: rejected), so the solve goes on to damped
+    steps, as it does when they come first. Their equilibrium: forces balance, the tangent
+    there is positive definite (a stable state, checked by its smallest eigenvalue), and
+    the plate pushes no harder than the bonds under it can."""
     from scipy.sparse.linalg import eigsh
 
     from deto_engines.mechanics import internal_force
@@ -220,7 +222,8 @@ def test_saturated_weak_design_is_solved_by_damped_steps_along_the_path():
     }
     model = model_of(data)
     chi = model.initial_design()
-    with ReferenceEngine(force_tolerance=1e-7) as eng:
+    with ReferenceEngine(force_tolerance=1e-7,
+                         damped_steps="first" if damped_first else "last") as eng:
         eng.setup(model)
         res = eng.evaluate(chi).results["press"]
     assert res.info["damped"]

@@ -18,7 +18,7 @@ from deto_engines.errors import ConvergenceError, MechanismError
 from deto_engines.mechanics import internal_force, saddle
 from deto_engines.potentials import POTENTIALS
 from deto_engines.scaling import jacobi_masses
-from deto_engines.tangent import AMG_TOLERANCE, Tangent, forcing
+from deto_engines.tangent import AMG_TOLERANCE, Tangent, forcing, predict, unstable
 
 log = logging.getLogger("deto_engines.reference")
 
@@ -85,30 +85,40 @@ class ReferenceEngine(Engine):
         damped_first = opt["damped_steps"] == "first"
         attempts = [(start, 1, damped_first)] if start is not None else []
         attempts += damped_path + plain if damped_first else plain + damped_path
-        last_error = None
+        last_error, on_saddle = None, False
         for u0, n_steps, damped in attempts:
+            if on_saddle and not damped:
+                continue        # plain Newton reached a saddle: only damped steps descend
             u = np.zeros_like(sim.force) if u0 is None else u0.copy()
             total_iters, ok = 0, True
             for step in range(1, n_steps + 1):
                 lam = step / n_steps
-                u.ravel()[fixed] = (lam * target).ravel()[fixed]
+                predict(self._tangent, self._tangent.solver(self.name, sim.name,
+                                                            opt["linear_solver"], free_map),
+                        k, u, lam * target, fixed, free_map)
                 ok, iters, residual = self._newton(sim, k, u, lam * sim.force, fixed, free_map,
                                                    damped)
                 total_iters += iters
                 if not ok:
-                    last_error = (n_steps, step, residual)
+                    last_error = (f"relative force residual {residual:.2e} at load step "
+                                  f"{step}/{n_steps}")
+                    log.info("reference: '%s' %s Newton: %s", sim.name,
+                             "damped" if damped else "plain", last_error)
                     break
             if ok and u0 is not None and saddle(model, sim, k, u):
                 ok = False      # the previous design's equilibrium led to a saddle: from rest
                 continue
+            if ok and unstable(self._tangent, k, u, free_map):
+                ok, on_saddle = False, True
+                last_error = f"a saddle of the potential after {n_steps} load steps"
+                log.info("reference: '%s' plain Newton: %s", sim.name, last_error)
+                continue
             if ok:
                 break
         else:
-            n_steps, step, residual = last_error
             raise ConvergenceError(
                 self.name, f"simulation '{sim.name}' of case '{model.name}': Newton-Raphson did "
-                f"not reach equilibrium (relative force residual {residual:.2e} at load step "
-                f"{step}/{n_steps})",
+                f"not reach a stable equilibrium (last: {last_error})",
                 "the design may be close to a mechanism or the load too large for the potential; "
                 "reduce the load or raise engine option max_load_steps")
         self._warm[sim.name] = u.copy()
