@@ -1,7 +1,15 @@
 # Thesis Fig. 4.26-4.29: the doubly fixed beam optimised for each material of Table 4.3.
 # validation/cross_material.py then evaluates each design under the other materials.
+# Each variant checkpoints every iteration under validation/doubly-fixed-beam/ (committed), so
+# `deto study studies/doubly_fixed_beam.yaml --resume` continues where a run stopped. Weak
+# tries damped steps first: plain Newton-Raphson fails on its saturated designs at most load
+# step counts before the damped path succeeds (119 s for its second design against 86 s).
 name: doubly-fixed-beam
 case: ../cases/doubly_fixed_beam.yaml
-parameter: interaction.potential
-values: [harmonic, weak, weak-t, weak-c]
-output: runs/studies/doubly-fixed-beam
+variants:
+  - {label: "Lin", set: {}}
+  - {label: "Weak-T", set: {"interaction.potential": weak-t}}
+  - {label: "Weak", set: {"interaction.potential": weak,
+                          "engine.options.damped_steps": first}}
+  - {label: "Weak-C", set: {"interaction.potential": weak-c}}
+output: validation/doubly-fixed-beam

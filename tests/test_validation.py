@@ -201,18 +201,20 @@ def test_impact_fracture_45x15_weights_normalise_the_uniform_design():
 
 def test_doubly_fixed_beam_follows_its_loading_path():
     """The case solves each design in 8 load steps from rest: the equilibrium it reaches is
-    the one of a finer path (32 steps), not one of the spurious states a single Newton step
-    from rest can land on at this settlement."""
+    the one of a finer path (32 steps). A single step from rest reaches it too, because
+    each load step starts from the tangent's predictor: without it, one Newton step from
+    rest landed on a spurious state holding 8.56 J at this settlement (measured)."""
     case = load_case(ROOT / "cases/doubly_fixed_beam.yaml")
     model = Model.from_case(case)
     energies = []
-    for steps in (8, 32):
+    for steps in (1, 8, 32):
         options = {**case.engine_options, "min_load_steps": steps}
         with engine_class("reference")(**options) as eng:
             eng.setup(model)
             energies.append(eng.evaluate(model.initial_design()).results["settle"].strain_energy)
-    assert energies[0] == pytest.approx(energies[1], rel=1e-8)
-    assert energies[0] < 0.1                 # J; the single-step state holds 8.56 J
+    assert energies[0] == pytest.approx(energies[2], rel=1e-8)
+    assert energies[1] == pytest.approx(energies[2], rel=1e-8)
+    assert energies[2] < 0.1                 # J; the spurious single-step state held 8.56 J
 
 
 @pytest.mark.slow
