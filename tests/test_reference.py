@@ -240,3 +240,26 @@ def test_saturated_weak_design_reaches_a_stable_equilibrium(damped_first):
     plate_force = -f_int[sim.imposed[:, 1], 1].sum()
     cap = (2 * 14 + 1) * 0.3 ** 2 * 1e8 / 4e5 * np.sin(np.pi / 3)
     assert 0 < plate_force <= cap
+
+
+@pytest.mark.parametrize("potential", ["harmonic", "weak-t"])
+def test_tangent_applied_without_assembly_is_the_assembled_tangent(potential):
+    """Tangent.apply (the predictor's K v over all DOFs) equals the assembled tangent with
+    every DOF free, at a deformed, partly compressed state; and both are the derivative of
+    the internal force (central differences)."""
+    from deto_engines.mechanics import internal_force
+    from deto_engines.tangent import Tangent
+    model = model_of(beam_dict(nelx=8, nely=4, interaction={"potential": potential,
+                                                            "k0": 1e8, "a": 4e5}))
+    rng = np.random.default_rng(3)
+    k = model.bond_stiffness(random_design(model, seed=1))
+    u = 2e-5 * rng.standard_normal((model.n, model.dim))
+    v = rng.standard_normal((model.n, model.dim))
+    tangent = Tangent(model)
+    K = tangent.matrix(k, u, Tangent.free_map(np.zeros(u.size, bool)))
+    applied = tangent.apply(k, u, v)
+    assert np.allclose(applied.ravel(), K @ v.ravel(), rtol=1e-12,
+                       atol=1e-12 * np.abs(applied).max())
+    h = 1e-9
+    fd = (internal_force(model, k, u + h * v)[0] - internal_force(model, k, u - h * v)[0]) / (2 * h)
+    assert np.allclose(applied, fd, rtol=1e-5, atol=1e-5 * np.abs(applied).max())
