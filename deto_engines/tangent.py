@@ -129,8 +129,10 @@ def unstable(tangent, k, u, free_map):
 
     The count comes from Sylvester's law of inertia: a symmetric LU without pivoting of the
     Jacobi-scaled tangent has as many negative pivots as the tangent has negative
-    eigenvalues (0.3 s on the 109 x 45 pinned beam; shift-invert Lanczos took 55 s there,
-    and did not converge on the unscaled tangent's 1e12 void contrast). Checked only where
+    eigenvalues; a pivot counts where, in the tangent's own units, it is below -1e-9 of the
+    largest diagonal entry (0.3 s on the 109 x 45 pinned beam; shift-invert Lanczos took
+    55 s there, and did not converge on the unscaled tangent's 1e12 void contrast).
+    Checked only where
     a load-carrying bond has softened below half its rest stiffness or a compressed one's
     geometric stiffness exceeds 1 % of its axial one (elsewhere each bond block is positive
     definite to within that; global buckling of slender members at smaller strains is not
@@ -154,7 +156,11 @@ def unstable(tangent, k, u, free_map):
         return False
     if not np.array_equal(lu.perm_r, lu.perm_c):     # pivoted after all: no inertia
         return False
-    return bool(np.any(lu.U.diagonal() < -1e-8))
+    # a pivot in the tangent's own units is the scaled one times its DOF's diagonal: void
+    # clusters in compression (bonds 1e-12 k0) have negative pivots too, far below this
+    diagonal = np.empty(K.shape[0])
+    diagonal[lu.perm_c] = np.abs(K.diagonal())
+    return bool(np.any(lu.U.diagonal() * diagonal < -1e-9 * diagonal.max()))
 
 
 class TangentSolver:

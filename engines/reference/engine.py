@@ -111,7 +111,8 @@ class ReferenceEngine(Engine):
             if ok and unstable(self._tangent, k, u, free_map):
                 ok, on_saddle = False, True
                 last_error = f"a saddle of the potential after {n_steps} load steps"
-                log.info("reference: '%s' plain Newton: %s", sim.name, last_error)
+                log.info("reference: '%s' %s Newton: %s", sim.name,
+                         "damped" if damped else "plain", last_error)
                 continue
             if ok:
                 break
