@@ -132,12 +132,14 @@ def unstable(tangent, k, u, free_map):
     eigenvalues; a pivot counts where, in the tangent's own units, it is below -1e-9 of the
     largest diagonal entry (0.3 s on the 109 x 45 pinned beam; shift-invert Lanczos took
     55 s there, and did not converge on the unscaled tangent's 1e12 void contrast).
-    Checked only where
-    a load-carrying bond has softened below half its rest stiffness or a compressed one's
-    geometric stiffness exceeds 1 % of its axial one (elsewhere each bond block is positive
-    definite to within that; global buckling of slender members at smaller strains is not
-    screened), and only where the tangent is solved directly (not for 3D tangents solved by
-    AMG-CG, whose factor would not fit in memory)."""
+
+    Checked only where a load-carrying bond has softened below half its rest stiffness or a
+    compressed one's geometric stiffness exceeds 1 % of its axial one (elsewhere each bond
+    block is positive definite to within that; global buckling of slender members at
+    smaller strains is not screened), and not for 3D tangents large enough for AMG-CG,
+    whose factor would not fit in memory."""
+    if tangent.model.dim == 3 and int((free_map >= 0).sum()) >= ITERATIVE_FROM:
+        return False
     _, r, _, s = bond_geometry(tangent.model, u)
     pot = tangent.model.potential
     kn, kt = pot.stiffness(s), pot.force(s) / r
@@ -146,8 +148,6 @@ def unstable(tangent, k, u, free_map):
                              (-kt > 1e-2 * np.abs(kn)))):
         return False
     K = tangent.matrix(k, u, free_map)
-    if tangent.model.dim == 3 and K.shape[0] >= ITERATIVE_FROM:
-        return False
     d = sp.diags(_jacobi(K))
     try:
         lu = splu((d @ K @ d).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,

@@ -3,9 +3,10 @@
 The oracle the DEM engines are checked against, and the fast path for static lattice cases:
 forces in the deformed configuration, sparse direct solves (SuperLU) of the tangent, a line
 search on the total potential energy, the factorisation reused while it still contracts, load
-stepping when a full step fails, damped (Levenberg-Marquardt) steps along the path where
-plain Newton fails at every step count (saturated Weak-law designs), and warm starts from the
-previous design's equilibrium.
+stepping when a full step fails (each step started from the tangent's predictor), damped
+(Levenberg-Marquardt) steps along the path where plain Newton fails at every step count or
+ends on a saddle (saturated Weak-law designs), and warm starts from the previous design's
+equilibrium.
 """
 import logging
 import time
@@ -88,7 +89,8 @@ class ReferenceEngine(Engine):
         last_error, on_saddle = None, False
         for u0, n_steps, damped in attempts:
             if on_saddle and not damped:
-                continue        # plain Newton reached a saddle: only damped steps descend
+                continue        # plain Newton from rest reached a saddle: damped steps
+                                # descend (a warm start's saddle still tries from rest)
             u = np.zeros_like(sim.force) if u0 is None else u0.copy()
             total_iters, ok = 0, True
             for step in range(1, n_steps + 1):
@@ -109,7 +111,7 @@ class ReferenceEngine(Engine):
                 ok = False      # the previous design's equilibrium led to a saddle: from rest
                 continue
             if ok and unstable(self._tangent, k, u, free_map):
-                ok, on_saddle = False, True
+                ok, on_saddle = False, on_saddle or u0 is None
                 last_error = f"a saddle of the potential after {n_steps} load steps"
                 log.info("reference: '%s' %s Newton: %s", sim.name,
                          "damped" if damped else "plain", last_error)
