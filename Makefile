@@ -27,7 +27,8 @@ validate: validate-fast
 	$(PYTHON) validation/cross_material.py studies/material_nonlinearity.yaml
 	$(DETO) study studies/settlement.yaml --quiet
 	$(PYTHON) validation/cross_material.py studies/settlement.yaml
-	$(DETO) study studies/doubly_fixed_beam.yaml --quiet --max-iter 60
+	$(DETO) study studies/doubly_fixed_beam.yaml --quiet --resume
+	$(PYTHON) validation/cross_material.py studies/doubly_fixed_beam.yaml
 	$(DETO) study studies/geometric_nonlinearity.yaml --quiet --engine linear --out runs/studies/geometric-nonlinearity-linear
 	$(DETO) study studies/impact_fracture.yaml --quiet
 	$(PYTHON) validation/impact_pictures.py runs/studies/impact-fracture docs/img/validation
