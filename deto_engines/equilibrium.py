@@ -23,7 +23,7 @@ import numpy as np
 from .errors import ConvergenceError, EngineError, MechanismError
 from .mechanics import bond_energy, internal_force, saddle
 from .scaling import jacobi_masses
-from .tangent import AMG_TOLERANCE, Tangent, forcing, predict
+from .tangent import AMG_TOLERANCE, LinearSolveFailed, Tangent, forcing, predict
 
 log = logging.getLogger(__name__)
 EPS = np.finfo(float).eps
@@ -146,7 +146,11 @@ class NewtonCorrector:
                 except MechanismError as e:
                     state["why"] = e.message
                     return False, state
-            du = lu.solve(r, eta)
+            try:
+                du = lu.solve(r, eta)
+            except LinearSolveFailed as e:
+                state["why"] = e.message
+                return False, state
             if not np.all(np.isfinite(du)):
                 state["why"] = "the tangent solve gave non-finite corrections"
                 return False, state

@@ -9,6 +9,8 @@ Solvers: SuperLU (2D, small 3D), PARDISO when asked for, and for 3D tangents fro
 ITERATIVE_FROM free DOFs conjugate gradients preconditioned by smoothed-aggregation AMG, whose
 memory grows like the matrix's (a direct factor of an 84k-particle HCP lattice took 24 GB).
 """
+import warnings
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
@@ -20,6 +22,12 @@ ITERATIVE_FROM = 30_000   # free DOFs from which 3D tangents are solved by AMG-C
 AMG_TOLERANCE = 1e-3      # relative residual of an iterative solve unless the caller asks for
                           # another (an inexact Newton step)
 AMG_MAX_ITERATIONS = 2000
+
+
+class LinearSolveFailed(ConvergenceError):
+    """An iterative tangent solve stopped short (an indefinite tangent, e.g. at a warm start
+    far from the new design's equilibrium, or too many iterations): the Newton attempt that
+    asked for it fails, and the next attempt (from rest, more load steps) runs."""
 
 
 def forcing(wanted, now):
@@ -113,8 +121,11 @@ def predict(tangent, solver, k, u, imposed, fixed, free_map):
     delta.ravel()[fixed] = imposed.ravel()[fixed] - u.ravel()[fixed]
     if np.any(delta):
         free = ~fixed
-        du = -solver.factor(tangent.matrix(k, u, free_map)).solve(
-            tangent.apply(k, u, delta).ravel()[free], AMG_TOLERANCE)
+        try:
+            du = -solver.factor(tangent.matrix(k, u, free_map)).solve(
+                tangent.apply(k, u, delta).ravel()[free], AMG_TOLERANCE)
+        except LinearSolveFailed:
+            du = np.full(int(free.sum()), np.nan)       # no prediction: Newton starts here
         # capped like a Newton step: a near-void cluster's linear response can be huge
         cap = max(tangent.model.length_scale, 2.0 * np.abs(imposed).max())
         if np.all(np.isfinite(du)):
@@ -278,17 +289,23 @@ class _AmgCg:
     def solve(self, b, tol=None):
         import pyamg
         tol = AMG_TOLERANCE if tol is None else tol
-        residuals = []
-        if self.S is self.ml.levels[0].A:
-            y = self.ml.solve(self.scale * b, tol=tol, accel="cg", maxiter=AMG_MAX_ITERATIONS,
-                              residuals=residuals)
-        else:
-            y, _ = pyamg.krylov.cg(self.S, self.scale * b, M=self.ml.aspreconditioner(),
-                                   tol=tol, maxiter=AMG_MAX_ITERATIONS, residuals=residuals)
-        if residuals[-1] > 10 * tol * residuals[0]:
-            raise ConvergenceError(
+        rhs, residuals = self.scale * b, []
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            if self.S is self.ml.levels[0].A:
+                y = self.ml.solve(rhs, tol=tol, accel="cg", maxiter=AMG_MAX_ITERATIONS,
+                                  residuals=residuals)
+            else:
+                y, _ = pyamg.krylov.cg(self.S, rhs, M=self.ml.aspreconditioner(), tol=tol,
+                                       maxiter=AMG_MAX_ITERATIONS, residuals=residuals)
+        indefinite = any("ndefinite" in str(w.message) for w in caught)
+        if indefinite or residuals[-1] > 10 * tol * residuals[0]:
+            # CG cannot solve an indefinite tangent (compressed, buckling members; a warm
+            # start far from this design's equilibrium): this Newton attempt fails
+            raise LinearSolveFailed(
                 self.owner.engine, f"simulation '{self.owner.sim_name}': AMG-preconditioned CG "
-                f"reached a relative residual of {residuals[-1] / residuals[0]:.1e} > "
-                f"{tol:.0e} in {len(residuals) - 1} iterations",
+                + ("found the tangent indefinite" if indefinite else "stalled")
+                + f" at a relative residual of {residuals[-1] / residuals[0]:.1e} (asked "
+                f"{tol:.0e}) after {len(residuals) - 1} iterations",
                 "engine option linear_solver: pardiso or superlu (direct, more memory)")
         return self.scale * y

@@ -195,3 +195,31 @@ def test_loose_reference_tolerances_keep_objective_and_sensitivities():
     for (J0, dJ0), (J1, dJ1) in zip(out["direct"], out["loose"]):
         assert abs(J1 - J0) <= 1e-6 * abs(J0)
         assert np.abs(dJ1 - dJ0).max() <= 1e-4 * np.abs(dJ0).max()
+
+
+def test_an_indefinite_warm_start_falls_back_to_rest_with_amg_cg():
+    """CG cannot solve an indefinite tangent: where a warm start lies far from the new
+    design's equilibrium (here every bond compressed by 40 %), the failed solve ends that
+    Newton attempt and the next one, from rest, finds the equilibrium a fresh engine finds."""
+    D = 1.0
+    model = Model.from_case(parse_case({
+        "name": "block", "geometry": {"lattice": "hcp3d", "nelx": 10, "nely": 5, "nelz": 4,
+                                      "diameter": D},
+        "interaction": {"potential": "harmonic", "k0": 200.0},
+        "design": {"volume_fraction": 0.5, "chi_min": 0.05},
+        "supports": [{"select": {"box": [[None, 0.6 * D], [None, None], [None, None]]},
+                      "fix": ["x", "y", "z"]}],
+        "simulations": [{"name": "load", "loads": [
+            {"select": {"box": [[9 * D, None], [None, None], [None, None]]},
+             "force": [0.0, 0.05, 0.0]}]}]}))
+    chi = np.random.default_rng(3).uniform(0.5, 1.0, model.n)
+    options = {"linear_solver": "amg"}
+    with create_engine("reference", options) as fresh:
+        fresh.setup(model)
+        J0 = combine(model, fresh.evaluate(chi), sensitivities=False)[0]
+    with create_engine("reference", options) as eng:
+        eng.setup(model)
+        eng._warm["load"] = -0.4 * (model.positions - model.positions.min(0))
+        ev = eng.evaluate(chi)
+    assert not ev.results["load"].info["warm_start"]
+    assert abs(combine(model, ev, sensitivities=False)[0] - J0) <= 1e-9 * abs(J0)

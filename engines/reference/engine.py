@@ -19,7 +19,8 @@ from deto_engines.errors import ConvergenceError, MechanismError
 from deto_engines.mechanics import internal_force, saddle
 from deto_engines.potentials import POTENTIALS
 from deto_engines.scaling import jacobi_masses
-from deto_engines.tangent import AMG_TOLERANCE, Tangent, forcing, predict, unstable
+from deto_engines.tangent import (AMG_TOLERANCE, LinearSolveFailed, Tangent, forcing, predict,
+                                  unstable)
 
 log = logging.getLogger("deto_engines.reference")
 
@@ -207,7 +208,11 @@ class ReferenceEngine(Engine):
                     lu = self._tangent.solver(self.name, sim.name, opt["linear_solver"],
                                               free_map).factor(self._tangent.matrix(k, u,
                                                                                     free_map))
-                du = -lu.solve(R, eta)
+                try:
+                    du = -lu.solve(R, eta)
+                except LinearSolveFailed as e:
+                    log.info("reference: '%s' %s", sim.name, e.message)
+                    return False, it, res_rel
                 if not np.all(np.isfinite(du)):
                     return False, it, np.inf
                 # steps capped at one diameter or twice the largest displacement: a near-void
