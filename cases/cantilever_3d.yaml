@@ -8,6 +8,9 @@
 # this dead load in the linear range is the compliance minimised here. The deck states no
 # filter: 1.5 D is this project's default. Lattice positions are shifted by D/2 in x against
 # LAMMPS's (hex rows start at D/2 here), so the regions are shifted alike.
+# The run starts from the optimum of the same beam at half the resolution
+# (cantilever_3d_coarse.yaml, 11,219 particles, a few minutes): from the uniform start this
+# lattice was still reorganising its members after 150 iterations (J 0.03495 J, 71 min).
 name: cantilever-3d
 # The reference engine stops each solve at a relative force residual of 1e-5 and an estimated
 # displacement error of 1e-4 (its defaults, 1e-10, are for cross-checking engines): at an
@@ -20,6 +23,7 @@ geometry: {lattice: hcp3d, nelx: 75, nely: 45, nelz: 25, diameter: 1.0}
 interaction: {potential: harmonic, k0: 200.0}
 design:
   volume_fraction: 0.3
+  initial: {file: data/cantilever_3d_coarse.lammpstrj.gz}
   penalty: 2
   chi_min: 0.05
   chi_map: {file: data/cantilever_3d_chimap.dat}

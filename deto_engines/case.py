@@ -105,6 +105,8 @@ class Design:
     chi_map: ChiMapSpec = field(default_factory=lambda: ChiMapSpec("continuous"))
     fixed: list = field(default_factory=list)     # [(selection, chi, DETO type or None)]
     initial: float | None = None
+    initial_file: Path | None = None  # a run's dump to start from (start_design), its fit
+    initial_fit: str = "box"
     materials: list = field(default_factory=list)  # [Material]; empty: one material, k0
 
 
@@ -493,8 +495,21 @@ def _design_section(r, data, base, dim, k0):
     if not design.chi_min < design.volume_fraction:
         r.fail("design.volume_fraction", f"a value above design.chi_min ({design.chi_min})",
                design.volume_fraction)
-    design.initial = r.number(d, "initial", "design", design.volume_fraction,
-                              lo=design.chi_min, hi=1.0)
+    start = d.get("initial")
+    if isinstance(start, dict):
+        r.section(start, "design.initial", ("file", "fit"), required=("file",))
+        if not isinstance(start["file"], str) or not (base / start["file"]).is_file():
+            r.fail("design.initial.file", "an existing LAMMPS-style dump with x, y[, z] and "
+                   "chi columns (a run's final.lammpstrj)", start["file"])
+        design.initial_file = (base / start["file"]).resolve()
+        design.initial_fit = start.get("fit", "box")
+        if design.initial_fit not in ("box", "none"):
+            r.fail("design.initial.fit", "box (the dump's particles span this case's) or none "
+                   "(the same coordinates)", design.initial_fit)
+        design.initial = design.volume_fraction
+    else:
+        design.initial = r.number(d, "initial", "design", design.volume_fraction,
+                                  lo=design.chi_min, hi=1.0)
     cm = d.get("chi_map", "continuous")
     if cm == "continuous":
         design.chi_map = ChiMapSpec("continuous")

@@ -89,6 +89,7 @@ class Model:
     groups: list = field(default_factory=list)   # [VolumeGroup]; one unless several materials
     table: object = None             # potfile.BondTable: a DETO potential file run as given
     granular: object = None          # granular.GranularModel: grains and walls after the body
+    start_chi: np.ndarray | None = None   # design.initial.file's design at these particles
 
     @property
     def n(self):
@@ -132,11 +133,14 @@ class Model:
 
     def initial_design(self):
         """The start: each material's design particles at its volume fraction (design.initial
-        with one material), or the level above it where that is no level."""
+        with one material), or the level above it where that is no level; or the design of
+        design.initial.file (start_design)."""
         chi = np.full(self.n, np.nan)
         maps = getattr(self.chi_map, "maps", [self.chi_map])
         for g, cm in zip(self.groups, maps):
             chi[g.mask] = cm.start(g.start)
+        if self.start_chi is not None:
+            chi[self.design_mask] = self.start_chi[self.design_mask]
         chi[~self.design_mask] = self.fixed_chi[~self.design_mask]
         return chi
 
@@ -217,7 +221,7 @@ class Model:
                    break_strain=it.break_strain, contact=it.contact,
                    filter_radius=case.filter_radius, case=case, groups=groups,
                    table=_bond_table(case, chi_map, bonds, design_mask, fixed_chi, pick),
-                   granular=granular)
+                   granular=granular, start_chi=_start_chi(case, pos, n, design.chi_min))
         _check_start_volume(model)
         return model
 
@@ -405,10 +409,28 @@ def _design_arrays(case, n, pick):
     return design_mask, fixed_chi
 
 
+def _start_chi(case, positions, n_body, chi_min):
+    """design.initial.file's design at `positions` (start_design), clipped to [chi_min, 1],
+    fitted to the bonded body's first n_body particles (a granular bed's are not designed)."""
+    design = case.design
+    if design.initial_file is None:
+        return None
+    from .start_design import interpolate_design, read_dump_design
+    try:
+        src, chi = read_dump_design(design.initial_file)
+    except (OSError, ValueError) as e:
+        raise CaseError(case.path, "design.initial.file", "a LAMMPS-style text dump with x, "
+                        "y[, z] and chi columns", f"{design.initial_file}: {e}") from None
+    out = np.full(len(positions), np.nan)
+    out[:n_body] = np.clip(interpolate_design(src, chi, positions[:n_body], design.initial_fit),
+                           chi_min, 1.0)
+    return out
+
+
 def _check_start_volume(model):
     """A level chi map whose levels miss the start (e.g. 0.5 with DETO_3D's {0.001, 1}) starts
     from the level above it: said once, with the volume the engines start from."""
-    if model.chi_map.continuous:
+    if model.chi_map.continuous or model.start_chi is not None:
         return
     d = model.design_mask
     got = float(model.chi_map.quantise(model.initial_design())[d].mean())

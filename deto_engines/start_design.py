@@ -1,0 +1,58 @@
+"""A start design read from another run's particle dump, at this case's particles.
+
+Topology optimisation of a fine lattice from rest spends most of its iterations on what a
+coarser lattice finds cheaply (the layout of members); started from the coarse optimum, the
+fine run only refines it. On the thesis's 3D cantilever (83,825 particles) a uniform start
+was still reorganising after 150 iterations (J 0.03495); started from the optimum of a lattice
+of half the resolution (38 x 23 x 13) it passed that J in five iterations.
+
+The dump is any LAMMPS-style text dump with x, y[, z] and chi columns (what `deto run` writes,
+final.lammpstrj; gzipped or not); its last frame is used. Each particle takes the chi of the
+nearest dumped particle, after mapping the dumped particles' bounding box onto this case's
+bonded body's (fit: box, the same domain at another resolution) or as they are (fit: none, the
+same coordinates).
+"""
+import gzip
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+def read_dump_design(path):
+    """(positions (n, 3), chi (n,)) of the last frame of a LAMMPS-style text dump; ValueError
+    naming what is missing. A .gz file is read through gzip."""
+    with (gzip.open if str(path).endswith(".gz") else open)(path, "rt") as fh:
+        lines = fh.read().splitlines()
+    heads = [i for i, line in enumerate(lines) if line.startswith("ITEM: ATOMS")]
+    counts = [i for i, line in enumerate(lines) if line.startswith("ITEM: NUMBER OF ATOMS")]
+    if not heads or not counts:
+        raise ValueError("no 'ITEM: NUMBER OF ATOMS' / 'ITEM: ATOMS' section: not a LAMMPS "
+                         "text dump")
+    head, n = heads[-1], int(lines[counts[-1] + 1])
+    names = lines[head].split()[2:]
+    missing = [c for c in ("x", "y", "chi") if c not in names]
+    if missing:
+        raise ValueError(f"its ATOMS columns {names} lack {missing}")
+    table = np.loadtxt(lines[head + 1:head + 1 + n], ndmin=2)
+    if table.shape != (n, len(names)):
+        raise ValueError(f"expected {n} rows of {len(names)} columns after 'ITEM: ATOMS', got "
+                         f"{table.shape}")
+    pos = np.zeros((n, 3))
+    for axis, name in enumerate("xyz"):
+        if name in names:
+            pos[:, axis] = table[:, names.index(name)]
+    return pos, table[:, names.index("chi")]
+
+
+def interpolate_design(source_positions, source_chi, positions, fit):
+    """chi at `positions` (k, dim): the nearest source particle's, the source's bounding box
+    mapped onto that of `positions` when fit == 'box'."""
+    dim = positions.shape[1]
+    src = source_positions[:, :dim]
+    if fit == "box":
+        lo, hi = src.min(0), src.max(0)
+        to_lo, to_hi = positions.min(0), positions.max(0)
+        span = np.where(hi > lo, hi - lo, 1.0)
+        src = to_lo + (src - lo) / span * (to_hi - to_lo)
+    _, nearest = cKDTree(src).query(positions)
+    return source_chi[nearest]

@@ -1,0 +1,107 @@
+"""A start design read from another run's dump (design.initial.file): reading, fitting onto
+other particles, errors that name the key, and coarse-to-fine optimisation."""
+import gzip
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+
+from deto_engines.case import load_case, parse_case
+from deto_engines.errors import CaseError
+from deto_engines.model import Model
+from deto_engines.optimiser import Optimiser
+from deto_engines.output import write_dump
+from deto_engines.start_design import read_dump_design
+from deto_backends.reference import ReferenceEngine
+
+from conftest import beam_dict
+
+
+def optimise(data, max_iterations=200):
+    model = Model.from_case(parse_case(data))
+    with ReferenceEngine() as eng:
+        eng.setup(model)
+        return model, Optimiser(model, eng, parse_case(data).optimiser).run(max_iterations)
+
+
+def dumped(tmp_path, model, chi, name="design.lammpstrj"):
+    path = tmp_path / name
+    write_dump(path, model, chi, None)
+    return path
+
+
+def test_a_dump_is_read_back_plain_and_gzipped(tmp_path):
+    model = Model.from_case(parse_case(beam_dict(nelx=12, nely=5)))
+    chi = np.random.default_rng(1).uniform(model.chi_min, 1.0, model.n)
+    path = dumped(tmp_path, model, chi)
+    with open(path, "rb") as src, gzip.open(tmp_path / "design.lammpstrj.gz", "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    for p in (path, tmp_path / "design.lammpstrj.gz"):
+        pos, got = read_dump_design(p)
+        assert np.allclose(pos[:, :2], model.positions) and np.allclose(got, chi, rtol=1e-9)
+
+
+def test_the_same_lattice_starts_from_the_dumped_design(tmp_path):
+    data = beam_dict(nelx=12, nely=5)
+    model = Model.from_case(parse_case(data))
+    chi = np.random.default_rng(2).uniform(model.chi_min, 1.0, model.n)
+    path = dumped(tmp_path, model, chi)
+    for fit in ("box", "none"):
+        data["design"]["initial"] = {"file": str(path), "fit": fit}
+        start = Model.from_case(parse_case(data)).initial_design()
+        assert np.allclose(start, chi, rtol=1e-9)
+
+
+def test_a_coarse_design_is_fitted_onto_a_finer_lattice_of_the_same_domain(tmp_path):
+    """fit: box maps the coarse particles' span onto the fine one's: a left half solid, right
+    half void coarse design gives the fine lattice the same halves."""
+    coarse = Model.from_case(parse_case(beam_dict(nelx=10, nely=4, D=2e-3)))
+    left = coarse.positions[:, 0] < 0.5 * coarse.positions[:, 0].max()
+    path = dumped(tmp_path, coarse, np.where(left, 1.0, coarse.chi_min))
+    data = beam_dict(nelx=20, nely=7, D=1e-3)
+    data["design"]["initial"] = {"file": str(path)}
+    fine = Model.from_case(parse_case(data))
+    x = fine.positions[:, 0]
+    start = fine.initial_design()
+    assert np.all(start[x < 0.4 * x.max()] == 1.0)
+    assert np.all(start[x > 0.6 * x.max()] == fine.chi_min)
+
+
+@pytest.mark.parametrize("initial, key, says", [
+    ({"file": "missing.lammpstrj"}, "design.initial.file", "an existing LAMMPS-style dump"),
+    ({"file": "not_a_dump.txt"}, "design.initial.file", "ITEM: ATOMS"),
+    ({"file": "design.lammpstrj", "fit": "stretch"}, "design.initial.fit", "box"),
+    ({"fit": "box"}, "design.initial.file", "required"),
+])
+def test_bad_start_designs_name_the_key(tmp_path, initial, key, says):
+    model = Model.from_case(parse_case(beam_dict(nelx=12, nely=5)))
+    dumped(tmp_path, model, np.full(model.n, 0.5))
+    (tmp_path / "not_a_dump.txt").write_text("x y chi\n1 2 3\n")
+    data = beam_dict(nelx=12, nely=5)
+    data["design"]["initial"] = initial
+    path = tmp_path / "case.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(CaseError) as e:
+        Model.from_case(load_case(path))
+    assert key in str(e.value) and says in str(e.value) and str(path) in str(e.value)
+
+
+def test_a_fine_optimisation_started_from_the_coarse_optimum_converges_sooner(tmp_path):
+    """The same simply supported beam at two resolutions (D 2 mm and 1 mm, filter 1.5 D):
+    started from the coarse optimum the fine run stops in fewer iterations than from the
+    uniform start (27 against 53, measured). It refines the coarse layout of members, a local
+    optimum of its own: here 8 % above the uniform start's finer truss (on the 3D cantilever
+    5 % below it), so the objective is held to 10 %."""
+    stop = {"max_iterations": 200, "stop": ["objective"], "window": 10,
+            "objective_tolerance": 1e-3}
+    coarse, result = optimise(beam_dict(nelx=30, nely=10, D=2e-3, filter={"radius": 3e-3},
+                                        optimiser=stop))
+    path = dumped(tmp_path, coarse, result.chi)
+    data = beam_dict(nelx=60, nely=19, D=1e-3, optimiser=stop)
+    _, from_rest = optimise(data)
+    data["design"]["initial"] = {"file": str(path)}
+    _, started = optimise(data)
+    assert from_rest.converged and started.converged
+    assert len(started.history) < len(from_rest.history)
+    assert started.final_objective <= 1.10 * from_rest.final_objective
