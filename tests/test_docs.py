@@ -128,18 +128,35 @@ def test_validation_tables_are_the_committed_summaries():
     assert f"The other {len(noise['particles']) - large['count']}" in text
     assert f"median {100 * noise['small_rel_mismatch']:.0f} %" in text
     cantilever = json.loads((root / "validation/results/cantilever_3d.json").read_text())
-    reference = cantilever["runs"][0]
-    assert f"{reference['final_objective']:.6f} J" in text
-    assert f"{reference['thresholded_objective']:.6f} J" in text
-    assert f"{reference['iterations']} (the case's cap" in text
-    assert f"{reference['wall_seconds']:,.0f} s" in text
-    lammps = cantilever["runs"][1]
+    reference, coarse = cantilever["runs"][0], cantilever["coarse"]
+    assert f"**{reference['final_objective']:.6f} J**" in text
+    assert f"its 0-1 design {reference['thresholded_objective']:.6f} J" in text
+    assert f"{coarse['iterations']} coarse + {reference['iterations']} (stopped by " \
+        f"{reference['stopped_by']})" in text
+    assert f"{coarse['wall_seconds']:,.0f} s + {reference['wall_seconds']:,.0f} s" in text
+    assert f"median {reference['seconds_per_iteration']['median']:.1f}" in text
+    measured = cantilever["measured"]
+    assert f"{measured['fine_peak_rss_gb']:.2f} GB" in text
+    for key in ("coarse_elapsed_s", "fine_elapsed_s"):
+        m, sec = divmod(round(measured[key]), 60)
+        assert f"{m} min {sec} s" in text
+    m, sec = divmod(round(measured["coarse_elapsed_s"] + measured["fine_elapsed_s"]), 60)
+    assert f"{m} min {sec} s elapsed for both commands" in text
+    assert f"({cantilever['solid_particles_in_vtu']:,} points" in text
+    uniform = cantilever["uniform"]
+    assert f"{uniform['final_objective']:.6f} J after {uniform['iterations']}" in text
+    assert f"0-1 {uniform['thresholded_objective']:.6f} J" in text
+    old = json.loads((root / "validation/results/cantilever_3d_uniform_start.json").read_text())
+    assert old["runs"][0]["final_objective"] == uniform["final_objective"]
+    assert f"{old['runs'][0]['iterations']} iterations in {old['runs'][0]['wall_seconds']:,.0f} s" \
+        in text
+    lammps = old["runs"][1]
     assert f"{lammps['final_objective']:.6f} J" in text
     assert f"{lammps['thresholded_objective']:.6f} J" in text
     assert f"{lammps['wall_seconds']:,.0f} s" in text
-    assert f"{100 * cantilever['same_class']:.1f} %" in text
-    assert f"{100 * cantilever['objective_rel_difference']:.2f} %" in text
-    on_reference = cantilever["second_design_on_first_engine"]
+    assert f"{100 * old['same_class']:.1f} %" in text
+    assert f"{100 * old['objective_rel_difference']:.2f} %" in text
+    on_reference = old["second_design_on_first_engine"]
     assert f"{on_reference['objective']:.8f} J" in text
     assert f"{on_reference['rel_difference']:.1e}" in text
 

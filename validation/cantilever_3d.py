@@ -1,9 +1,13 @@
 """The 3D cantilever (thesis Fig. 5.3) from its runs: summary, pictures and a VTU for the docs.
 
-    python validation/cantilever_3d.py REFERENCE_RUN [LAMMPS_RUN]
+    python validation/cantilever_3d.py REFERENCE_RUN [LAMMPS_RUN] [--coarse RUN] [--uniform RUN]
+        [--measured KEY=VALUE ...]
 
 Each RUN is the output directory of `deto run cases/cantilever_3d.yaml [--engine lammps ...]`
-(finished: result.json, chi.npy, final.vtu). Writes validation/results/cantilever_3d.json (per
+(finished: result.json, chi.npy, final.vtu); --coarse the run of cantilever_3d_coarse.yaml it
+started from, --uniform a run of the same lattice from the uniform start (design.initial 0.3),
+both summarised beside it; --measured what was measured outside the runs (GNU time's elapsed
+seconds and peak resident memory), kept as given. Writes validation/results/cantilever_3d.json (per
 engine: iterations, stop rule, J, time per iteration, the thresholded design's J; for two runs
 the share of particles in the same class, the relative difference of J, the second design's J
 on the first run's engine, and a picture of both J histories), copies the
@@ -27,6 +31,7 @@ from deto_engines.model import Model
 from deto_engines.objectives import combine
 from deto_engines.output import plot_stress, pyplot
 from deto_engines.registry import create_engine
+from deto_engines.start_design import read_dump_design
 
 CASE = "cases/cantilever_3d.yaml"
 ROOT = Path(__file__).resolve().parent.parent
@@ -98,16 +103,41 @@ def histories_picture(runs, path):
 
 
 def main(argv):
+    stages = {}
+    for flag in ("--coarse", "--uniform"):
+        if flag in argv:
+            i = argv.index(flag)
+            stages[flag[2:]] = run_summary(Path(argv[i + 1]))
+            argv = argv[:i] + argv[i + 2:]
+    measured = {}
+    while "--measured" in argv:
+        i = argv.index("--measured")
+        key, _, value = argv[i + 1].partition("=")
+        measured[key] = float(value)
+        argv = argv[:i] + argv[i + 2:]
     runs = [Path(a) for a in argv]
     if not runs:
         print(__doc__)
         return 2
     model = Model.from_case(load_case(ROOT / CASE))
-    out = {"case": CASE, "command": "deto run cases/cantilever_3d.yaml [--engine lammps "
-           "--engine-option accuracy=1e-4]", "runs": [run_summary(r) for r in runs]}
+    out = {"case": CASE, "command": "deto run cases/cantilever_3d_coarse.yaml; deto run "
+           "cases/cantilever_3d.yaml [--engine lammps --engine-option accuracy=1e-4]",
+           "runs": [run_summary(r) for r in runs], **stages,
+           **({"measured": measured} if measured else {})}
+    if "coarse" in stages:
+        out["wall_seconds_with_coarse"] = (stages["coarse"]["wall_seconds"] +
+                                           out["runs"][0]["wall_seconds"])
     if len(runs) == 2:
         a, b = (np.load(r / "chi.npy") for r in runs)
         ja, jb = (s["final_objective"] for s in out["runs"])
+        n = out["runs"][1]["iterations"]
+        if n < out["runs"][0]["iterations"]:
+            # the second run stopped earlier: the first run's design and J at that iteration
+            a = read_dump_design(runs[0] / "dumps" / f"design.{n:05d}.lammpstrj")[1]
+            ja = next(float(r["objective"]) for r in csv.DictReader(open(runs[0] /
+                                                                         "history.csv"))
+                      if int(r["iteration"]) == n)
+            out["compared_at_iteration"] = {"iteration": n, "first_objective": ja}
         out["same_class"] = float((solid(model, a) == solid(model, b)).mean())
         out["objective_rel_difference"] = abs(ja - jb) / abs(ja)
         # the engines or the optimisation paths: the second design on the first run's engine
