@@ -106,7 +106,7 @@ class Design:
     fixed: list = field(default_factory=list)     # [(selection, chi, DETO type or None)]
     initial: float | None = None
     initial_file: Path | None = None  # a run's dump to start from (start_design), its fit
-    initial_fit: str = "box"
+    initial_fit: str | None = None
     materials: list = field(default_factory=list)  # [Material]; empty: one material, k0
 
 

@@ -49,6 +49,15 @@ class OptimisationResult:
     thresholded: dict = field(repr=False, default=None)   # the 0-1 design, evaluated (binary)
 
 
+def _file_identity(value):
+    """A file the case reads (chi map, start design, particles) by its content, so that a
+    checkout elsewhere resumes the same problem; anything else as text."""
+    path = Path(value)
+    if path.is_absolute() and path.is_file():
+        return "sha1:" + hashlib.sha1(path.read_bytes()).hexdigest()
+    return str(value)
+
+
 def _flatten(data, prefix=""):
     """{'a.b[0].c': value} of a nested mapping, values as text, for naming what changed."""
     out = {}
@@ -133,7 +142,7 @@ class Optimiser:
                 data.pop(k, None)
             for k in ("max_iterations", "workers", "threshold"):
                 data["optimiser"].pop(k, None)
-            problem = _flatten(json.loads(json.dumps(data, default=str)))
+            problem = _flatten(json.loads(json.dumps(data, default=_file_identity)))
         problem["particles"] = hashlib.sha1(np.ascontiguousarray(self.model.positions)).hexdigest()
         problem["engine"] = self.engine.name
         problem.update({f"engine.options.{k}": repr(v) for k, v in self.engine.options.items()
@@ -151,12 +160,19 @@ class Optimiser:
                             f"'{meta.get('case')}' with {meta.get('n')} particles, not to "
                             f"'{mine['case']}' with {mine['n']}; use another --out")
         old, new = meta.get("problem", {}), mine["problem"]
+        # older checkpoints name a file by its path
+        old = {k: (json.dumps(_file_identity(json.loads(v)))
+                   if v.startswith('"/') else v) for k, v in old.items()}
         # a key one side lacks at an empty value (a case key a later version added, at its
-        # default) is the same problem: checkpoints of older versions still resume
+        # default) or an engine option a later version added, at its default, is the same
+        # problem: checkpoints of older versions still resume
         empty = ("null", "[]", "{}")
+        defaults = {f"engine.options.{k}": repr(v)
+                    for k, v in type(self.engine).default_options.items()}
         changed = [f"{k}: {old.get(k, '(unset)')} -> {new.get(k, '(unset)')}"
                    for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)
-                   and not (old.get(k, "null") in empty and new.get(k, "null") in empty)]
+                   and not (old.get(k, "null") in empty and new.get(k, "null") in empty)
+                   and not (k not in old and k in defaults and new[k] == defaults[k])]
         if changed:
             raise DetoError(f"checkpoint {self.checkpoint.path} was written for a different "
                             "problem; --resume continues only the same one. Changed: "

@@ -150,10 +150,17 @@ def test_resume_refuses_a_changed_case_and_says_what_changed(tmp_path):
     state = dict(np.load(tmp_path / "ck.npz"))
     meta = json.loads(str(state["meta"]))
     meta["problem"] = {k: v for k, v in meta["problem"].items()
-                       if k not in ("interaction.table", "design.materials")}
+                       if k not in ("interaction.table", "design.materials",
+                                    "design.initial_file", "design.initial_fit",
+                                    "engine.options.damped_steps")}
     state["meta"] = np.asarray(json.dumps(meta))
     np.savez(tmp_path / "ck.npz", **state)
     run(data, True)
+    with create_engine("reference", {"damped_steps": "first"}) as eng:   # not the default
+        eng.setup(model_of(data))
+        with pytest.raises(DetoError, match=r"engine.options.damped_steps: \(unset\)"):
+            Optimiser(eng.model, eng, parse_case(data).optimiser, tmp_path / "ck.npz").run(
+                max_iterations=2, resume=True)
 
 
 @pytest.mark.parametrize("content", [b"", b"PK\x03\x04truncated", b"not a checkpoint at all"],

@@ -105,3 +105,33 @@ def test_a_fine_optimisation_started_from_the_coarse_optimum_converges_sooner(tm
     assert from_rest.converged and started.converged
     assert len(started.history) < len(from_rest.history)
     assert started.final_objective <= 1.10 * from_rest.final_objective
+
+
+def test_a_checkpoint_resumes_in_another_checkout_and_knows_its_files_by_content(tmp_path):
+    """The files a case reads are part of its problem by content, not by path: the case and
+    its start design copied elsewhere resume; a changed start design does not."""
+    from deto_engines.errors import DetoError
+    first = tmp_path / "a"
+    first.mkdir()
+    model = Model.from_case(parse_case(beam_dict(nelx=12, nely=5)))
+    dumped(first, model, np.random.default_rng(4).uniform(0.2, 1.0, model.n))
+    data = beam_dict(nelx=12, nely=5)
+    data["design"]["initial"] = {"file": "design.lammpstrj"}
+    (first / "case.yaml").write_text(yaml.safe_dump(data))
+
+    def run(folder, resume):
+        case = load_case(folder / "case.yaml")
+        model = Model.from_case(case)
+        with ReferenceEngine() as eng:
+            eng.setup(model)
+            return Optimiser(model, eng, case.optimiser, folder / "ck.npz").run(
+                max_iterations=3 if resume else 2, resume=resume)
+    run(first, False)
+    second = tmp_path / "b"
+    shutil.copytree(first, second)
+    assert len(run(second, True).history) == 4
+    lines = (second / "design.lammpstrj").read_text().splitlines()
+    lines[-1] = lines[-1].rsplit(" ", 1)[0] + " 0.5"       # the last particle's chi (last column)
+    (second / "design.lammpstrj").write_text("\n".join(lines) + "\n")
+    with pytest.raises(DetoError, match="design.initial_file"):
+        run(second, True)
