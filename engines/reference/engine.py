@@ -154,7 +154,7 @@ class ReferenceEngine(Engine):
         for _ in range(40):
             try:
                 du = -solver.factor(K + sp.diags(mu * M, format="csc")).solve(R, AMG_TOLERANCE)
-            except MechanismError:
+            except (MechanismError, LinearSolveFailed):   # still indefinite: more damping
                 du = np.full_like(R, np.nan)
             model_fall = R @ du + 0.5 * du @ (K @ du)
             if np.all(np.isfinite(du)) and model_fall < 0:
