@@ -422,9 +422,8 @@ def _start_chi(case, positions, n_body, chi_min):
         raise CaseError(case.path, "design.initial.file", "a LAMMPS-style text dump with x, "
                         "y[, z] and chi columns", f"{design.initial_file}: {e}") from None
     out = np.full(len(positions), np.nan)
-    out[:n_body] = np.clip(interpolate_design(src, chi, positions[:n_body],
-                                                   design.initial_fit or "box"),
-                           chi_min, 1.0)
+    start = interpolate_design(src, chi, positions[:n_body], design.initial_fit)
+    out[:n_body] = np.clip(start, chi_min, 1.0)
     return out
 
 
