@@ -143,6 +143,19 @@ def test_validation_tables_are_the_committed_summaries():
     m, sec = divmod(round(measured["coarse_elapsed_s"] + measured["fine_elapsed_s"]), 60)
     assert f"{m} min {sec} s elapsed for both commands" in text
     assert f"({cantilever['solid_particles_in_vtu']:,} points" in text
+    lammps = cantilever["runs"][1]
+    assert f"{lammps['iterations']} iterations, stopped by the {lammps['stopped_by']} rule" in text
+    assert f"**{lammps['final_objective']:.6f} J**" in text
+    assert f"{100 * cantilever['objective_rel_difference']:.4f} % from the reference" in text
+    assert f"0-1 design\n  gives {lammps['thresholded_objective']:.6f} J" in text
+    assert f"**{100 * cantilever['same_class']:.2f} % of the particles" in text
+    on_reference = cantilever["second_design_on_first_engine"]
+    assert f"{on_reference['objective']:.8f} J, {on_reference['rel_difference']:.1e}" in text
+    assert f"{lammps['wall_seconds']:,.0f} s optimising" in text
+    assert f"median {lammps['seconds_per_iteration']['median']:.1f} s per iteration; peak " \
+        f"memory {measured['lammps_peak_rss_gb']:.2f} GB" in text
+    m, sec = divmod(round(measured["lammps_elapsed_s"]), 60)
+    assert f"{m} min {sec} s elapsed" in text
     uniform = cantilever["uniform"]
     assert f"{uniform['final_objective']:.6f} J after {uniform['iterations']}" in text
     assert f"0-1 {uniform['thresholded_objective']:.6f} J" in text

@@ -31,7 +31,6 @@ from deto_engines.model import Model
 from deto_engines.objectives import combine
 from deto_engines.output import plot_stress, pyplot
 from deto_engines.registry import create_engine
-from deto_engines.start_design import read_dump_design
 
 CASE = "cases/cantilever_3d.yaml"
 ROOT = Path(__file__).resolve().parent.parent
@@ -130,14 +129,6 @@ def main(argv):
     if len(runs) == 2:
         a, b = (np.load(r / "chi.npy") for r in runs)
         ja, jb = (s["final_objective"] for s in out["runs"])
-        n = out["runs"][1]["iterations"]
-        if n < out["runs"][0]["iterations"]:
-            # the second run stopped earlier: the first run's design and J at that iteration
-            a = read_dump_design(runs[0] / "dumps" / f"design.{n:05d}.lammpstrj")[1]
-            ja = next(float(r["objective"]) for r in csv.DictReader(open(runs[0] /
-                                                                         "history.csv"))
-                      if int(r["iteration"]) == n)
-            out["compared_at_iteration"] = {"iteration": n, "first_objective": ja}
         out["same_class"] = float((solid(model, a) == solid(model, b)).mean())
         out["objective_rel_difference"] = abs(ja - jb) / abs(ja)
         # the engines or the optimisation paths: the second design on the first run's engine
