@@ -4,7 +4,8 @@ Topology optimisation of a fine lattice from rest spends most of its iterations 
 coarser lattice finds cheaply (the layout of members); started from the coarse optimum, the
 fine run only refines it. On the thesis's 3D cantilever (83,825 particles) a uniform start
 was still reorganising after 150 iterations (J 0.03495); started from the optimum of a lattice
-of half the resolution (38 x 23 x 13) it passed that J in five iterations.
+of half the resolution (38 x 23 x 13) it passed that J at its fourth iteration and converged
+at 0.03223 J after 140.
 
 The dump is any LAMMPS-style text dump with x, y[, z] and chi columns (what `deto run` writes,
 final.lammpstrj; gzipped or not); its last frame is used. Each particle takes the chi of the

@@ -92,7 +92,7 @@ def test_a_fine_optimisation_started_from_the_coarse_optimum_converges_sooner(tm
     started from the coarse optimum the fine run stops in fewer iterations than from the
     uniform start (27 against 53, measured). It refines the coarse layout of members, a local
     optimum of its own: here 8 % above the uniform start's finer truss (on the 3D cantilever
-    5 % below it), so the objective is held to 10 %."""
+    7.8 % below the uniform start after 150), so the objective is held to 10 %."""
     stop = {"max_iterations": 200, "stop": ["objective"], "window": 10,
             "objective_tolerance": 1e-3}
     coarse, result = optimise(beam_dict(nelx=30, nely=10, D=2e-3, filter={"radius": 3e-3},
