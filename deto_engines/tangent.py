@@ -125,10 +125,10 @@ def predict(tangent, solver, k, u, imposed, fixed, free_map):
             du = -solver.factor(tangent.matrix(k, u, free_map)).solve(
                 tangent.apply(k, u, delta).ravel()[free], AMG_TOLERANCE)
         except LinearSolveFailed:
-            du = np.full(int(free.sum()), np.nan)       # no prediction: Newton starts here
+            du = None                                   # no prediction: Newton starts here
         # capped like a Newton step: a near-void cluster's linear response can be huge
         cap = max(tangent.model.length_scale, 2.0 * np.abs(imposed).max())
-        if np.all(np.isfinite(du)):
+        if du is not None and np.all(np.isfinite(du)):
             u.ravel()[free] += du * min(1.0, cap / max(np.abs(du).max(), np.finfo(float).tiny))
     u.ravel()[fixed] = imposed.ravel()[fixed]
 

@@ -138,10 +138,9 @@ def test_validation_tables_are_the_committed_summaries():
     measured = cantilever["measured"]
     assert f"{measured['fine_peak_rss_gb']:.2f} GB" in text
     for key in ("coarse_elapsed_s", "fine_elapsed_s"):
-        m, sec = divmod(round(measured[key]), 60)
-        assert f"{m} min {sec} s" in text
-    m, sec = divmod(round(measured["coarse_elapsed_s"] + measured["fine_elapsed_s"]), 60)
-    assert f"{m} min {sec} s elapsed for both commands" in text
+        assert _minutes(measured[key]) in text
+    assert _minutes(measured["coarse_elapsed_s"] + measured["fine_elapsed_s"]) + \
+        " elapsed for both commands" in text
     assert f"({cantilever['solid_particles_in_vtu']:,} points" in text
     lammps = cantilever["runs"][1]
     assert f"{lammps['iterations']} iterations, stopped by the {lammps['stopped_by']} rule" in text
@@ -154,8 +153,7 @@ def test_validation_tables_are_the_committed_summaries():
     assert f"{lammps['wall_seconds']:,.0f} s optimising" in text
     assert f"median {lammps['seconds_per_iteration']['median']:.1f} s per iteration; peak " \
         f"memory {measured['lammps_peak_rss_gb']:.2f} GB" in text
-    m, sec = divmod(round(measured["lammps_elapsed_s"]), 60)
-    assert f"{m} min {sec} s elapsed" in text
+    assert _minutes(measured["lammps_elapsed_s"]) + " elapsed" in text
     uniform = cantilever["uniform"]
     assert f"{uniform['final_objective']:.6f} J after {uniform['iterations']}" in text
     assert f"0-1 {uniform['thresholded_objective']:.6f} J" in text
@@ -172,6 +170,12 @@ def test_validation_tables_are_the_committed_summaries():
     on_reference = old["second_design_on_first_engine"]
     assert f"{on_reference['objective']:.8f} J" in text
     assert f"{on_reference['rel_difference']:.1e}" in text
+
+
+def _minutes(seconds):
+    """Seconds as the docs write an elapsed time: '25 min 22 s'."""
+    m, s = divmod(round(seconds), 60)
+    return f"{m} min {s} s"
 
 
 def _row(text, start):
