@@ -12,13 +12,13 @@
 # (cantilever_3d_coarse.yaml, 11,219 particles, a few minutes): from the uniform start this
 # lattice was still reorganising its members after 150 iterations (J 0.03495 J, 71 min).
 name: cantilever-3d
-# The reference engine stops each solve at a relative force residual of 1e-5 and an estimated
-# displacement error of 1e-4 (its defaults, 1e-10, are for cross-checking engines): at an
+# The static solver stops each solve at an estimated relative displacement error of 1e-4 (its
+# default, 1e-10, is for cross-checking engines): at an
 # iteration-28 design that changes J by 1e-9 and the bond-energy sensitivities by 2e-5 of their
 # largest, far below what 20 chi levels 0.05 apart resolve.
 engine:
   name: reference
-  options: {force_tolerance: 1.0e-5, step_tolerance: 1.0e-4}
+  options: {accuracy: 1.0e-4}
 geometry: {lattice: hcp3d, nelx: 75, nely: 45, nelz: 25, diameter: 1.0}
 interaction: {potential: harmonic, k0: 200.0}
 design:

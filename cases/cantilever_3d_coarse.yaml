@@ -10,7 +10,7 @@
 name: cantilever-3d-coarse
 engine:
   name: reference
-  options: {force_tolerance: 1.0e-5, step_tolerance: 1.0e-4}
+  options: {accuracy: 1.0e-4}
 geometry: {lattice: hcp3d, nelx: 38, nely: 23, nelz: 13, diameter: 1.0}
 interaction: {potential: harmonic, k0: 200.0}
 design:

@@ -7,9 +7,7 @@
 # (the thesis: 0.4 mm on its own lattice; at 0.4 mm here the saturated Weak bonds turn designs
 # into near-mechanisms that the Newton solver cannot follow).
 name: three-supports
-# the exponentially stiffening Weak-T / Weak-C bonds leave round-off residuals of 1e-9 .. 1.1e-8
-# of the plate force (measured): the reference engine's default 1e-10 is relaxed to 1e-7
-engine: {name: reference, options: {force_tolerance: 1.0e-7}}
+engine: reference
 geometry: {lattice: hex2d, nelx: 60, nely: 30, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8, a: 4.0e5}
 design:

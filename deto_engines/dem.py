@@ -1,7 +1,9 @@
-"""What every DEM adapter shares: internal units, warm starts, and static solves either by Newton
-corrections of the engine's own forces (equilibrium.py) or by the engine's own minimiser.
+"""What every engine with a force model shares: internal units, warm starts, and static solves
+either by the core's one static solver (equilibrium.py) driving the engine's own forces to zero,
+or by the engine's own minimiser.
 
-A DEM backend derives from DemEngine and implements:
+A backend (the reference engine's numpy forces, LAMMPS, YADE, LIGGGHTS) derives from DemEngine
+and implements:
 
   _build_engine(model)                 the engine-side model, once
   _static_state(sim, chi, newton)      a context manager: the engine holds design chi and the
@@ -23,7 +25,7 @@ import numpy as np
 
 from .engine import Engine, static_result
 from .errors import EngineError
-from .equilibrium import NewtonCorrector, NewtonOptions
+from .equilibrium import SolverOptions, StaticSolver
 from .scaling import InternalUnits
 
 
@@ -36,18 +38,17 @@ class StaticState:
 class DemEngine(Engine):
     default_options = {
         "static_solver": "newton",   # newton: the engine's forces driven to zero by the core's
-                                     # Newton corrector; else the engine's own minimiser
-        "accuracy": 1e-10,           # newton: relative displacement error to stop at
-        "linear_solver": "auto",     # newton: the tangent's factorisation (as the reference's)
+                                     # static solver; else the engine's own minimiser
+        **SolverOptions.engine_options(),   # the static solver's settings (equilibrium.py)
         "warm_start": True,          # start from the previous design's equilibrium
     }
-    option_choices = {"linear_solver": {"auto", "superlu", "pardiso", "amg"}}
+    option_choices = dict(SolverOptions.CHOICES)
 
     def _build(self, model):
         self.units = InternalUnits.of(model)
         self._warm = {}            # per simulation: (last equilibrium, the chi it was for)
-        self.corrector = NewtonCorrector(self.name, model, NewtonOptions(
-            accuracy=self.options["accuracy"], linear_solver=self.options["linear_solver"]))
+        self.solver = StaticSolver(self.name, model,
+                                   SolverOptions.from_engine_options(self.options))
         self._build_engine(model)
 
     def _run(self, sim, chi):
@@ -61,7 +62,7 @@ class DemEngine(Engine):
             if newton:
                 # the coordinates the engine stores are the centred units.x0 (+ u): their
                 # largest size sets the round-off floor
-                u, info = self.corrector.solve(
+                u, info = self.solver.solve(
                     sim, state.stiffness, self._in_box(state.net_force), start,
                     float(np.abs(self.units.x0).max()) * self.units.L0,
                     same_design=np.array_equal(chi_before, chi))
@@ -75,7 +76,7 @@ class DemEngine(Engine):
     def _in_box(self, net_force):
         """net_force refusing displacements that would carry particles out of the engine's
         fixed box (the model's extent plus 10 D on every side, lammps_family.box), where the
-        engine would lose them: the corrector takes the refusal as a call for a shorter step."""
+        engine would lose them: the solver takes the refusal as a call for a shorter step."""
         model = self.model
         reach = float(np.ptp(model.positions, axis=0).max()) + 5.0 * model.length_scale
 

@@ -115,13 +115,15 @@ class SimulationResult:
 def static_result(model, sim, chi, displacement, info, quantities=None):
     """The SimulationResult of an equilibrium an engine found, with every bond's energy from
     the case's law and true stiffness k0 chi_i^p chi_j^p at those positions: an engine that
-    solved with floored stiffness or tabulated laws reports what the design really holds."""
-    from .mechanics import bond_energy
-    energy = bond_energy(model, model.bond_stiffness(chi), displacement)
+    solved with floored stiffness or tabulated laws reports what the design really holds.
+    The reactions are the internal forces on the supported and imposed DOFs."""
+    from .mechanics import internal_force
+    f_int, energy = internal_force(model, model.bond_stiffness(chi), displacement)
     return SimulationResult(bond_energy=energy, displacement=displacement,
                             external_work=float(np.sum(sim.force * displacement)),
-                            strain_energy=float(energy.sum()), info=info,
-                            quantities=quantities or None)
+                            strain_energy=float(energy.sum()),
+                            reaction=np.where(model.supported | sim.imposed, f_int, 0.0),
+                            info=info, quantities=quantities or None)
 
 
 @dataclass

@@ -1,5 +1,5 @@
-"""The tangent stiffness of a bond network and the solves with it, shared by the reference
-engine's Newton-Raphson and the Newton corrector that drives DEM engines' forces to zero.
+"""The tangent stiffness of a bond network and the solves with it, shared by the static
+solver (equilibrium.py) of every engine.
 
 Geometrically exact: each bond contributes k g''(s) n n^T along its deformed direction and the
 geometric stiffness k g'(s) / r (I - n n^T) across it. The sparse pattern of a support pattern
@@ -133,35 +133,70 @@ def predict(tangent, solver, k, u, imposed, fixed, free_map):
     u.ravel()[fixed] = imposed.ravel()[fixed]
 
 
-def unstable(tangent, k, u, free_map):
-    """Whether the equilibrium u lies on a saddle: the tangent on the free DOFs has a
-    negative eigenvalue. Plain Newton-Raphson converges to any equilibrium: a Weak-law
-    block pressed past saturation reached one along 16 predicted load steps (measured).
+def stability(tangent, k, u, free_map):
+    """The stability certificate of the equilibrium u: 'saddle' where the tangent on the free
+    DOFs has a negative eigenvalue (plain Newton converges to any equilibrium: a Weak-law
+    block pressed past saturation reached one along 16 predicted load steps, measured),
+    'positive definite' where it has none, 'linear range' where no check is needed.
 
-    The count comes from Sylvester's law of inertia: a symmetric LU without pivoting of the
-    Jacobi-scaled tangent has as many negative pivots as the tangent has negative
-    eigenvalues; a pivot counts where, in the tangent's own units, it is below -1e-9 of the
-    largest diagonal entry (0.3 s on the 109 x 45 pinned beam; shift-invert Lanczos took
-    55 s there, and did not converge on the unscaled tangent's 1e12 void contrast).
+    Checked where a load-carrying bond has softened below half its rest stiffness or a
+    compressed one's geometric stiffness exceeds 1 % of its axial one; elsewhere each bond
+    block is positive definite to within that ('linear range': global buckling of slender
+    members at smaller strains is not screened). The count comes from Sylvester's law of
+    inertia: a symmetric LU without pivoting of the Jacobi-scaled tangent has as many negative
+    pivots as the tangent has negative eigenvalues (0.3 s on the 109 x 45 pinned beam;
+    shift-invert Lanczos took 55 s there). 3D tangents large enough for AMG-CG, whose factor
+    would not fit in memory, are judged by their lowest eigenvalue (LOBPCG preconditioned by
+    the same aggregation AMG)."""
+    carries, kn, kt = _bond_stiffnesses(tangent.model, k, u)
+    if not np.any(carries & ((kn < 0.5) | (-kt > 1e-2 * np.abs(kn)))):
+        return "linear range"
+    if _large_3d(tangent.model, free_map):
+        return "saddle" if _lowest_scaled_eigenvalue(tangent, k, u, free_map) < -1e-8 \
+            else "positive definite"
+    return "saddle" if _negative_pivot(tangent, k, u, free_map) is not None \
+        else "positive definite"
 
-    Checked only where a load-carrying bond has softened below half its rest stiffness or a
-    compressed one's geometric stiffness exceeds 1 % of its axial one (elsewhere each bond
-    block is positive definite to within that; global buckling of slender members at
-    smaller strains is not screened), and not for 3D tangents large enough for AMG-CG,
-    whose factor would not fit in memory."""
-    return _negative_pivot(tangent, k, u, free_map) is not None
+
+def _large_3d(model, free_map):
+    return model.dim == 3 and int((free_map >= 0).sum()) >= ITERATIVE_FROM
+
+
+def _lowest_scaled_eigenvalue(tangent, k, u, free_map):
+    """The lowest eigenvalue of the Jacobi-scaled tangent (unit diagonal), by LOBPCG with the
+    aggregation AMG of the tangent solves as preconditioner."""
+    from scipy.sparse.linalg import lobpcg
+    K = tangent.matrix(k, u, free_map)
+    try:
+        amg = _AmgCg(K, _Owner(tangent.model, free_map))
+    except RuntimeError:
+        return -np.inf
+    x = np.random.default_rng(0).standard_normal((K.shape[0], 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        values = lobpcg(amg.S, x, M=amg.ml.aspreconditioner(), largest=False, tol=1e-9,
+                        maxiter=200)[0]
+    return float(values[0])
+
+
+class _Owner:
+    """What _AmgCg needs of a TangentSolver, for a check outside any solve."""
+
+    def __init__(self, model, free_map):
+        self.model, self.free_map, self.engine, self.sim_name = model, free_map, "", ""
 
 
 def descent_direction(tangent, k, u, free_map):
     """A direction of negative curvature at the saddle u, on the free DOFs (v^T K v < 0,
-    |v|_inf = 1), or None where unstable() finds none. From the symmetric factor
+    |v|_inf = 1), or None where the inertia count finds none. From the symmetric factor
     P D K D P^T = L diag(p) L^T of the Jacobi-scaled tangent (D) behind the inertia count:
     for its most negative pivot p_j, w = L^-T e_j has w^T L diag(p) L^T w = p_j < 0, and
     v = D P^T w (P the factor's ordering). What a DEM run's noise does at a bifurcation (a
     symmetric Weak-law design pressed past saturation, whose stable equilibria are its
     asymmetric shear bands), a step along v does on purpose; its sign is fixed (largest
     entry positive) so runs repeat."""
-    found = _negative_pivot(tangent, k, u, free_map)
+    found = None if _large_3d(tangent.model, free_map) else \
+        _negative_pivot(tangent, k, u, free_map)
     if found is None:
         return None
     lu, d, j = found
@@ -192,12 +227,7 @@ def _bond_stiffnesses(model, k, u):
 
 def _negative_pivot(tangent, k, u, free_map):
     """(factor, Jacobi scaling, index of its most negative pivot) where the tangent at u has a
-    negative eigenvalue (unstable()), else None."""
-    if tangent.model.dim == 3 and int((free_map >= 0).sum()) >= ITERATIVE_FROM:
-        return None
-    carries, kn, kt = _bond_stiffnesses(tangent.model, k, u)
-    if not np.any(carries & ((kn < 0.5) | (-kt > 1e-2 * np.abs(kn)))):
-        return None
+    negative eigenvalue, else None."""
     K = tangent.matrix(k, u, free_map)
     d = _jacobi(K)
     try:

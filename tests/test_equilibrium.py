@@ -167,8 +167,8 @@ def test_iterative_tangent_solves_match_direct_ones_in_3d(engine):
 
 
 def test_loose_reference_tolerances_keep_objective_and_sensitivities():
-    """The 3D cantilever case stops the reference engine's solves at a force residual of 1e-5
-    and an estimated displacement error of 1e-4 (AMG-CG, forcing terms tied to them): on a
+    """The 3D cantilever case stops its solves at an estimated displacement error of 1e-4
+    (AMG-CG, forcing terms tied to it): on a
     polarised 3D design and a warm-started neighbour, J stays within 1e-6 and the
     sensitivities within 1e-4 of direct solves to 1e-10."""
     D = 1.0
@@ -187,8 +187,7 @@ def test_loose_reference_tolerances_keep_objective_and_sensitivities():
     second = np.clip(first + rng.choice([-0.1, 0.0, 0.1], model.n), 0.05, 1.0)
     out = {}
     for label, options in (("direct", {"linear_solver": "superlu"}),
-                           ("loose", {"linear_solver": "amg", "force_tolerance": 1e-5,
-                                      "step_tolerance": 1e-4})):
+                           ("loose", {"linear_solver": "amg", "accuracy": 1e-4})):
         with create_engine("reference", options) as eng:
             eng.setup(model)
             out[label] = [combine(model, eng.evaluate(chi))[:2] for chi in (first, second)]
@@ -219,7 +218,7 @@ def test_an_indefinite_warm_start_falls_back_to_rest_with_amg_cg():
         J0 = combine(model, fresh.evaluate(chi), sensitivities=False)[0]
     with create_engine("reference", options) as eng:
         eng.setup(model)
-        eng._warm["load"] = -0.4 * (model.positions - model.positions.min(0))
+        eng._warm["load"] = (-0.4 * (model.positions - model.positions.min(0)), None)
         ev = eng.evaluate(chi)
     assert not ev.results["load"].info["warm_start"]
     assert abs(combine(model, ev, sensitivities=False)[0] - J0) <= 1e-9 * abs(J0)

@@ -178,7 +178,7 @@ def test_mpirun_reports_an_engine_failure_on_any_rank(tmp_path):
     import yaml
     mpirun = _mpirun()
     data = fd_beam()
-    data["engine"] = {"name": "reference", "options": {"max_load_steps": 1, "max_iterations": 1}}
+    data["engine"] = {"name": "reference", "options": {"max_load_steps": 1, "newton_iterations": 1}}
     case = tmp_path / "case.yaml"
     case.write_text(yaml.safe_dump(data))
     proc = subprocess.run([mpirun, "-n", "2", sys.executable, "-m", "deto_engines", "evaluate",

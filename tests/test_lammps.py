@@ -97,7 +97,7 @@ def test_near_void_bond_follows_lin_below_linear_below(tmp_path, linear_below):
                                                         "force": [F, 0.0]}]}]}
     m = model_of(data)
     want = np.arctanh(0.9) / a if linear_below == 0.0 else F / k
-    for engine in (ReferenceEngine(force_tolerance=1e-12), LammpsEngine(force_tolerance=1e-12)):
+    for engine in (ReferenceEngine(accuracy=1e-12), LammpsEngine(force_tolerance=1e-12)):
         ev, _ = evaluate(engine, m, np.full(2, chi))
         s = ev.results["load"].displacement[1, 0]
         assert abs(s - want) <= 1e-6 * want, (engine.name, s, want)

@@ -222,8 +222,7 @@ def test_saturated_weak_design_reaches_a_stable_equilibrium(damped_first):
     }
     model = model_of(data)
     chi = model.initial_design()
-    with ReferenceEngine(force_tolerance=1e-7,
-                         damped_steps="first" if damped_first else "last") as eng:
+    with ReferenceEngine(damped_steps="first" if damped_first else "last") as eng:
         eng.setup(model)
         res = eng.evaluate(chi).results["press"]
     assert res.info["damped"]
@@ -247,7 +246,7 @@ def test_the_descent_direction_of_a_compressed_straight_chain_is_its_buckling_mo
     inwards: the straight state is an equilibrium and a saddle (the middle particle's
     sideways stiffness is the compressed bonds' geometric stiffness, negative). The descent
     direction is that particle moving sideways, of negative curvature and unit size."""
-    from deto_engines.tangent import Tangent, descent_direction, unstable
+    from deto_engines.tangent import Tangent, descent_direction, stability
     pts, data = chain(2, load={"select": {"ids": [3]}, "displacement": [-2e-5, None]})
     (tmp_path / "chain.csv").write_text("x,y\n" + pts + "\n")
     data["geometry"]["file"] = str(tmp_path / "chain.csv")
@@ -259,7 +258,7 @@ def test_the_descent_direction_of_a_compressed_straight_chain_is_its_buckling_mo
     fixed = (model.supported | model.simulations[0].imposed).ravel()
     free_map = Tangent.free_map(fixed)
     tangent = Tangent(model)
-    assert unstable(tangent, k, u, free_map)
+    assert stability(tangent, k, u, free_map) == "saddle"
     v = descent_direction(tangent, k, u, free_map)
     K = tangent.matrix(k, u, free_map)
     assert v @ (K @ v) < 0

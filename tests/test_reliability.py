@@ -70,7 +70,7 @@ def test_strain_energy_under_forces_points_to_compliance():
 
 
 @pytest.mark.parametrize("engine, options, expected", [
-    ("reference", {"force_tolerance": "tight"}, "a finite number"),
+    ("reference", {"accuracy": "tight"}, "a finite number"),
     ("reference", {"linear_solver": "magic"}, "one of"),
     ("reference", {"warm_start": "yes"}, "true or false"),
     ("lammps", {"max_iterations": 2.5}, "a whole number"),
@@ -88,9 +88,9 @@ def test_command_line_engine_options_read_numbers_as_cases_do(tmp_path, capsys):
     path = tmp_path / "beam.yaml"
     data = beam_dict(nelx=10, nely=4)
     path.write_text(yaml.safe_dump(data))
-    assert main(["evaluate", str(path), "--engine-option", "force_tolerance=1e-9"]) == 0
-    assert main(["evaluate", str(path), "--engine-option", "force_tolerance=tight"]) == 2
-    assert "option force_tolerance" in capsys.readouterr().err
+    assert main(["evaluate", str(path), "--engine-option", "accuracy=1e-9"]) == 0
+    assert main(["evaluate", str(path), "--engine-option", "accuracy=tight"]) == 2
+    assert "option accuracy" in capsys.readouterr().err
 
 
 def test_a_result_above_the_undeformed_potential_is_refused():

@@ -134,7 +134,7 @@ def test_a_failed_variant_is_reported_and_the_others_run(tmp_path):
     (tmp_path / "case.yaml").write_text(yaml.safe_dump(case))
     study = tmp_path / "study.yaml"
     starved = {"engine": {"name": "reference", "options": {
-        "max_iterations": 1, "max_load_steps": 1, "relax_iterations": 0}}}
+        "newton_iterations": 1, "max_load_steps": 1, "relax_iterations": 0}}}
     study.write_text(yaml.safe_dump({"name": "s", "case": "case.yaml", "variants": [
         {"label": "starved", "set": starved}, {"label": "plain", "set": {}}]}))
     proc = subprocess.run([sys.executable, "-m", "deto_engines", "study", str(study), "--quiet",
@@ -266,7 +266,7 @@ def test_doubly_fixed_beams_weak_design_with_near_void_bonds_solves():
             eng.setup(model)
             result = eng.evaluate(np.load(ROOT / "tests/data/doubly_fixed_weak_it7.npy")
                                   ).results["settle"]
-        assert result.info["residual"] <= case.engine_options["force_tolerance"]
+        assert result.info["displacement_error"] <= 1e-6
         assert result.info["load_steps"] == 16 and result.info["max_bond_strain"] < 0.5
         energies[threshold] = result.strain_energy
     assert energies[1e-7] == pytest.approx(energies[None], rel=1e-4)
@@ -288,7 +288,7 @@ def test_a_stalled_damped_load_step_is_relaxed_to_equilibrium():
         result = eng.evaluate(np.load(ROOT / "tests/data/doubly_fixed_weak_it8.npy")
                               ).results["settle"]
     assert result.info["relaxed"] > 0 and result.info["load_steps"] == 16
-    assert result.info["residual"] <= case.engine_options["force_tolerance"]
+    assert result.info["displacement_error"] <= 1e-6
     f_int, _ = internal_force(model, model.bond_stiffness(
         np.load(ROOT / "tests/data/doubly_fixed_weak_it8.npy")), result.displacement)
     free = ~(model.supported | model.simulations[0].imposed)
@@ -337,7 +337,7 @@ def test_a_bifurcation_on_the_loading_path_is_left_along_its_unstable_direction(
     d["simulations"][0]["loads"][0]["displacement"] = [None, -2e-4]
     model = Model.from_case(parse_case(d, ROOT / "cases/settlement.yaml"))
     chi = np.load(ROOT / "tests/data/settlement_weak.npy")
-    with engine_class("reference")(force_tolerance=1e-7, warm_start=False) as eng:
+    with engine_class("reference")(warm_start=False) as eng:
         eng.setup(model)
         result = eng.evaluate(chi).results["settle"]
     assert result.info["saddles_left"] >= 1
@@ -353,7 +353,7 @@ def test_a_bifurcation_on_the_loading_path_is_left_along_its_unstable_direction(
     mirrored = p * [-1, 1] + [p[:, 0].min() + p[:, 0].max(), 0]
     partner = cKDTree(p).query(mirrored)[1]
     assert np.abs(u[partner, 1] - u[:, 1]).max() > 0.1 * np.abs(u).max()
-    with engine_class("reference")(force_tolerance=1e-7, warm_start=True) as eng:
+    with engine_class("reference")(warm_start=True) as eng:
         eng.setup(model)
         path = load_path(eng, model, "settle", chi, steps=8)
     assert path["strain_energy"] == pytest.approx(result.strain_energy, rel=1e-8)
