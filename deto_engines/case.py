@@ -50,6 +50,7 @@ class Geometry:
 # near-void bonds (k < LINEAR_BELOW k0: chi_i chi_j < 1e-3 at p = 2) of the saturating laws
 # follow Lin by default (Model.bond_law); their energy is at most 1e-6 of a solid bond's
 LINEAR_BELOW = 1e-6
+MAX_STRAIN = 0.2        # bond strains beyond this are flagged: small-strain bonds no longer hold
 
 
 @dataclass
@@ -64,6 +65,7 @@ class Interaction:
     table: Path | None = None           # a DETO potential file run as given (potfile.py)
     linear_below: float = 0.0           # bonds with k < linear_below k0 follow Lin (voids;
                                         # LINEAR_BELOW for the saturating laws unless set)
+    max_strain: float = MAX_STRAIN      # static results with larger bond strains are flagged
 
 
 @dataclass
@@ -461,7 +463,8 @@ def _interaction_section(r, data, base):
     """interaction: the bond law, k0, cutoff, density, breakage, contacts, a potential table."""
     it = r.section(data["interaction"], "interaction", ("potential", "k0", "a", "bond_cutoff",
                                                         "density", "break_strain", "contact",
-                                                        "table", "linear_below"),
+                                                        "table", "linear_below",
+                                                        "max_strain"),
                    required=("potential", "k0"))
     pot = r.choice(it, "potential", "interaction", tuple(POTENTIALS))
     interaction = Interaction(pot, r.number(it, "k0", "interaction", positive=True),
@@ -481,6 +484,8 @@ def _interaction_section(r, data, base):
             r.fail("interaction.potential", "harmonic: a potential table lists harmonic bond "
                    "coefficients", pot)
         interaction.table = (base / it["table"]).resolve()
+    interaction.max_strain = r.number(it, "max_strain", "interaction", MAX_STRAIN,
+                                      positive=True)
     interaction.density = r.number(it, "density", "interaction", None, positive=True)
     interaction.break_strain = r.number(it, "break_strain", "interaction", None, positive=True,
                                         hi=1.0)

@@ -78,7 +78,8 @@ def cmd_run(args):
     print(f"{case.name} on {name}: {result.iterations} iterations, stopped by "
           f"{result.stopped_by}, objective {result.final_objective:.6g}{binary}, "
           f"{result.wall_seconds:.1f} s -> {out}")
-    for w in result_warnings(result.evaluation):
+    for w in result_warnings(result.evaluation) + [f"0-1 design: {w}" for w in
+                                                   result_warnings(t.get("evaluation"))]:
         print(f"warning: {w}", file=sys.stderr)
     return 0
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .binary import solid
+from .binary import solid, threshold
 from .errors import DetoError
 from .finite_difference import fd_gradients
 from .objectives import combine
@@ -19,10 +19,12 @@ SAME_CLASS = 0.95
 OBJECTIVE_REL = 0.02
 INITIAL_OBJECTIVE_REL = 1e-3
 INITIAL_SENSITIVITY_REL = 1e-2
+BINARY_OBJECTIVE_REL = 1e-6     # one 0-1 design: the same equilibrium on every engine
 
 
-def run_engine(name, case, model, evaluate_only, max_iterations=None):
-    """One engine's results, or {'available': False, 'reason': ...}."""
+def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=None):
+    """One engine's results, or {'available': False, 'reason': ...}. `binary`: a 0-1 design
+    (another engine's thresholded optimum) this engine evaluates too; default its own."""
     try:
         engine = engine_for_case(case, name)
     except DetoError as e:
@@ -42,6 +44,9 @@ def run_engine(name, case, model, evaluate_only, max_iterations=None):
                 out.update(final_objective=res.final_objective, iterations=res.iterations,
                            stopped_by=res.stopped_by, chi=res.chi,
                            history=[r["objective"] for r in res.history])
+                binary = threshold(model, res.chi) if binary is None else binary
+                out.update(binary=binary, binary_objective=combine(
+                    model, engine.evaluate(binary), sensitivities=False)[0])
     except DetoError as e:
         return {"available": True, "failed": True, "reason": str(e)}
     out["wall_seconds"] = time.perf_counter() - t0
@@ -61,12 +66,15 @@ def pair_metrics(model, a, b):
                  chi_correlation=float(np.corrcoef(a["chi"], b["chi"])[0, 1]),
                  final_objective_rel=abs(a["final_objective"] - b["final_objective"])
                  / abs(a["final_objective"]),
-                 history_max_rel=float(np.max(np.abs(ha[:n] - hb[:n]) / np.abs(ha[:n]))))
+                 history_max_rel=float(np.max(np.abs(ha[:n] - hb[:n]) / np.abs(ha[:n]))),
+                 binary_objective_rel=abs(a["binary_objective"] - b["binary_objective"])
+                 / abs(a["binary_objective"]))
     ok = m["initial_objective_rel"] <= INITIAL_OBJECTIVE_REL and \
         m["initial_sensitivity_rel"] <= INITIAL_SENSITIVITY_REL
     if "same_classification" in m:
         ok = ok and m["same_classification"] >= SAME_CLASS and \
-            m["final_objective_rel"] <= OBJECTIVE_REL
+            m["final_objective_rel"] <= OBJECTIVE_REL and \
+            m["binary_objective_rel"] <= BINARY_OBJECTIVE_REL
     m["agree"] = bool(ok)
     return m
 
@@ -78,17 +86,18 @@ def compare(case, model, engines, out_dir, evaluate_only=False, max_iterations=N
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     known = set(engine_names())
-    runs = {}
+    runs, binary = {}, None      # every engine evaluates the first one's 0-1 design too
     for name in engines:
         if name not in known:
             runs[name] = {"available": False, "reason": f"no engine named '{name}' is registered"}
         else:
-            runs[name] = run_engine(name, case, model, evaluate_only, max_iterations)
+            runs[name] = run_engine(name, case, model, evaluate_only, max_iterations, binary)
+            binary = runs[name].get("binary", binary)
     ok = [n for n, r in runs.items() if r.get("available") and not r.get("failed")]
     pairs = {f"{a}/{b}": pair_metrics(model, runs[a], runs[b]) for a, b in combinations(ok, 2)}
     report = {"case": case.name, "evaluate_only": evaluate_only, "n_particles": model.n,
               "engines": {n: {k: v for k, v in r.items()
-                              if k not in ("chi", "initial_sensitivity", "history")}
+                              if k not in ("chi", "initial_sensitivity", "history", "binary")}
                           for n, r in runs.items()},
               "pairs": pairs, "all_agree": bool(pairs) and all(p["agree"] for p in pairs.values())}
     (out_dir / "compare.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
@@ -129,18 +138,20 @@ def _write_markdown(path, report, picture):
         lines.append(f"| {n} | ok | {r['initial_objective']:.8g} | {fj} | "
                      f"{r.get('iterations', '')} | {r['wall_seconds']:.1f} |")
     lines += ["", "| pair | initial J rel. diff | initial dJ rel. diff | same class | chi corr. "
-              "| final J rel. diff | max history rel. diff | agree |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| final J rel. diff | max history rel. diff | 0-1 J rel. diff | agree |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for p, m in report["pairs"].items():
         f = lambda k, fmt=".2e": format(m[k], fmt) if k in m else ""  # noqa: E731
         lines.append(f"| {p} | {f('initial_objective_rel')} | {f('initial_sensitivity_rel')} | "
                      f"{f('same_classification', '.3f')} | {f('chi_correlation', '.4f')} | "
                      f"{f('final_objective_rel')} | {f('history_max_rel')} | "
+                     f"{f('binary_objective_rel')} | "
                      f"{'yes' if m['agree'] else 'NO'} |")
     lines += ["", f"Verdict: {'all engines agree' if report['all_agree'] else 'engines DISAGREE'} "
               f"(same class >= {SAME_CLASS:.0%}, final J within {OBJECTIVE_REL:.0%}, initial J "
               f"within {INITIAL_OBJECTIVE_REL:g}, initial sensitivity within "
-              f"{INITIAL_SENSITIVITY_REL:g})."]
+              f"{INITIAL_SENSITIVITY_REL:g}, the first engine's 0-1 design within "
+              f"{BINARY_OBJECTIVE_REL:g})."]
     if picture:
         lines += ["", "![final designs](designs.png)"]
     path.write_text("\n".join(lines) + "\n")

@@ -20,9 +20,6 @@ from .mechanics import above_rest, bond_geometry
 from .supports import check_supported
 
 
-MAX_STRAIN = 0.5      # a static result with bond strains beyond this is flagged
-
-
 def _remove_orphaned_workdirs():
     """Temporary engine folders (deto-<engine>-<pid>-*) whose process is gone: left by a run
     that was killed before it could clean up."""
@@ -276,7 +273,7 @@ class Engine(ABC):
         """What every static result must satisfy, whatever the engine: finite values, and under
         dead loads a total potential U - F.u at or below the undeformed state's (a stable
         equilibrium minimises it; above 0 is a saddle or a spurious state). Bond strains past
-        MAX_STRAIN are kept but flagged in info['warnings']."""
+        the case's interaction.max_strain are kept but flagged in info['warnings']."""
         if sim.type != "static":
             return result
         u = result.displacement
@@ -292,15 +289,16 @@ class Engine(ABC):
                 f"potential U - F.u = {potential:.3e} is above the undeformed state's 0 "
                 f"(U = {result.strain_energy:.3e}, F.u = {result.external_work:.3e}): a "
                 "saddle or spurious equilibrium, not a stable one",
-                "follow the loading path (reference engine option min_load_steps) or "
+                "follow the loading path (engine option min_load_steps) or "
                 "lower the load")
         _, _, _, stretch = bond_geometry(self.model, u)
         strain = float(np.abs(stretch / self.model.rest_length).max(initial=0.0))
         result.info["max_bond_strain"] = strain
-        if strain > MAX_STRAIN:
+        if strain > self.model.max_strain:
             result.info.setdefault("warnings", []).append(
                 f"simulation '{sim.name}': bond strains up to {strain:.0%}, beyond "
-                f"{MAX_STRAIN:.0%}: outside what a bonded-particle model represents")
+                f"interaction.max_strain {self.model.max_strain:.0%}: outside the small-strain "
+                "bond model")
         return result
 
     @abstractmethod

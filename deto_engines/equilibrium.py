@@ -441,7 +441,7 @@ class StaticSolver:
             log.info("%s: '%s' relaxed by %d L-BFGS iterations, then Newton: displacement "
                      "error %.1e", self.engine, problem.sim.name, found.nit, state["error"])
             done += max(found.nit, 1)
-            if ok or found.nit == 0:
+            if ok or found.nit < RELAX_CHECK:     # converged, or L-BFGS stopped on its own
                 return ok, state
         return False, state
 

@@ -91,6 +91,7 @@ class Model:
     granular: object = None          # granular.GranularModel: grains and walls after the body
     start_chi: np.ndarray | None = None   # design.initial.file's design at these particles
     linear_below: float = 0.0        # interaction.linear_below: k / k0 below which bonds are Lin
+    max_strain: float = 0.2          # interaction.max_strain: larger bond strains are flagged
 
     @property
     def n(self):
@@ -235,7 +236,7 @@ class Model:
                    filter_radius=case.filter_radius, case=case, groups=groups,
                    table=_bond_table(case, chi_map, bonds, design_mask, fixed_chi, pick),
                    granular=granular, start_chi=_start_chi(case, pos, n, design.chi_min),
-                   linear_below=it.linear_below)
+                   linear_below=it.linear_below, max_strain=it.max_strain)
         _check_start_volume(model)
         return model
 

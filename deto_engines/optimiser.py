@@ -10,6 +10,7 @@ change max |chi_k - chi_(k-1)| that produced it. Stop rules (any may be enabled)
               against the previous window (oscillating boundary particles average out),
   objective — (max - min) of J over the last `window` iterations <= objective_tolerance |J|.
 """
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -24,7 +25,7 @@ import numpy as np
 
 from .binary import evaluate_threshold
 from .design_map import DesignMap
-from .errors import DetoError
+from .errors import DetoError, EngineError
 from .filter import SensitivityFilter
 from .finite_difference import fd_gradient
 from .local_volume import LocalVolume
@@ -223,8 +224,9 @@ class Optimiser:
             # the engine evaluates chi(x) (x itself unless a density filter, projection or
             # continuation is asked for)
             chi, material = self.map.chi(x, it), self.map.material(x, it)
-            ev = self.engine.evaluate(chi, self._simulations_run)
-            gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd_sims}
+            with _at_iteration(it):
+                ev = self.engine.evaluate(chi, self._simulations_run)
+                gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd_sims}
             J, dJ, values = combine(model, ev, gradients)
             recent = np.vstack([recent, material[None]])[-2 * st.window:]
             row = {"iteration": it, "objective": J,
@@ -247,13 +249,25 @@ class Optimiser:
             if self.checkpoint:
                 self.checkpoint.save(chi=x, iteration=it, history=history, recent=recent,
                                      meta=self._meta, **self._method_state())
+        thresholded = self._threshold(material) if st.threshold else None
         result = OptimisationResult(material, it, stopped_by != "max_iterations", stopped_by, J,
                                     history, wall0 + time.perf_counter() - t_start, ev,
-                                    evaluate_threshold(model, self.engine, material,
-                                                       self._simulations_run)
-                                    if st.threshold else None)
+                                    thresholded)
         self._notify("on_finish", result)
         return result
+
+    def _threshold(self, material):
+        """The run's last step: its 0-1 design evaluated on the same engine, logged and timed
+        (the run's reported time includes it)."""
+        model = self.model
+        log.info("%s: evaluating the 0-1 design (threshold at the volume fraction)", model.name)
+        t0 = time.perf_counter()
+        out = evaluate_threshold(model, self.engine, material, self._simulations_run)
+        out["seconds"] = time.perf_counter() - t0
+        log.info("%s: 0-1 design %s, %.2f s", model.name,
+                 f"J {out['objective']:.6g}" if "objective" in out else f"failed: {out['error']}",
+                 out["seconds"])
+        return out
 
     def _method_state(self):
         """MMA's asymptotes and the local limits' normalisations, for the checkpoint."""
@@ -310,3 +324,13 @@ class Optimiser:
             if J.max() - J.min() <= st.objective_tolerance * np.abs(J).max():
                 return "objective"
         return None
+
+
+@contextlib.contextmanager
+def _at_iteration(it):
+    """Engine failures inside an optimisation name the iteration they happened at."""
+    try:
+        yield
+    except EngineError as e:
+        raise type(e)(e.engine, f"iteration {it} of the optimisation: {e.message}",
+                      e.hint) from None

@@ -20,8 +20,9 @@ def result_warnings(evaluation):
     return [w for r in evaluation.results.values() for w in r.info.get("warnings", [])]
 
 
-SOLVER_KEYS = ("solver", "iterations", "steps", "load_steps", "residual", "displacement_error",
-               "objective_error", "floor", "max_bond_strain")
+SOLVER_KEYS = ("solver", "iterations", "steps", "load_steps", "damped", "relaxed", "saddles_left",
+               "residual", "displacement_error", "objective_error", "floor", "stability",
+               "warm_start", "max_bond_strain", "seconds")
 
 
 def solver_summary(evaluation):
@@ -269,7 +270,11 @@ def _thresholded_summary(thresholded):
     carry it)."""
     if thresholded is None:
         return None
-    return {k: v for k, v in thresholded.items() if k not in ("chi", "evaluation")}
+    out = {k: v for k, v in thresholded.items() if k not in ("chi", "evaluation")}
+    if "evaluation" in thresholded:
+        out["solver"] = solver_summary(thresholded["evaluation"])
+        out["warnings"] = result_warnings(thresholded["evaluation"])
+    return out
 
 
 class RunWriter:
