@@ -23,12 +23,23 @@ from .supports import check_supported
 MAX_STRAIN = 0.5      # a static result with bond strains beyond this is flagged
 
 
+WORKDIR_MARK = ".deto-engine-folder"   # written in every engine folder: its maker's pid
+
+
 def _remove_orphaned_workdirs():
     """Temporary engine folders (deto-<engine>-<pid>-*) whose process is gone: left by a run
-    that was killed before it could clean up."""
+    that was killed before it could clean up. Only folders this project made are touched: a
+    folder of this user's holding the mark file with the pid of its name."""
     for path in Path(tempfile.gettempdir()).glob("deto-*-*-*"):
         pid = path.name.split("-")[2]
-        if not pid.isdigit() or int(pid) == os.getpid():
+        mark = path / WORKDIR_MARK
+        try:
+            ours = (pid.isdigit() and int(pid) != os.getpid() and not path.is_symlink()
+                    and path.stat().st_uid == os.getuid() and mark.is_file()
+                    and not mark.is_symlink() and mark.read_text().strip() == pid)
+        except OSError:
+            continue
+        if not ours:
             continue
         try:
             os.kill(int(pid), 0)
@@ -178,7 +189,10 @@ class Engine(ABC):
         """An option's value against its declared choices, or the type of its default (a
         default of None takes anything): a clear error instead of a failure deep in a solve."""
         default, expected = self.default_options[key], None
-        if key in self.option_choices:
+        if key == "keep_directory":
+            if value is not None and (not isinstance(value, str) or not value):
+                expected = "a folder path"
+        elif key in self.option_choices:
             if value not in self.option_choices[key]:
                 expected = f"one of {sorted(self.option_choices[key])}"
         elif isinstance(default, bool):
@@ -202,22 +216,30 @@ class Engine(ABC):
                                   f"{value!r}")
 
     def _make_workdir(self, prefix):
-        """The folder for an engine's input files and logs: option keep_directory, else a
-        temporary one removed on close."""
+        """The folder for an engine's input files and logs: always a temporary one this
+        project makes and names, so that no text from a case reaches a file name an engine
+        opens. With option keep_directory its files are copied there on close."""
         keep = self.options.get("keep_directory")
         if keep:
-            path = Path(keep)
-            path.mkdir(parents=True, exist_ok=True)
-            return path
+            Path(keep).mkdir(parents=True, exist_ok=True)   # fails now, not after the run
         _remove_orphaned_workdirs()
-        self._tmp = tempfile.TemporaryDirectory(prefix=f"{prefix}{os.getpid()}-")
-        return Path(self._tmp.name)
+        self._workdir = Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-"))
+        (self._workdir / WORKDIR_MARK).write_text(f"{os.getpid()}\n")
+        return self._workdir
 
     def _remove_workdir(self):
-        tmp = getattr(self, "_tmp", None)
-        if tmp is not None:
-            tmp.cleanup()
-            self._tmp = None
+        """Copy the engine folder's files to keep_directory (if set), then remove it."""
+        path, self._workdir = getattr(self, "_workdir", None), None
+        if path is None:
+            return
+        try:
+            keep = self.options.get("keep_directory")
+            if keep:
+                for f in path.iterdir():
+                    if f.name != WORKDIR_MARK and f.is_file() and not f.is_symlink():
+                        shutil.copyfile(f, Path(keep) / f.name)
+        finally:
+            shutil.rmtree(path, ignore_errors=True)
 
     def __enter__(self):
         return self

@@ -6,6 +6,7 @@ import os
 from importlib.metadata import entry_points
 
 from .errors import CaseError, EngineUnavailable
+from .trust import folder_in
 
 GROUP = "deto_engines.engines"
 ALLOW_PROGRAMS = "DETO_ALLOW_ENGINE_PROGRAMS"
@@ -48,8 +49,9 @@ def engine_for_case(case, name=None, overrides=None):
     `program_options`: LAMMPS and LIGGGHTS `commands`, which reach their `shell` command,
     LIGGGHTS `executable`, YADE `python` and `yade_path`) make a case file code. From a case
     file they need the user's consent: DETO_ALLOW_ENGINE_PROGRAMS=1 in the environment, or
-    `deto --allow-engine-programs`. Given in Python or on the command line they are the user's
-    own choice."""
+    `deto --allow-engine-programs`. So does a keep_directory outside the case's output folder
+    (engine.options.keep_directory, a folder the engine's files are copied to). Given in
+    Python or on the command line they are the user's own choice."""
     name = name or case.engine
     from_case = dict(case.engine_options) if name == case.engine else {}
     risky = sorted(set(from_case) & set(getattr(engine_class(name), "program_options", ())))
@@ -58,6 +60,9 @@ def engine_for_case(case, name=None, overrides=None):
                         "no programs or raw engine commands in a case file unless you allow "
                         "them: read the case, then run with deto --allow-engine-programs or "
                         f"{ALLOW_PROGRAMS}=1", from_case[risky[0]])
+    if from_case.get("keep_directory") is not None and os.environ.get(ALLOW_PROGRAMS) != "1":
+        folder_in(from_case["keep_directory"], case.output.directory, case.path,
+                  "engine.options.keep_directory")
     return create_engine(name, {**from_case, **(overrides or {})})
 
 

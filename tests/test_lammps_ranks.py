@@ -36,6 +36,7 @@ def test_two_ranks_per_instance_give_the_one_rank_static_result(tmp_path, chi_ma
     data["design"]["chi_map"] = chi_map
     data["engine"] = {"name": "lammps", "options": {"static_solver": solver,
                                                      "keep_directory": str(tmp_path / "lmp")}}
+    data["output"] = {"directory": str(tmp_path)}      # keep_directory lies inside it
     case = tmp_path / "case.yaml"
     case.write_text(yaml.safe_dump(data))
     one, two = evaluate(case, 1), evaluate(case, 2)

@@ -79,6 +79,7 @@ def test_liggghts_errors_are_quoted(tmp_path):
     with pytest.raises(EngineError, match=r"\[liggghts\] (simulation 'load'.*error|LIGGGHTS "
                                           r"exited).*\n(.|\n)*ERROR.*[Ii]nvalid fix style"):
         eng.evaluate(np.ones(m.n))
+    eng.close()                          # the engine's files are copied to keep_directory
     assert (tmp_path / "model.data").is_file() and (tmp_path / "fixes.in").is_file()
 
 
