@@ -18,7 +18,7 @@ from .errors import DetoError
 from .model import Model
 from .objectives import combine
 from .optimiser import Optimiser
-from .output import RunWriter, result_warnings
+from .output import RunWriter, output_lock, result_warnings
 from .registry import ALLOW_PROGRAMS, describe_engines, engine_class, engine_for_case
 
 
@@ -56,12 +56,12 @@ def provenance(case, engine):
 
 
 def cmd_run(args):
-    case = load_case(args.case)
+    case = load_case(args.case, {"output": {"directory": args.out}} if args.out else None)
     model = Model.from_case(case)
     name, engine = _engine_for(case, args)
-    out = Path(args.out) if args.out else case.output.directory
-    writer = RunWriter(out, model, name, case.output.dump_every, provenance(case, engine))
-    with engine:
+    out = case.output.directory
+    with output_lock(out), engine:
+        writer = RunWriter(out, model, name, case.output.dump_every, provenance(case, engine))
         engine.setup(model)
         opt = Optimiser(model, engine, case.optimiser, checkpoint=out / "checkpoint.npz",
                         observers=[writer] + ([] if args.quiet else [_Progress()]))

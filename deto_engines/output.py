@@ -2,12 +2,15 @@
 import csv
 import json
 import os
+import socket
+from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
 from .binary import grey_level
+from .errors import DetoError
 from .local_volume import LocalVolume
 from .mechanics import particle_stress
 from .objectives import simulations_run
@@ -37,6 +40,59 @@ def atomic_write_text(path, text):
     tmp = Path(str(path) + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
+
+
+LOCK = ".deto-run.lock"
+
+
+@contextmanager
+def output_lock(directory):
+    """One run per output folder: a lock file naming its holder (pid, host, start) for the
+    run's length. A second run on the folder is refused with the holder's name; a lock left by
+    a process of this host that is gone is taken over."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / LOCK
+    me = {"pid": os.getpid(), "host": socket.gethostname(),
+          "started": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            break
+        except FileExistsError:
+            holder = _lock_holder(path)
+            if holder is not None:
+                raise DetoError(f"{directory}: another deto run writes here (pid "
+                                f"{holder.get('pid')} on {holder.get('host')}, since "
+                                f"{holder.get('started')}; lock file {path}): wait for it to "
+                                "end or use another output folder") from None
+            path.unlink(missing_ok=True)       # its holder is gone
+    else:
+        raise DetoError(f"{directory}: could not take the lock file {path}")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(me, fh)
+    try:
+        yield path
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _lock_holder(path):
+    """The holder of lock file `path` if it may still run (None: a stale lock)."""
+    try:
+        holder = json.loads(path.read_text())
+        pid = int(holder["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return {"pid": "?", "host": "?", "started": "?"}   # being written, or not ours to judge
+    if holder.get("host") != socket.gethostname():
+        return holder
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        pass
+    return holder
 
 
 def particle_fields(model, chi, evaluation):

@@ -25,8 +25,9 @@ from .case import CaseError, parse_case, read_yaml
 from .errors import DetoError
 from .model import Model
 from .optimiser import Optimiser
-from .output import RunWriter, draw_design, pyplot, write_rows
+from .output import RunWriter, draw_design, output_lock, pyplot, write_rows
 from .registry import engine_for_case
+from .trust import folder_name
 
 STUDY_KEYS = {"name", "case", "engine", "output", "parameter", "values", "variants", "fit"}
 _ITEM = re.compile(r"^(\w+)\[(\d+)\]$")
@@ -88,10 +89,21 @@ def load_study(path):
     else:
         raise CaseError(path, "parameter", "parameter with a non-empty list of values, or "
                         "variants")
+    folders = {}
+    for i, v in enumerate(variants):
+        folder = folder_name(v["label"])
+        if folder in folders:
+            raise CaseError(path, f"variants[{i}].label", "labels that make distinct folder "
+                            f"names (letters, digits, _ . = + -): '{v['label']}' and "
+                            f"'{folders[folder]}' both make '{folder}'", v["label"])
+        folders[folder] = v["label"]
     if data.get("fit") not in (None, "exponential"):
         raise CaseError(path, "fit", "'exponential' or nothing", data.get("fit"))
     base_path = (path.parent / data["case"]).resolve()
     base = read_yaml(base_path, "a readable YAML case file (the study's base case)")
+    if not isinstance(base, dict):
+        raise CaseError(base_path, "(file)", "a mapping of case keys (the study's base case)",
+                        type(base).__name__)
     return data, base_path, base, variants
 
 
@@ -104,16 +116,18 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None, r
     out.mkdir(parents=True, exist_ok=True)
     rows, designs = [], []
     for v in variants:
-        case_data = copy.deepcopy(base)
-        for key, value in v["set"].items():
-            set_key(case_data, key, value, path)
-        case_data["name"] = f"{case_data['name']}-{_slug(v['label'])}"
-        case = parse_case(case_data, base_path)
-        model = Model.from_case(case)
-        eng_name = engine or data.get("engine") or case.engine
-        folder = out / _slug(v["label"])
+        folder = out / folder_name(v["label"])
+        eng_name = engine or data.get("engine") or ""
         try:
-            with engine_for_case(case, eng_name) as eng:
+            case_data = copy.deepcopy(base)
+            for key, value in v["set"].items():
+                set_key(case_data, key, value, path)
+            case_data["name"] = f"{case_data.get('name')}-{folder.name}"
+            case_data["output"] = {**(case_data.get("output") or {}), "directory": str(folder)}
+            case = parse_case(case_data, base_path)
+            model = Model.from_case(case)
+            eng_name = eng_name or case.engine
+            with output_lock(folder), engine_for_case(case, eng_name) as eng:
                 eng.setup(model)
                 observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
                 observers += [progress] if progress else []
@@ -138,10 +152,6 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None, r
         designs.append((v["label"], model, res.chi, history))
     _write_summary(out, name, rows, designs, path)
     return rows, out
-
-
-def _slug(label):
-    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", str(label)).strip("_")
 
 
 def _write_summary(out, name, rows, designs, path):

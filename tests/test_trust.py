@@ -1,0 +1,163 @@
+"""Hostile inputs (docs/trust.md): case files, studies and decks run no code, write nothing
+outside the run and end as exit status 2 with one line naming the file and the key."""
+import os
+import tempfile
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import beam_dict
+from deto_engines.cli import main
+from deto_engines.registry import ALLOW_PROGRAMS, engine_class
+
+HOSTILE = '"d$(id>pwned).gz" #/../d$(id>pwned).gz'
+lammps_ok = engine_class("lammps").availability()[0]
+needs_lammps = pytest.mark.skipif(not lammps_ok, reason="LAMMPS is not installed here")
+
+
+def write_case(folder, data, name="case.yaml"):
+    path = Path(folder) / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def small_case(**over):
+    return beam_dict(nelx=8, nely=3, **over)
+
+
+def pwned(folder):
+    """Files a shell command of the hostile inputs would have made, anywhere near the run."""
+    return [p for p in Path(folder).rglob("*") if p.name == "pwned"]
+
+
+@pytest.fixture
+def run_here(tmp_path, monkeypatch, capsys):
+    """main() run in tmp_path: (exit status, stderr)."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv(ALLOW_PROGRAMS, raising=False)
+
+    def run(*argv):
+        rc = main([str(a) for a in argv])
+        return rc, capsys.readouterr().err
+    return run
+
+
+@needs_lammps
+def test_a_keep_directory_outside_the_output_folder_is_refused(tmp_path, run_here):
+    data = small_case(engine={"name": "lammps", "options": {"keep_directory": HOSTILE}})
+    rc, err = run_here("evaluate", write_case(tmp_path, data), "--no-sensitivity")
+    assert rc == 2 and not pwned(tmp_path)
+    assert "case.yaml" in err and "engine.options.keep_directory" in err
+    assert len(err.strip().splitlines()) == 1
+    rc, err = run_here("evaluate", write_case(tmp_path, {**data, "engine": {
+        "name": "lammps", "options": {"keep_directory": "/tmp/elsewhere"}}}), "--no-sensitivity")
+    assert rc == 2 and "engine.options.keep_directory" in err
+
+
+@needs_lammps
+def test_lammps_never_opens_a_file_named_by_the_case(tmp_path, run_here):
+    """Inside the output folder a hostile name is a folder the engine's files are copied to:
+    LAMMPS only reads files in a folder the project made, and no shell runs."""
+    data = small_case(engine={"name": "lammps", "options": {"keep_directory": HOSTILE}},
+                      output={"directory": "."})
+    rc, err = run_here("evaluate", write_case(tmp_path, data), "--no-sensitivity")
+    assert rc == 0, err
+    assert not pwned(tmp_path)
+    kept = tmp_path / "d$(id>pwned).gz"
+    assert (kept / "log.lammps").is_file() and (kept / "model.data").is_file()
+
+
+@needs_lammps
+def test_a_study_variant_cannot_reach_a_shell_through_keep_directory(tmp_path, run_here):
+    write_case(tmp_path, small_case(optimiser={"max_iterations": 1}))
+    study = {"case": "case.yaml", "engine": "lammps", "output": "out", "variants": [
+        {"label": "evil", "set": {"engine": {"name": "lammps",
+                                             "options": {"keep_directory": HOSTILE}}}},
+        {"label": "kept", "set": {"engine": {"name": "lammps",
+                                             "options": {"keep_directory": "out/kept/lmp"}}}}]}
+    rc, err = run_here("study", write_case(tmp_path, study, "study.yaml"), "--quiet")
+    assert not pwned(tmp_path)
+    assert "variant 'evil' failed" in err and "engine.options.keep_directory" in err
+    assert (tmp_path / "out" / "kept" / "lmp" / "log.lammps").is_file()
+
+
+def test_the_orphan_sweep_removes_only_folders_the_project_marked(tmp_path):
+    from deto_engines.engine import WORKDIR_MARK, _remove_orphaned_workdirs
+    dead = 2 ** 22 + 12345              # above pid_max: no such process
+    tmp = Path(tempfile.gettempdir())
+    user = tmp / f"deto-beam-{dead}-results"
+    ours = Path(tempfile.mkdtemp(prefix=f"deto-lammps-{dead}-"))
+    forged = Path(tempfile.mkdtemp(prefix=f"deto-lammps-{dead}-"))
+    try:
+        user.mkdir()
+        (user / "result.json").write_text("{}")
+        (ours / WORKDIR_MARK).write_text(f"{dead}\n")
+        (forged / WORKDIR_MARK).write_text("1\n")      # a mark naming another process
+        _remove_orphaned_workdirs()
+        assert (user / "result.json").is_file() and forged.is_dir()
+        assert not ours.exists()
+    finally:
+        for p in (user, ours, forged):
+            if p.exists():
+                for f in p.iterdir():
+                    f.unlink()
+                p.rmdir()
+
+
+def test_engine_folders_are_temporary_and_marked(tmp_path):
+    from deto_engines.engine import WORKDIR_MARK
+    from deto_backends.reference import ReferenceEngine
+    eng = ReferenceEngine()
+    path = eng._make_workdir("deto-test-")
+    assert path.parent == Path(tempfile.gettempdir())
+    assert (path / WORKDIR_MARK).read_text().strip() == str(os.getpid())
+    eng._remove_workdir()
+    assert not path.exists()
+
+
+def test_study_labels_make_safe_distinct_folders(tmp_path, run_here):
+    write_case(tmp_path, small_case(optimiser={"max_iterations": 1}))
+    study = {"case": "case.yaml", "output": "out/study", "variants": [
+        {"label": "..", "set": {"design.penalty": 2}},
+        {"label": "../../escape", "set": {"design.penalty": 3}}]}
+    rc, err = run_here("study", write_case(tmp_path, study, "study.yaml"), "--quiet")
+    assert rc == 0, err
+    made = sorted(p.name for p in (tmp_path / "out" / "study").iterdir() if p.is_dir())
+    assert made == ["_", "escape"]
+    assert not (tmp_path / "out" / "history.csv").exists() and not (tmp_path / "escape").exists()
+    study["variants"] = [{"label": "a b", "set": {}}, {"label": "a/b", "set": {}}]
+    rc, err = run_here("study", write_case(tmp_path, study, "study.yaml"), "--quiet")
+    assert rc == 2 and "study.yaml" in err and "variants[1].label" in err
+
+
+def test_an_invalid_variant_does_not_stop_the_others(tmp_path, run_here):
+    write_case(tmp_path, small_case(optimiser={"max_iterations": 1}))
+    study = {"case": "case.yaml", "output": "out", "parameter": "design.penalty",
+             "values": [-1, 2]}
+    rc, err = run_here("study", write_case(tmp_path, study, "study.yaml"), "--quiet")
+    assert rc == 0 and "design.penalty" in err
+    assert (tmp_path / "out" / "design.penalty=2" / "result.json").is_file()
+
+
+def test_one_run_per_output_folder(tmp_path, run_here):
+    import json
+    import socket
+    import subprocess
+    import sys
+    from deto_engines.output import LOCK
+    case = write_case(tmp_path, small_case(optimiser={"max_iterations": 1}))
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / LOCK).write_text(json.dumps({"pid": holder.pid, "host": socket.gethostname(),
+                                            "started": "now"}))
+        rc, err = run_here("run", case, "--out", out, "--quiet")
+        assert rc == 2 and f"pid {holder.pid}" in err and not (out / "history.csv").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    rc, err = run_here("run", case, "--out", out, "--quiet")     # a stale lock is taken over
+    assert rc == 0, err
+    assert (out / "result.json").is_file() and not (out / LOCK).exists()
