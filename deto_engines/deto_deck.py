@@ -22,7 +22,16 @@ keys:
 Particles whose type is in the chi map are design particles (of that type's material, starting
 at its chi); the others keep the chi their bonds in the potential file give them. Every line
 that is not translated is reported with its line number and why.
+
+A deck is data (docs/trust.md): LAMMPS runs only the geometry commands below, each word
+checked (no quotes, comments, `${...}` substitutions or shell characters; `$(...)` formulas
+are LAMMPS's own), `read_data`, `include` and `lammps file` only of plain-named files inside
+the deck's folder, and nothing that writes a file or runs a program; such a line ends the
+import with exit status 2 naming the file, the line and the command. Files the deck names are
+looked up beside it, and the case it makes never overwrites one of them.
 """
+import copy
+import math
 import re
 import shutil
 from dataclasses import dataclass, field
@@ -32,22 +41,35 @@ import numpy as np
 import yaml
 from scipy.spatial import cKDTree
 
+from .case import parse_case
 from .chimap import read_materials, write_materials
-from .errors import DetoError
+from .errors import CaseError, DetoError
 from .potfile import match_law, read_potfile
+from .trust import beside, engine_path, engine_text, max_workers, read_input
 
-#: LAMMPS commands that build or describe the particles: run as they are
+#: LAMMPS commands that build or describe the particles: run, their words checked
 GEOMETRY = {"dimension", "units", "boundary", "atom_style", "atom_modify", "lattice", "region",
             "create_box", "create_atoms", "read_data", "mass", "variable", "group", "set",
             "delete_atoms", "displace_atoms", "special_bonds", "newton", "comm_modify",
-            "neighbor", "neigh_modify", "processors"}
+            "neighbor", "neigh_modify"}
+#: variable styles that only compute (others read files, the environment or run Python)
+VARIABLE_STYLES = {"equal", "atom", "vector", "index", "string", "delete"}
+#: LAMMPS commands that run programs or write files: a deck holding one is refused
+REFUSED = {"shell": "runs a program", "python": "runs Python code", "print": "may write a file",
+           "fix print": "may write a file", "label": "jumps in the input", "jump": "jumps in "
+           "the input", "next": "advances variables that may read files", "clear": "resets "
+           "LAMMPS", "molecule": "reads a molecule file", "plugin": "loads a library",
+           "package": "configures accelerators", "restart": "writes files",
+           "read_restart": "reads a restart file", "read_dump": "reads a dump file"}
 #: LAMMPS commands that only matter to DETO_3D's own runs or outputs
 NOT_NEEDED = {"compute": "a diagnostic (the run writes its own per-particle fields)",
               "dump": "output (the run writes its own dumps, CSV and PNG)",
               "thermo": "output", "thermo_style": "output", "thermo_modify": "output",
               "timestep": "the time step of dynamic runs (static solves have none)",
               "write_restart": "output", "write_plog": "output", "write_lmp_log": "output",
-              "write_dump": "output", "write_data": "output", "log": "output"}
+              "write_dump": "output", "write_data": "output", "log": "output",
+              "processors": "the parallel layout of DETO_3D's runs (the import runs on one "
+              "process)"}
 AXES = "xyz"
 
 
@@ -65,15 +87,24 @@ class _Deck:
     potfile: Path | None = None
     workers: int = 1
     untranslated: list = field(default_factory=list)    # (line, text, why)
+    inputs: set = field(default_factory=set)            # every file read (resolved)
+    reading: list = field(default_factory=list)         # the files being read, outermost first
 
     def skip(self, no, text, why):
         self.untranslated.append((no, text, why))
 
 
-def _logical_lines(path):
-    """(line label, text) of a deck with comments dropped and continued lines (& or \\) joined."""
+def _logical_lines(deck, path):
+    """(line label, text) of a deck file with comments dropped and continued lines (& or \\)
+    joined; the file checked as an input (a regular file, bounded, UTF-8 text)."""
+    raw_bytes = read_input(path, deck.path, "(file)", "a DETO_3D input file")
+    deck.inputs.add(Path(path).resolve())
+    try:
+        lines = raw_bytes.decode("utf-8").splitlines()
+    except UnicodeDecodeError as e:
+        raise CaseError(path, "(file)", "a text file in UTF-8", f"byte {e.start}") from None
     out, pending, start = [], "", None
-    for no, raw in enumerate(Path(path).read_text().splitlines(), start=1):
+    for no, raw in enumerate(lines, start=1):
         text = _without_comment(raw).rstrip()
         if start is None:
             start = no
@@ -97,29 +128,42 @@ def _without_comment(line):
     return line
 
 
-def _find(base, name):
-    p = Path(name)
-    for cand in (p, base / p):
-        if cand.is_file():
-            return cand.resolve()
-    return None
+def _file_beside(deck, no, text, name):
+    """A file a deck line names: inside the deck's folder, a regular file."""
+    found = beside(name, deck.path.parent, deck.path, f"{no}: {text}",
+                   "a file inside the deck's folder")
+    deck.inputs.add(found)
+    return found
+
+
+def _number(deck, no, text, word, lo=None, hi=None, integer=False):
+    """A deck's number: finite, in [lo, hi], whole if asked, or a CaseError naming the line."""
+    try:
+        value = int(word) if integer else float(word)
+    except (TypeError, ValueError):
+        value = None
+    if value is None or not math.isfinite(value) or (lo is not None and value < lo) or \
+            (hi is not None and value > hi):
+        kind = "a whole number" if integer else "a finite number"
+        bounds = f" in [{lo}, {hi}]" if lo is not None or hi is not None else ""
+        raise CaseError(deck.path, f"{no}: {text}", kind + bounds, word)
+    return value
 
 
 def parse_deck(path):
     """_Deck of a DETO_3D input file: every line sorted into what it says or why not."""
     path = Path(path)
     deck = _Deck(path)
-    for no, text in _logical_lines(path):
+    for no, text in _logical_lines(deck, path):
         words = text.split()
         cmd, args = words[0], words[1:]
         if cmd == "lammps":
             _lammps_line(deck, no, " ".join(args))
         elif cmd in ("opt_map_chi", "read_potentials"):
-            found = _find(path.parent, args[0]) if args else None
-            if found is None:
-                raise DetoError(f"{path}: {no}: '{text}': file not found (looked beside the deck "
-                                "and in the working directory)")
-            setattr(deck, "chimap" if cmd == "opt_map_chi" else "potfile", found)
+            if not args:
+                raise CaseError(path, f"{no}: {text}", "a file name")
+            setattr(deck, "chimap" if cmd == "opt_map_chi" else "potfile",
+                    _file_beside(deck, no, text, args[0]))
         elif cmd == "opt_type":
             _opt_type(deck, no, text, args)
         elif cmd == "objective_function":
@@ -135,7 +179,7 @@ def parse_deck(path):
         elif cmd in ("opt_constraint", "add_constraint"):
             _constraint(deck, no, text, args)
         elif cmd == "subcomm" and args:
-            deck.workers = int(args[0])
+            deck.workers = _number(deck, no, text, args[0], 1, max_workers(), True)
         elif cmd in NOT_NEEDED:
             deck.skip(no, text, NOT_NEEDED[cmd])
         else:
@@ -145,13 +189,37 @@ def parse_deck(path):
 
 def _lammps_line(deck, no, command):
     words = command.split()
-    cmd = words[0]
-    if cmd == "file":
-        target = _find(deck.path.parent, words[1]) if len(words) > 1 else None
-        if target is None:
-            raise DetoError(f"{deck.path}: {no}: 'lammps {command}': file not found")
-        for sub_no, text in _logical_lines(target):
+    cmd = words[0] if words else ""
+    key = f"{no}: lammps {command}"
+    if not words:
+        raise CaseError(deck.path, key, "a LAMMPS command after 'lammps'")
+    engine_text(command, deck.path, key, formula=True)
+    two = " ".join(words[:4:3]) if cmd == "fix" else cmd        # fix ID group STYLE
+    if cmd in REFUSED or two in REFUSED:
+        raise CaseError(deck.path, key, "no command that writes files or runs programs (a "
+                        "deck is data)", f"{cmd}: {REFUSED.get(cmd) or REFUSED[two]}")
+    if cmd in ("file", "include"):
+        if len(words) != 2:
+            raise CaseError(deck.path, key, f"{cmd} FILE")
+        target = _file_beside(deck, no, command, words[1])
+        if target in deck.reading:
+            raise CaseError(deck.path, key, "a file that does not include itself",
+                            " -> ".join(p.name for p in deck.reading + [target]))
+        deck.reading.append(target)
+        for sub_no, text in _logical_lines(deck, target):
             _lammps_line(deck, sub_no, text)
+        deck.reading.pop()
+    elif cmd == "read_data":
+        if len(words) < 2:
+            raise CaseError(deck.path, key, "read_data FILE [keywords]")
+        target = engine_path(_file_beside(deck, no, command, words[1]), deck.path, key)
+        deck.lammps.append((no, " ".join(["read_data", str(target)] + words[2:])))
+    elif cmd == "variable" and (len(words) < 3 or words[2] not in VARIABLE_STYLES):
+        raise CaseError(deck.path, key, f"a variable of style {sorted(VARIABLE_STYLES)} (others "
+                        "read files, the environment or run Python)", command)
+    elif cmd == "processors" and "file" in words:
+        raise CaseError(deck.path, key, "no command that writes files (a deck is data)",
+                        "processors ... file")
     elif cmd in GEOMETRY:
         deck.lammps.append((no, command))
     elif cmd == "fix" and len(words) >= 7 and words[3] == "setforce":
@@ -174,7 +242,8 @@ def _opt_type(deck, no, text, args):
     methods = [a for a in args if not _is_number(a)]
     numbers = [float(a) for a in args if _is_number(a)]
     if methods[:1] in (["gradient_descent"], ["perturbation"]) and len(numbers) >= 2:
-        deck.opt = {"move_limit": numbers[0], "volume_fraction": numbers[1],
+        deck.opt = {"move_limit": _number(deck, no, text, numbers[0], 0.0, 1.0),
+                    "volume_fraction": _number(deck, no, text, numbers[1], 0.0, 1.0),
                     "finite_difference": "perturbation" in methods}
     else:
         deck.skip(no, text, "only gradient_descent and perturbation (OC) are offered; the case "
@@ -200,7 +269,8 @@ def _attribute(deck, no, text, args):
         if not all(_is_number(v) for v in words[4:7]):
             deck.skip(no, text, "addforce with variables")
         else:
-            sim["loads"].append((no, words[2], [float(v) for v in words[4:7]]))
+            sim["loads"].append((no, words[2], [_number(deck, no, text, v)
+                                                for v in words[4:7]]))
     elif words[0] == "minimize":
         sim["static"] = True
     elif words[0] == "variable" and len(words) >= 4 and words[2] == "equal":
@@ -221,6 +291,8 @@ def _constraint(deck, no, text, args):
     if kind not in ("avgchi", "local_avgchi") or method not in ("scale", "shift"):
         deck.skip(no, text, "expected avgchi or local_avgchi, scale or shift")
         return
+    value = _number(deck, no, text, value, 0.0, 1.0)
+    radius = None if radius is None else _number(deck, no, text, radius, 0.0)
     deck.constraints.append((no, material, kind, value, radius))
 
 
@@ -261,7 +333,11 @@ def import_deck(path, out, run_script):
     stem = out.stem
     if deck.chimap is None:
         raise DetoError(f"{path}: no opt_map_chi line: the design types are not known")
-    maps = read_materials(deck.chimap)
+    try:
+        maps = read_materials(deck.chimap)
+        pot = None if deck.potfile is None else read_potfile(deck.potfile)
+    except (ValueError, IndexError, UnicodeDecodeError) as e:
+        raise DetoError(f"{path}: {e}") from None
     type_of = {int(t): (name, float(chi)) for name, m in maps.items()
                for t, chi in zip(m.properties["type"], m.levels)}
     groups = sorted({g for _, g, _ in deck.supports} |
@@ -272,8 +348,7 @@ def import_deck(path, out, run_script):
             "geometry": {"lattice": "file", "file": f"{stem}_particles.csv",
                          "diameter": float(f"{nn:.10g}")}}
     law, interaction = None, {"potential": "harmonic", "k0": 1.0}
-    if deck.potfile is not None:
-        pot = read_potfile(deck.potfile)
+    if pot is not None:
         deck.untranslated += [(f"{deck.potfile.name}:{no}", t, why) for no, t, why in pot.unread]
         try:
             law = match_law(pot, type_of)
@@ -295,12 +370,25 @@ def import_deck(path, out, run_script):
     data["simulations"] = _simulations(deck, masks, dim, "table" in interaction)
     data["optimiser"] = _optimiser(deck, data["design"])
     data["output"] = {"directory": f"runs/{stem}", "dump_every": 10}
+    written = [out.parent / f"{stem}_particles.csv", out.parent / f"{stem}_chimap.dat"]
+    written += [out.parent / interaction["table"]] if "table" in interaction else []
+    clash = next((w for w in [out] + written if w.resolve() in deck.inputs), None)
+    if clash is not None:
+        raise DetoError(f"{path}: the case would overwrite {clash}, which the deck reads: "
+                        "name another case file with -o")
     out.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(out.parent / f"{stem}_particles.csv", x, delimiter=",", fmt="%.12g",
-               header=",".join(AXES[:dim]), comments="")
-    write_materials(out.parent / f"{stem}_chimap.dat", maps)
+    np.savetxt(written[0], x, delimiter=",", fmt="%.12g", header=",".join(AXES[:dim]),
+               comments="")
+    write_materials(written[1], maps)
     if "table" in interaction:
-        shutil.copy(deck.potfile, out.parent / interaction["table"])
+        shutil.copy(deck.potfile, written[2])
+    try:                                # a case deto would refuse is not written
+        parse_case(copy.deepcopy(data), out)
+    except CaseError as e:
+        for w in written:
+            w.unlink(missing_ok=True)
+        raise DetoError(f"{path}: the deck makes a case deto refuses ({e}); check its "
+                        "opt_type, opt_constraint and addforce lines") from None
     header = [f"# imported from {Path(path).name} by deto import-deto"]
     header += [f"# not translated: {no}: {t}  ({why})" for no, t, why in deck.untranslated]
     out.write_text("\n".join(header) + "\n" + yaml.safe_dump(data, sort_keys=False,

@@ -125,6 +125,11 @@ def engine_text(text, source, key, formula=False):
     return text
 
 
+def max_workers():
+    """The most worker processes a case or command line may ask for: 4 per core."""
+    return 4 * max(1, os.cpu_count() or 1)
+
+
 _SLUG = re.compile(r"[^A-Za-z0-9_.=+-]+")
 
 

@@ -161,3 +161,87 @@ def test_one_run_per_output_folder(tmp_path, run_here):
     rc, err = run_here("run", case, "--out", out, "--quiet")     # a stale lock is taken over
     assert rc == 0, err
     assert (out / "result.json").is_file() and not (out / LOCK).exists()
+
+
+DECKS = Path(__file__).parent / "data" / "deto3d"
+
+
+def deck_folder(tmp_path, lammps_first=None, deck_lines=None):
+    """A copy of the L-shape deck: `lammps_first` put first in its LAMMPS file, `deck_lines`
+    {old line: new line} changed in the deck."""
+    import shutil
+    src = tmp_path / "deck"
+    shutil.copytree(DECKS, src)
+    if lammps_first is not None:
+        lmp = src / "in.lshape_lmp"
+        lmp.write_text(lammps_first + "\n" + lmp.read_text())
+    deck = src / "lshape.dat"
+    text = deck.read_text()
+    for old, new in (deck_lines or {}).items():
+        assert old in text
+        text = text.replace(old, new)
+    deck.write_text(text)
+    return deck
+
+
+@needs_lammps
+@pytest.mark.parametrize("line", [
+    'processors * * * file "d$(id>pwned).gz"',
+    'read_data "d$(id>pwned).gz" add append',
+    "read_data d$(id>pwned).gz add append",
+    "shell id > pwned",
+    "variable p file pwned.gz",
+    "variable k getenv HOME",
+    "include ../outside.lmp",
+    "include in.lshape_lmp",                 # includes itself
+    "print hello file pwned",
+    "processors * * * file {victim}",
+])
+def test_a_deck_runs_no_program_and_writes_nothing(tmp_path, run_here, line):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me\n")
+    (tmp_path / "outside.lmp").write_text("shell id > pwned\n")
+    deck = deck_folder(tmp_path, line.format(victim=victim))
+    rc, err = run_here("import-deto", deck, "-o", tmp_path / "case" / "lshape.yaml")
+    assert rc == 2, err
+    assert not pwned(tmp_path) and victim.read_text() == "keep me\n"
+    assert "in.lshape_lmp" in err and line.split()[0] in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "case" / "lshape.yaml").exists()
+
+
+@needs_lammps
+@pytest.mark.parametrize("old, new, key", [
+    ("addforce 0 -0.1 0", "addforce 0 nan 0", "addforce"),
+    ("opt_type 0.1 0.5", "opt_type 5 -3", "opt_type"),
+    ("subcomm 1", "subcomm abc", "subcomm"),
+    ("subcomm 1", "subcomm 100000", "subcomm"),
+    ("subcomm 1", "lammps", "lammps"),
+    ("opt_map_chi chimap_11.dat", "opt_map_chi /etc/hostname", "opt_map_chi"),
+    ("subcomm 1", "opt_constraint mat1 avgchi scale 7.5", "avgchi"),
+])
+def test_deck_values_are_checked_at_import(tmp_path, run_here, old, new, key):
+    deck = deck_folder(tmp_path, deck_lines={old: new})
+    rc, err = run_here("import-deto", deck, "-o", tmp_path / "case" / "lshape.yaml")
+    assert rc == 2, err
+    assert "lshape.dat" in err and key in err and len(err.strip().splitlines()) == 1
+
+
+@needs_lammps
+def test_binary_garbage_is_not_a_deck(tmp_path, run_here):
+    deck = tmp_path / "garbage.dat"
+    deck.write_bytes(bytes(range(256)) * 4)
+    rc, err = run_here("import-deto", deck, "-o", tmp_path / "g.yaml")
+    assert rc == 2 and "garbage.dat" in err and "UTF-8" in err
+
+
+@needs_lammps
+def test_import_never_overwrites_its_deck(tmp_path, run_here):
+    deck = deck_folder(tmp_path)
+    named = deck.with_suffix(".yaml")
+    deck.rename(named)
+    before = named.read_text()
+    os.chdir(named.parent)
+    rc, err = run_here("import-deto", named.name)
+    assert rc == 2 and "overwrite" in err and named.read_text() == before
+    rc, err = run_here("import-deto", named.name, "-o", "case.yaml")
+    assert rc == 0, err
