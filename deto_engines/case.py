@@ -14,12 +14,14 @@ import yaml
 
 from .errors import CaseError
 from .potentials import POTENTIALS
+from .trust import engine_text, input_file, max_workers, read_input
 
 log = logging.getLogger(__name__)
 
 REQUIRED = object()
 LATTICES = ("hex2d", "hcp3d", "file")
 MAX_PARTICLES = 10_000_000     # a lattice beyond this is a typo, not a model (memory)
+MAX_INTEGER = 10 ** 15         # any count or id beyond this is a typo
 SIMULATION_TYPES = ("static", "dynamic")
 OBJECTIVES = ("compliance", "strain_energy", "work", "displacement", "kinetic_energy",
               "fracture_energy", "flow_energy", "expression")
@@ -196,7 +198,25 @@ class Case:
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads 1e8 / 1.0e-3 as floats (YAML 1.1 wants a sign and a dot)."""
+    """SafeLoader that also reads 1e8 / 1.0e-3 as floats (YAML 1.1 wants a sign and a dot) and
+    refuses a mapping that gives a key twice (the last would win unseen)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                line = seen.get(key)
+                seen.setdefault(key, key_node.start_mark.line + 1)
+            except TypeError:            # an unhashable key: SafeLoader says so
+                continue
+            if line is not None:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} given twice (lines {line} and "
+                    f"{key_node.start_mark.line + 1})", key_node.start_mark)
+        return super().construct_mapping(node, deep)
 
 
 _Loader.add_implicit_resolver(
@@ -249,6 +269,8 @@ class _Reader:
         kind = "an integer" if integer else "a number"
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             self.fail(full, kind, v)
+        if isinstance(v, int) and abs(v) > MAX_INTEGER:     # 10**400: no float holds it
+            self.fail(full, f"{kind} of magnitude at most {MAX_INTEGER:.0e}", v)
         if not math.isfinite(v):        # NaN fails every comparison below: refuse it here
             self.fail(full, f"a finite {kind[3 if integer else 2:]}", v)
         if integer and int(v) != v:
@@ -258,6 +280,20 @@ class _Reader:
         if lo is not None and v < lo or hi is not None and v > hi:
             self.fail(full, f"{kind} in [{lo}, {hi}]", v)
         return int(v) if integer else float(v)
+
+    def file(self, value, key, base, expected):
+        """An input file the case names (relative to its folder): resolved, a regular file of
+        bounded size (trust.input_file)."""
+        if not isinstance(value, str) or not value:
+            self.fail(key, expected, value)
+        return input_file(base / value, self.path, key, expected)
+
+    def label(self, value, key):
+        """A name (of the case, a simulation): a non-empty printable string, one line."""
+        if not isinstance(value, str) or not value.strip() or len(value) > 200 or \
+                any(not c.isprintable() for c in value):
+            self.fail(key, "a non-empty printable string of at most 200 characters", value)
+        return value
 
     def flag(self, data, key, prefix, default=False):
         value = data.get(key, default)
@@ -300,7 +336,8 @@ class _Reader:
                 self.vector(b, f"{key}.box[{d}]", 2, allow_none=True)
         else:
             if not isinstance(v, list) or not v or not all(
-                    isinstance(i, int) and not isinstance(i, bool) and i >= 1 for i in v):
+                    isinstance(i, int) and not isinstance(i, bool) and 1 <= i <= MAX_PARTICLES
+                    for i in v):
                 self.fail(f"{key}.ids", "a non-empty list of 1-based particle ids", v)
         return dict(value)
 
@@ -311,29 +348,58 @@ def load_case(path, overrides=None):
     return parse_case(read_yaml(path, "a readable YAML file (a case)"), path, overrides)
 
 
-MAX_FILE_BYTES = 10_000_000
+MAX_YAML_NODES = 1_000_000     # values in a YAML document, aliases expanded
 
 
 def read_yaml(path, what):
     """A case or study file's YAML (numbers like 1e-6 read as numbers), or a CaseError that
-    says why not: unreadable, too large, not UTF-8, not YAML, nested too deeply."""
+    says why not: not a regular file, too large, not UTF-8, not YAML, a key twice, nested too
+    deeply, or aliases that expand beyond MAX_YAML_NODES values."""
     path = Path(path)
+    data = read_input(path, path, "(file)", what)
     try:
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise CaseError(path, "(file)", f"{what} of at most {MAX_FILE_BYTES:,} bytes",
-                            f"{path.stat().st_size:,} bytes")
-        text = path.read_bytes().decode("utf-8")
-    except OSError as e:
-        raise CaseError(path, "(file)", what, str(e)) from None
+        text = data.decode("utf-8")
     except UnicodeDecodeError as e:
         raise CaseError(path, "(file)", f"{what} in UTF-8", f"byte {e.start}: "
                         f"{e.object[e.start:e.start + 1]!r}") from None
+    return load_yaml(text, path, "(file)", what)
+
+
+def load_yaml(text, path, key, what):
+    """YAML text (a file's, or a command-line value) as read_yaml reads it."""
     try:
-        return yaml.load(text, Loader=_Loader)
+        loader = _Loader(text)
+        try:
+            node = loader.get_single_node()
+            if node is not None and _expanded_size(node, {}, set()) > MAX_YAML_NODES:
+                raise CaseError(path, key, f"{what} of at most {MAX_YAML_NODES:,} values "
+                                "(aliases expanded)", "more")
+            return None if node is None else loader.construct_document(node)
+        finally:
+            loader.dispose()
     except yaml.YAMLError as e:
-        raise CaseError(path, "(file)", "valid YAML", str(e).replace("\n", " ")) from None
+        raise CaseError(path, key, f"valid YAML ({what})", str(e).replace("\n", " ")) from None
     except RecursionError:
-        raise CaseError(path, "(file)", "YAML nested less deeply", "too deep to read") from None
+        raise CaseError(path, key, "YAML nested less deeply", "too deep to read") from None
+
+
+def _expanded_size(node, sizes, open_):
+    """Values in a YAML node graph with every alias expanded (billion laughs: 9 aliases of 9
+    aliases ... in a few hundred bytes); a node that contains itself counts as too many."""
+    if id(node) in sizes:
+        return sizes[id(node)]
+    if id(node) in open_:
+        return MAX_YAML_NODES + 1
+    open_.add(id(node))
+    total = 1
+    if isinstance(node, yaml.SequenceNode):
+        total += sum(_expanded_size(v, sizes, open_) for v in node.value)
+    elif isinstance(node, yaml.MappingNode):
+        total += sum(_expanded_size(k, sizes, open_) + _expanded_size(v, sizes, open_)
+                     for k, v in node.value)
+    open_.discard(id(node))
+    sizes[id(node)] = min(total, MAX_YAML_NODES + 1)
+    return sizes[id(node)]
 
 
 def _merge(base, over):
@@ -358,7 +424,8 @@ def _expression_objective(r, s, key, sim, dim):
                    name)
         r.section(q, qkey, ("expression", "dimension"), required=("expression", "dimension"))
         dims = QUANTITY_DIMENSIONS[sim.type]
-        sim.quantities[name] = (str(q["expression"]), r.choice(q, "dimension", qkey, dims, None))
+        expression = engine_text(str(q["expression"]), r.path, qkey + ".expression", formula=True)
+        sim.quantities[name] = (expression, r.choice(q, "dimension", qkey, dims, None))
     if sim.objective in LINEAR_OBJECTIVES:
         _linear_objective(r, s, key, sim, dim)
         return
@@ -444,12 +511,9 @@ def _geometry_section(r, data, base):
             r.fail("geometry", f"a lattice of at most {MAX_PARTICLES:,} particles (nelx x nely"
                    f"{' x nelz' if lattice == 'hcp3d' else ''})", f"{size:,}")
     else:
-        if not isinstance(g.get("file"), str):
-            r.fail("geometry.file", "a particle file path (CSV x,y[,z][,diameter])", g.get("file"))
         r.unused(g, ("nelx", "nely", "nelz"), "geometry", "the particles come from geometry.file")
-        geometry.file = (base / g["file"]).resolve()
-        if not geometry.file.is_file():
-            r.fail("geometry.file", "an existing file", str(geometry.file))
+        geometry.file = r.file(g.get("file"), "geometry.file", base,
+                               "an existing particle file (CSV x,y[,z][,diameter])")
     remove = g.get("remove") or []
     if not isinstance(remove, list):
         r.fail("geometry.remove", "a list of selections", remove)
@@ -475,12 +539,11 @@ def _interaction_section(r, data, base):
         r.unused(it, ("a",), "interaction", f"the {pot} potential has no parameter a")
         r.unused(it, ("linear_below",), "interaction", f"the {pot} potential is linear")
     if it.get("table") is not None:
-        if not isinstance(it["table"], str) or not (base / it["table"]).is_file():
-            r.fail("interaction.table", "an existing DETO potential file", it["table"])
+        interaction.table = r.file(it["table"], "interaction.table", base,
+                                   "an existing DETO potential file")
         if pot != "harmonic":
             r.fail("interaction.potential", "harmonic: a potential table lists harmonic bond "
                    "coefficients", pot)
-        interaction.table = (base / it["table"]).resolve()
     interaction.density = r.number(it, "density", "interaction", None, positive=True)
     interaction.break_strain = r.number(it, "break_strain", "interaction", None, positive=True,
                                         hi=1.0)
@@ -508,10 +571,9 @@ def _design_section(r, data, base, dim, k0):
     start = d.get("initial")
     if isinstance(start, dict):
         r.section(start, "design.initial", ("file", "fit"), required=("file",))
-        if not isinstance(start["file"], str) or not (base / start["file"]).is_file():
-            r.fail("design.initial.file", "an existing LAMMPS-style dump with x, y[, z] and "
-                   "chi columns (a run's final.lammpstrj)", start["file"])
-        design.initial_file = (base / start["file"]).resolve()
+        design.initial_file = r.file(start["file"], "design.initial.file", base,
+                                     "an existing LAMMPS-style dump with x, y[, z] and chi "
+                                     "columns (a run's final.lammpstrj)")
         design.initial_fit = start.get("fit", "box")
         if design.initial_fit not in ("box", "none"):
             r.fail("design.initial.fit", "box (the dump's particles span this case's) or none "
@@ -527,9 +589,8 @@ def _design_section(r, data, base, dim, k0):
         design.chi_map = ChiMapSpec("levels", levels=r.number(cm, "levels", "design.chi_map",
                                                               integer=True, lo=2, hi=1000))
     elif isinstance(cm, dict) and set(cm) == {"file"} and isinstance(cm["file"], str):
-        design.chi_map = ChiMapSpec("file", file=(base / cm["file"]).resolve())
-        if not design.chi_map.file.is_file():
-            r.fail("design.chi_map.file", "an existing chimap file", str(design.chi_map.file))
+        design.chi_map = ChiMapSpec("file", file=r.file(cm["file"], "design.chi_map.file", base,
+                                                        "an existing chimap file"))
     else:
         r.fail("design.chi_map", "continuous, {levels: N} or {file: chimap.dat}", cm)
     fixed = d.get("fixed") or []
@@ -609,7 +670,7 @@ def _simulation(r, s, i, dim, interaction):
                        "statistic", "expression", "maximise", "quantities", "damping",
                        "output"),
               required=("name",))
-    sim = Simulation(str(s["name"]), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
+    sim = Simulation(r.label(s["name"], key + ".name"), r.choice(s, "type", key, SIMULATION_TYPES, "static"),
                      objective=r.choice(s, "objective", key, OBJECTIVES, "compliance"),
                      weight=r.number(s, "weight", key, 1.0, lo=0.0),
                      sensitivity=r.choice(s, "sensitivity", key, SENSITIVITIES,
@@ -706,7 +767,8 @@ def _optimiser_section(r, data, sims, design):
                           window=r.number(o, "window", "optimiser", 10, integer=True, lo=2),
                           objective_tolerance=r.number(o, "objective_tolerance", "optimiser",
                                                        1e-4, lo=0.0),
-                          workers=r.number(o, "workers", "optimiser", 1, integer=True, lo=1))
+                          workers=r.number(o, "workers", "optimiser", 1, integer=True, lo=1,
+                                           hi=max_workers()))
     stop = o.get("stop", ["change"])
     stop = [stop] if isinstance(stop, str) else stop
     if not isinstance(stop, list) or not stop or not all(x in STOP_RULES for x in stop):
@@ -794,10 +856,7 @@ def parse_case(data, path=None, overrides=None):
                          "supports", "simulations", "optimiser", "output", "granular"),
               required=("name", "geometry", "interaction", "design", "simulations"))
     base = path.parent if path else Path(".")
-    name = data["name"]
-    if not isinstance(name, str) or not name or len(name) > 200 or \
-            any(not c.isprintable() for c in name):
-        r.fail("name", "a non-empty printable string of at most 200 characters", name)
+    name = r.label(data["name"], "name")
 
     engine, engine_options = _engine_section(r, data)
     geometry, dim = _geometry_section(r, data, base)
@@ -873,10 +932,8 @@ def _granular_section(r, data, base, dim, interaction, design, simulations):
     bed = r.section(g["bed"], f"{key}.bed", ("file", "box", "diameter", "seed"))
     columns = "x, y, diameter" if dim == 2 else "x, y, z, diameter"
     if "file" in bed:
-        if not isinstance(bed["file"], str) or not (base / bed["file"]).is_file():
-            r.fail(f"{key}.bed.file", f"an existing CSV of the grains ({columns})",
-                   bed.get("file"))
-        out.file = (base / bed["file"]).resolve()
+        out.file = r.file(bed["file"], f"{key}.bed.file", base,
+                          f"an existing CSV of the grains ({columns})")
     elif "box" in bed:
         out.box = _granular_box(r, bed["box"], f"{key}.bed.box", dim, axes)
         d = r.vector(bed.get("diameter"), f"{key}.bed.diameter", 2)

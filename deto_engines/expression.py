@@ -28,6 +28,17 @@ _NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Call, ast.Name, ast.Consta
 
 MAX_LENGTH = 10_000      # characters of a formula
 MAX_EXPONENT = 100       # |constant exponent| of a power: 9**9**9 would run for ever
+MAX_DEPTH = 100          # nesting of a formula: deeper ones overflow Python's compiler
+
+
+def _depth(tree):
+    """How deeply the nodes of `tree` nest (counted without recursion)."""
+    deepest, stack = 0, [(tree, 1)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        stack += [(child, d + 1) for child in ast.iter_child_nodes(node)]
+    return deepest
 
 
 def check(formula, names):
@@ -41,6 +52,8 @@ def check(formula, names):
         return f"not a valid expression ({e.msg})"
     except (RecursionError, MemoryError):
         return "a formula nested too deeply to parse"
+    if _depth(tree) > MAX_DEPTH:
+        return f"a formula nested at most {MAX_DEPTH} levels deep"
     for node in ast.walk(tree):
         if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
             e = node.right.operand if isinstance(node.right, ast.UnaryOp) else node.right

@@ -111,17 +111,22 @@ def engine_path(path, source, key):
     return path
 
 
+def unsafe_text(text, formula=False):
+    """The first character of `text` an engine's command parser or a shell would read (None:
+    none). formula=True allows && || and immediate $(...) expressions, which LAMMPS
+    evaluates as formulas."""
+    found = (_UNSAFE_FORMULA if formula else _UNSAFE).search(text)
+    return found.group(0) if found else None
+
+
 def engine_text(text, source, key, formula=False):
     """Text run as part of an engine command: one line, no quotes, comments, variable
-    substitution or shell characters (formula=True allows && || and immediate $(...)
-    expressions, which LAMMPS evaluates as formulas)."""
-    pattern = _UNSAFE_FORMULA if formula else _UNSAFE
-    found = pattern.search(str(text)) if isinstance(text, str) else None
-    if not isinstance(text, str) or found:
+    substitution or shell characters (unsafe_text)."""
+    bad = unsafe_text(text, formula) if isinstance(text, str) else text
+    if bad is not None:
         what = "an engine formula" if formula else "engine command words"
         raise CaseError(source, key, f"{what} on one line without quotes, #, ;, backquotes, "
-                        "braces or $-substitutions" + ("" if formula else ", |, &, <, >"),
-                        found.group(0) if found else text)
+                        "braces or $-substitutions" + ("" if formula else ", |, &, <, >"), bad)
     return text
 
 
