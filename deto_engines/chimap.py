@@ -17,6 +17,10 @@ class ChiMap:
         if self.levels is not None:
             if self.levels.ndim != 1 or len(self.levels) < 2 or np.any(np.diff(self.levels) <= 0):
                 raise ValueError("chi map levels must be at least two strictly increasing values")
+            if not (np.isfinite(self.levels).all() and self.levels[0] >= 0
+                    and self.levels[-1] <= 1):
+                raise ValueError(f"chi map levels must lie in [0, 1], got "
+                                 f"{self.levels.tolist()[:10]}")
 
     @property
     def continuous(self):

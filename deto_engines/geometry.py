@@ -55,6 +55,13 @@ def read_particles(path):
         header = [h.strip().lower() for h in rows[0]]
         rows = rows[1:]
     data = np.array([[float(v) for v in r] for r in rows], dtype=float)
+    if data.ndim != 2:
+        raise ValueError("rows of different lengths")
+    bad = np.flatnonzero(~np.isfinite(data).all(axis=1))
+    if len(bad):
+        raise ValueError(f"particle {bad[0] + 1}: non-finite value {rows[bad[0]]}")
+    if header is not None and len(set(header)) != len(header):
+        raise ValueError(f"a column named twice in the header {header}")
     if header is None:
         header = ["x", "y", "z", "diameter"][: data.shape[1]] if data.shape[1] != 3 else ["x", "y", "z"]
     missing = {"x", "y"} - set(header)

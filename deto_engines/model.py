@@ -190,6 +190,9 @@ class Model:
             keep = np.ones(len(pos), dtype=bool)
             for i, sel in enumerate(case.geometry.remove):
                 keep[pick(sel, f"geometry.remove[{i}]")] = False
+            if keep.sum() < 2:
+                raise CaseError(path, "geometry.remove", "cut-outs that leave at least two "
+                                f"particles of {len(keep)}", f"{int(keep.sum())} left")
             pos, diam = pos[keep], diam[keep]
             pick = _Picker(path, pos, dim, case.geometry.diameter)
         n = len(pos)

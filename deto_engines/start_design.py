@@ -14,22 +14,34 @@ bonded body's (fit: box, the same domain at another resolution) or as they are (
 same coordinates).
 """
 import gzip
+import zlib
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+MAX_DUMP_CHARACTERS = 400_000_000     # a start design's text (gzipped ones unpacked)
 
 
 def read_dump_design(path):
     """(positions (n, 3), chi (n,)) of the last frame of a LAMMPS-style text dump; ValueError
     naming what is missing. A .gz file is read through gzip."""
-    with (gzip.open if str(path).endswith(".gz") else open)(path, "rt") as fh:
-        lines = fh.read().splitlines()
+    try:
+        with (gzip.open if str(path).endswith(".gz") else open)(path, "rt") as fh:
+            text = fh.read(MAX_DUMP_CHARACTERS + 1)
+    except (EOFError, zlib.error, gzip.BadGzipFile, UnicodeDecodeError) as e:
+        raise ValueError(f"not a readable (gzipped) text dump: {e}") from None
+    if len(text) > MAX_DUMP_CHARACTERS:
+        raise ValueError(f"more than {MAX_DUMP_CHARACTERS:,} characters")
+    lines = text.splitlines()
     heads = [i for i, line in enumerate(lines) if line.startswith("ITEM: ATOMS")]
     counts = [i for i, line in enumerate(lines) if line.startswith("ITEM: NUMBER OF ATOMS")]
     if not heads or not counts:
         raise ValueError("no 'ITEM: NUMBER OF ATOMS' / 'ITEM: ATOMS' section: not a LAMMPS "
                          "text dump")
-    head, n = heads[-1], int(lines[counts[-1] + 1])
+    try:
+        head, n = heads[-1], int(lines[counts[-1] + 1])
+    except (IndexError, ValueError):
+        raise ValueError("'ITEM: NUMBER OF ATOMS' is not followed by a count") from None
     names = lines[head].split()[2:]
     missing = [c for c in ("x", "y", "chi") if c not in names]
     if missing:
@@ -38,6 +50,9 @@ def read_dump_design(path):
     if table.shape != (n, len(names)):
         raise ValueError(f"expected {n} rows of {len(names)} columns after 'ITEM: ATOMS', got "
                          f"{table.shape}")
+    if not np.isfinite(table).all():
+        raise ValueError(f"row {int(np.flatnonzero(~np.isfinite(table).all(axis=1))[0]) + 1} "
+                         "after 'ITEM: ATOMS' holds a non-finite value")
     pos = np.zeros((n, 3))
     for axis, name in enumerate("xyz"):
         if name in names:
