@@ -26,6 +26,7 @@ from .binary import evaluate_threshold
 from .design_map import DesignMap
 from .errors import DetoError
 from .filter import SensitivityFilter
+from .trust import MAX_ARRAY_VALUES
 from .finite_difference import fd_gradient
 from .local_volume import LocalVolume
 from .mma import MmaState, mma_update
@@ -83,6 +84,9 @@ def _with(x, design, values):
     return out
 
 
+HISTORY_KEYS = {"iteration", "objective", "volume_fraction", "change", "seconds", "simulations"}
+
+
 class Checkpoint:
     """Atomic checkpoint file: written to a temporary name, then renamed over the old one."""
 
@@ -96,9 +100,15 @@ class Checkpoint:
                                         else v) for k, v in state.items()})
         os.replace(tmp, self.path)
 
-    def load(self):
+    def load(self, n):
+        """The state saved, checked against a model of n particles: chi, iteration, history
+        and recent designs of the sizes and ranges a run writes, or a DetoError naming the
+        field."""
         try:
             with np.load(self.path) as z:
+                size = sum(i.file_size for i in z.zip.infolist())
+                if size > 8 * MAX_ARRAY_VALUES:
+                    raise ValueError(f"{size:,} bytes unpacked, more than a run writes")
                 state = {k: z[k] for k in z.files}
             for k in ("history", "meta"):
                 state[k] = json.loads(str(state[k]))
@@ -108,7 +118,26 @@ class Checkpoint:
         except Exception as e:       # truncated, empty, foreign: zip, pickle or json errors
             raise DetoError(f"{self.path}: not a readable deto checkpoint ({type(e).__name__}: "
                             f"{e}); delete it to start afresh") from None
+        self._check(state, n)
         return state
+
+    def _check(self, state, n):
+        chi, it, recent = state["chi"], state["iteration"], state["recent"]
+        why = None
+        if chi.shape != (n,) or not np.issubdtype(chi.dtype, np.floating):
+            why = f"chi of {n} values, got shape {chi.shape}"
+        elif not (np.isfinite(chi).all() and chi.min() >= 0.0 and chi.max() <= 1.0):
+            why = "chi values in [0, 1]"
+        elif it.shape != () or not np.issubdtype(it.dtype, np.integer) or int(it) < 0:
+            why = f"an iteration >= 0, got {it!r}"
+        elif not isinstance(state["history"], list) or len(state["history"]) != int(it) or \
+                not all(isinstance(r, dict) and HISTORY_KEYS <= set(r) for r in state["history"]):
+            why = f"a history of {int(it)} iterations"
+        elif recent.ndim != 2 or recent.shape[1] != n or not np.isfinite(recent).all():
+            why = f"recent designs of {n} values each"
+        if why:
+            raise DetoError(f"{self.path}: not a checkpoint of this run: expected {why}; "
+                            "delete it to start afresh")
 
     def exists(self):
         return self.path.is_file()
@@ -118,7 +147,8 @@ class Optimiser:
     def __init__(self, model, engine, settings, checkpoint=None, observers=(), workers=None):
         self.model, self.engine, self.settings = model, engine, settings
         self.workers = workers or settings.workers
-        self.filter = SensitivityFilter(model.positions, model.filter_radius, model.filter_groups)
+        self.filter = SensitivityFilter(model.positions, model.filter_radius, model.filter_groups,
+                                        model.case.path if model.case else None)
         self.local = [(g, LocalVolume(model.positions, g.mask, g.local_radius, g.local_max))
                       for g in model.groups if g.local_radius is not None]
         density = model.case is not None and model.case.filter_type == "density"
@@ -207,7 +237,7 @@ class Optimiser:
         for _, local in self.local:
             local.scale = None
         if resume and self.checkpoint and self.checkpoint.exists():
-            state = self.checkpoint.load()
+            state = self.checkpoint.load(model.n)
             self._check_resumable(state["meta"])
             x, it, history, recent = state["chi"], int(state["iteration"]), state["history"], \
                 state["recent"]
