@@ -10,16 +10,17 @@ import traceback
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from . import mpi, pools
-from .case import _Loader, load_case
+from .case import load_case, load_yaml
 from .errors import DetoError
 from .model import Model
 from .objectives import combine
 from .optimiser import Optimiser
 from .output import RunWriter, output_lock, result_warnings
-from .registry import ALLOW_PROGRAMS, describe_engines, engine_class, engine_for_case
+from .registry import (ALLOW_PROGRAMS, describe_engines, engine_class, engine_for_case,
+                       engine_names)
+from .trust import input_file, max_workers
 
 
 def _engine_for(case, args):
@@ -27,7 +28,8 @@ def _engine_for(case, args):
     options = {}
     for kv in args.engine_option or []:
         key, _, value = kv.partition("=")
-        options[key] = yaml.load(value, Loader=_Loader)    # 1e-6 is a number, as in cases
+        options[key] = load_yaml(value, None, f"--engine-option {kv[:60]}",   # 1e-6: a number
+                                 "KEY=VALUE with VALUE in YAML")
     return name, engine_for_case(case, name, options)
 
 
@@ -85,18 +87,50 @@ def cmd_run(args):
 
 def _read_design(path, model):
     """A design from a .npy file: n values in [chi_min, 1], or a clear error."""
+    input_file(path, None, "--chi", "a .npy file of chi values")
     try:
-        chi = np.asarray(np.load(path, allow_pickle=False), dtype=float)
-    except (OSError, ValueError, EOFError) as e:
+        with open(path, "rb") as fh:         # the header's shape, before any array is read
+            fmt = np.lib.format
+            header = {(1, 0): fmt.read_array_header_1_0,
+                      (2, 0): fmt.read_array_header_2_0}.get(fmt.read_magic(fh))
+            shape = header(fh)[0] if header else "unknown (an .npy format version 1 or 2)"
+            if shape != (model.n,):
+                raise DetoError(f"{path}: expected {model.n} chi values, got shape {shape}")
+            fh.seek(0)
+            chi = np.asarray(np.load(fh, allow_pickle=False), dtype=float)
+    except (OSError, ValueError, EOFError, TypeError) as e:
         raise DetoError(f"{path}: not a readable .npy array of chi values ({e})") from None
-    if chi.shape != (model.n,):
-        raise DetoError(f"{path}: expected {model.n} chi values, got shape {chi.shape}")
     bad = ~np.isfinite(chi) | (chi < model.chi_min) | (chi > 1.0)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise DetoError(f"{path}: chi values must lie in [chi_min = {model.chi_min:g}, 1]; "
                         f"{int(bad.sum())} do not (particle id {i + 1}: {chi[i]!r})")
     return chi
+
+
+def _whole(lo, hi=None):
+    """argparse type: a whole number in [lo, hi] (hi a number or a function giving it)."""
+    def parse(text):
+        top = hi() if callable(hi) else hi
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < lo or (top is not None and value > top):
+            raise argparse.ArgumentTypeError(
+                f"a whole number {f'in [{lo}, {top}]' if top is not None else f'>= {lo}'}, "
+                f"got {text!r}")
+        return value
+    return parse
+
+
+def _iterations(text):
+    """--iterations: comma-separated whole numbers >= 0."""
+    try:
+        return [_whole(0)(x) for x in text.split(",")]
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"comma-separated whole numbers >= 0, got "
+                                         f"{text!r}") from None
 
 
 def _factors(text):
@@ -148,8 +182,8 @@ def cmd_curve(args):
     if name not in {s.name for s in model.simulations}:
         raise DetoError(f"{case.path}: no simulation '{name}' (simulations: "
                         f"{[s.name for s in model.simulations]})")
-    if args.steps < 1 or not args.to > 0:
-        raise DetoError("--steps must be at least 1 and --to positive")
+    if not (args.to > 0 and np.isfinite(args.to)):
+        raise DetoError(f"--to: expected a positive finite number, got {args.to}")
     chi = _read_design(args.chi, model) if args.chi else model.initial_design()
     engine_name, engine = _engine_for(case, args)
     out = Path(args.out) if args.out else case.output.directory / "curve"
@@ -187,6 +221,9 @@ def cmd_compare(args):
     case = load_case(args.case)
     model = Model.from_case(case)
     engines = [e.strip() for e in (args.engines or "").split(",") if e.strip()]
+    if args.engines is not None and not set(engines) & set(engine_names()):
+        raise DetoError(f"--engines: expected comma-separated names, at least one of the "
+                        f"registered engines {engine_names()}, got {args.engines!r}")
     out = Path(args.out) if args.out else case.output.directory / "compare"
     report = compare(case, model, engines, out, args.evaluate_only, args.max_iter)
     print((out / "compare.md").read_text())
@@ -210,7 +247,7 @@ def cmd_sensitivity_check(args):
     case = load_case(args.case)
     out = Path(args.out) if args.out else case.output.directory / "sensitivity-check"
     check(case, args.engine or case.engine, args.load_factors,
-          [int(x) for x in args.iterations.split(",")], out, args.workers, args.scheme)
+          args.iterations, out, args.workers, args.scheme)
     print((out / "check.md").read_text())
     print(f"-> {out}")
     return 0
@@ -259,7 +296,7 @@ def _add_run(sub):
     r = sub.add_parser("run", help="optimise a case")
     _engine_args(r)
     r.add_argument("--out", help="output directory (default: the case's output.directory)")
-    r.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
+    r.add_argument("--max-iter", type=_whole(0), help="override optimiser.max_iterations")
     r.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
@@ -272,7 +309,8 @@ def _add_evaluate(sub):
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--no-sensitivity", action="store_true",
                    help="objectives only (skips finite-difference runs)")
-    e.add_argument("--workers", type=int, default=1, help="processes for finite differences")
+    e.add_argument("--workers", type=_whole(1, max_workers), default=1,
+                   help="processes for finite differences (at most 4 per core)")
     e.set_defaults(func=cmd_evaluate)
 
 
@@ -284,7 +322,7 @@ def _add_compare(sub):
     c.add_argument("--out", help="output directory (default: <output.directory>/compare)")
     c.add_argument("--evaluate-only", action="store_true",
                    help="compare one evaluation of the initial design, no optimisation")
-    c.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
+    c.add_argument("--max-iter", type=_whole(0), help="override optimiser.max_iterations")
     c.set_defaults(func=cmd_compare)
 
 
@@ -293,7 +331,7 @@ def _add_study(sub):
     s.add_argument("study", help="study file (YAML)")
     s.add_argument("--engine", help="engine for every variant (overrides the study and cases)")
     s.add_argument("--out", help="output directory (default: the study's output)")
-    s.add_argument("--max-iter", type=int, help="override optimiser.max_iterations")
+    s.add_argument("--max-iter", type=_whole(0), help="override optimiser.max_iterations")
     s.add_argument("--resume", action="store_true",
                    help="continue each variant from its checkpoint")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -307,9 +345,10 @@ def _add_sensitivity_check(sub):
     k.add_argument("--engine", help="engine name (overrides the case's engine)")
     k.add_argument("--load-factors", type=_factors, default=[0.2, 2.0, 20.0],
                    help="comma-separated factors on the case's forces (default 0.2,2,20)")
-    k.add_argument("--iterations", default="0,10",
+    k.add_argument("--iterations", type=_iterations, default=[0, 10],
                    help="compare on the designs after these optimisation iterations")
-    k.add_argument("--workers", type=int, default=1, help="processes for finite differences")
+    k.add_argument("--workers", type=_whole(1, max_workers), default=1,
+                   help="processes for finite differences (at most 4 per core)")
     k.add_argument("--scheme", choices=("forward", "central"),
                    help="finite-difference scheme (default: the case's fd_scheme)")
     k.add_argument("--out", help="output directory")
@@ -322,7 +361,7 @@ def _add_curve(sub):
     _engine_args(c)
     c.add_argument("--chi", help="design as a .npy array (default: the initial design)")
     c.add_argument("--simulation", help="static simulation to follow (default: the first)")
-    c.add_argument("--steps", type=int, default=20, help="load increments (default 20)")
+    c.add_argument("--steps", type=_whole(1), default=20, help="load increments (default 20)")
     c.add_argument("--to", type=float, default=1.0,
                    help="final load as a multiple of the case's (default 1)")
     c.add_argument("--out", help="output directory (default: <output.directory>/curve)")
@@ -335,7 +374,8 @@ def _add_engines(sub):
     b.add_argument("case")
     b.add_argument("--engine", help="engine to settle on (default: the case's)")
     b.add_argument("--engine-option", action="append", metavar="KEY=VALUE")
-    b.add_argument("--steps", type=int, default=20000, help="steps of the case's timestep")
+    b.add_argument("--steps", type=_whole(1), default=20000,
+                   help="steps of the case's timestep")
     b.add_argument("-o", "--out", required=True, help="CSV to write: x, y, diameter")
     b.set_defaults(func=cmd_settle)
 
@@ -351,7 +391,7 @@ def build_parser():
     p.add_argument("-v", "--verbose", action="count", default=0,
                    help="log what the optimiser and the engines' solvers do on stderr "
                    "(-v each iteration and solve, -vv every solver iteration)")
-    p.add_argument("--ranks-per-engine", type=int, default=1, metavar="R",
+    p.add_argument("--ranks-per-engine", type=_whole(1), default=1, metavar="R",
                    help="under mpirun: R ranks hold each LAMMPS instance together (LAMMPS's "
                    "domain decomposition); the groups' first ranks share finite differences")
     p.add_argument("--allow-engine-programs", action="store_true",

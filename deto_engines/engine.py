@@ -18,6 +18,7 @@ import numpy as np
 from .errors import EngineError, UnsupportedCase
 from .mechanics import above_rest, bond_geometry
 from .supports import check_supported
+from .trust import unsafe_text
 
 
 MAX_STRAIN = 0.5      # a static result with bond strains beyond this is flagged
@@ -149,6 +150,7 @@ class Engine(ABC):
     default_options = {}
 
     option_choices = {}     # option -> the values it may take
+    program_options = frozenset()   # options that start programs or run raw engine commands
 
     def __init__(self, **options):
         unknown = set(options) - set(self.default_options)
@@ -193,7 +195,7 @@ class Engine(ABC):
             if value is not None and (not isinstance(value, str) or not value):
                 expected = "a folder path"
         elif key in self.option_choices:
-            if value not in self.option_choices[key]:
+            if not isinstance(value, (str, int, float)) or value not in self.option_choices[key]:
                 expected = f"one of {sorted(self.option_choices[key])}"
         elif isinstance(default, bool):
             if not isinstance(value, bool):
@@ -207,6 +209,9 @@ class Engine(ABC):
         elif isinstance(default, str):
             if not isinstance(value, str):
                 expected = "a string"
+            elif key not in self.program_options and unsafe_text(value):
+                expected = ("engine command words on one line (no quotes, #, ;, $, |, &, <, >, "
+                            "braces or backquotes)")
         elif isinstance(default, list):
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
                 expected = "a list of strings"

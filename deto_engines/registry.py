@@ -5,7 +5,7 @@ Built-in backends register exactly as third-party packages do (see docs/adding-a
 import os
 from importlib.metadata import entry_points
 
-from .errors import CaseError, EngineUnavailable
+from .errors import CaseError, EngineUnavailable, UnsupportedCase
 from .trust import folder_in
 
 GROUP = "deto_engines.engines"
@@ -63,7 +63,11 @@ def engine_for_case(case, name=None, overrides=None):
     if from_case.get("keep_directory") is not None and os.environ.get(ALLOW_PROGRAMS) != "1":
         folder_in(from_case["keep_directory"], case.output.directory, case.path,
                   "engine.options.keep_directory")
-    return create_engine(name, {**from_case, **(overrides or {})})
+    try:
+        return create_engine(name, {**from_case, **(overrides or {})})
+    except UnsupportedCase as e:            # an option's value: say which file gave it
+        raise UnsupportedCase(f"{case.path}: {e}" if from_case and case.path else str(e)) \
+            from None
 
 
 def describe_engines():

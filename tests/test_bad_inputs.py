@@ -1,0 +1,209 @@
+"""Malformed and oversized inputs end as exit status 2 with one line naming the file and the key,
+never as a traceback (exit 1), a hang, an exhausted memory or a silently accepted value."""
+import copy
+import gzip
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import beam_dict
+from deto_engines.cli import main
+
+BASE = beam_dict(nelx=8, nely=3)
+
+
+@pytest.fixture
+def deto(tmp_path, monkeypatch, capsys):
+    """main() in tmp_path: (exit status, stderr)."""
+    monkeypatch.chdir(tmp_path)
+
+    def run(*argv):
+        rc = main([str(a) for a in argv])
+        captured = capsys.readouterr()
+        return rc, captured.err
+    return run
+
+
+def case_file(tmp_path, data=None, text=None, name="case.yaml"):
+    path = tmp_path / name
+    path.write_text(text if text is not None else yaml.safe_dump(data))
+    return path
+
+
+def with_(path, value, data=None):
+    """A copy of the base case (or `data`) with the dotted `path` set to `value`."""
+    data = copy.deepcopy(data or BASE)
+    node = data
+    keys = [int(k) if k.isdigit() else k for k in path.split(".")]
+    for k in keys[:-1]:
+        node = node[k]
+    node[keys[-1]] = value
+    return data
+
+
+def refused(rc, err, *words):
+    assert rc == 2, err
+    assert "internal error" not in err and len(err.strip().splitlines()) == 1, err
+    for w in words:
+        assert w in err, (w, err)
+
+
+HUGE = 10 ** 400
+
+
+@pytest.mark.parametrize("path, value, key", [
+    ("geometry.nelx", HUGE, "geometry.nelx"),
+    ("interaction.k0", HUGE, "interaction.k0"),
+    ("optimiser.max_iterations", HUGE, "optimiser.max_iterations"),
+    ("supports.0.select", {"ids": [HUGE]}, "supports[0].select.ids"),
+    ("simulations.0.name", "two\nlines", "simulations[0].name"),
+    ("simulations.0.name", "", "simulations[0].name"),
+    ("simulations.0.name", {"a": 1}, "simulations[0].name"),
+    ("optimiser.workers", 100000, "optimiser.workers"),
+    ("geometry.remove", [{"box": [[None, None], [None, None]]}], "geometry"),
+    ("engine", {"name": "reference", "options": {"damped_steps": [1]}}, "damped_steps"),
+    ("engine", {"name": "lammps", "options": {"keep_directory": [1, 2]}}, "keep_directory"),
+    ("engine", {"name": "lammps", "options": {"min_modify": "tmax 4 $(id)"}}, "min_modify"),
+])
+def test_bad_values_name_their_key(tmp_path, deto, path, value, key):
+    rc, err = deto("evaluate", case_file(tmp_path, with_(path, value)), "--no-sensitivity")
+    refused(rc, err, "case.yaml", key)
+
+
+def test_a_filter_radius_too_large_for_memory_is_refused_before_it_is_built(tmp_path, deto):
+    data = beam_dict(nelx=200, nely=80, filter={"radius": 1.0})     # 1.3e8 neighbour pairs
+    rc, err = deto("run", case_file(tmp_path, data), "--out", tmp_path / "out", "--quiet")
+    refused(rc, err, "case.yaml", "filter.radius", "GiB")
+
+
+def test_deeply_nested_expressions_are_refused_when_read(tmp_path, deto):
+    data = with_("simulations.0.objective", "expression")
+    data["simulations"][0].update(expression="-" * 1500 + "work",
+                                  sensitivity="finite_difference")
+    rc, err = deto("evaluate", case_file(tmp_path, data), "--no-sensitivity")
+    refused(rc, err, "simulations[0].expression", "nested")
+
+
+def test_engine_quantities_are_formulas_not_commands(tmp_path, deto):
+    data = with_("simulations.0.objective", "expression")
+    data["simulations"][0].update(
+        expression="q", sensitivity="finite_difference",
+        quantities={"q": {"expression": 'ebond" # ${x}', "dimension": "energy"}})
+    rc, err = deto("evaluate", case_file(tmp_path, data), "--no-sensitivity")
+    refused(rc, err, "simulations[0].quantities.q.expression")
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("name: a\nname: b\n", "twice"),
+    ("a: &a [1,1,1,1,1,1,1,1,1]\nb: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a]\nc: &c [*b,*b,*b,*b,*b,*b,*b,"
+     "*b,*b]\nd: &d [*c,*c,*c,*c,*c,*c,*c,*c,*c]\ne: &e [*d,*d,*d,*d,*d,*d,*d,*d,*d]\nf: &f [*e,*e,"
+     "*e,*e,*e,*e,*e,*e,*e]\ng: &g [*f,*f,*f,*f,*f,*f,*f,*f,*f]\nname: [*g,*g,*g,*g,*g,*g,*g]\n",
+     "aliases expanded"),
+])
+def test_yaml_that_would_mislead_or_explode_is_refused(tmp_path, deto, text, expected):
+    rc, err = deto("evaluate", case_file(tmp_path, text=text))
+    refused(rc, err, "case.yaml", expected)
+
+
+def test_devices_fifos_and_symlink_loops_are_not_inputs(tmp_path, deto):
+    rc, err = deto("evaluate", "/dev/zero")
+    refused(rc, err, "/dev/zero", "regular file")
+    fifo = tmp_path / "case.fifo"
+    os.mkfifo(fifo)
+    rc, err = deto("evaluate", fifo)                    # would block for ever if opened
+    refused(rc, err, "case.fifo", "regular file")
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    data = with_("geometry", {"lattice": "file", "file": "loop", "diameter": 1e-3})
+    rc, err = deto("evaluate", case_file(tmp_path, data))
+    refused(rc, err, "geometry.file")
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({"case": "/dev/zero", "parameter": "design.penalty",
+                                     "values": [1]}))
+    rc, err = deto("study", study, "--quiet")
+    refused(rc, err, "/dev/zero", "regular file")
+
+
+@pytest.mark.parametrize("rows", ["x,y\n0,0\n0.001,nan\n", "x,y\n0,0\ninf,0\n",
+                                  "x,y,x\n0,0,0\n0.001,0,0\n"])
+def test_particle_files_hold_finite_distinct_columns(tmp_path, deto, rows):
+    (tmp_path / "p.csv").write_text(rows)
+    data = with_("geometry", {"lattice": "file", "file": "p.csv", "diameter": 1e-3})
+    rc, err = deto("evaluate", case_file(tmp_path, data))
+    refused(rc, err, "case.yaml", "geometry.file")
+
+
+def test_start_designs_that_are_truncated_or_not_finite(tmp_path, deto):
+    dump = "ITEM: NUMBER OF ATOMS\n2\nITEM: ATOMS id x y chi\n1 0 0 nan\n2 1 0 0.5\n"
+    (tmp_path / "nan.lammpstrj").write_text(dump)
+    (tmp_path / "cut.lammpstrj.gz").write_bytes(gzip.compress(dump.encode() * 50)[:40])
+    for name in ("nan.lammpstrj", "cut.lammpstrj.gz"):
+        data = with_("design.initial", {"file": name})
+        rc, err = deto("evaluate", case_file(tmp_path, data))
+        refused(rc, err, "case.yaml", "design.initial.file", name)
+
+
+@pytest.mark.parametrize("levels", ["0.001 3.0", "0.001 nan"])
+def test_chi_map_levels_lie_in_0_1(tmp_path, deto, levels):
+    rows = "\n".join(f"{v} homo {k + 1}" for k, v in enumerate(levels.split()))
+    (tmp_path / "chimap.dat").write_text(f"num_mat 1\nPROPERTIES: chi material type\n{rows}\n")
+    rc, err = deto("evaluate", case_file(tmp_path, with_("design.chi_map",
+                                                         {"file": "chimap.dat"})))
+    refused(rc, err, "case.yaml", "design.chi_map")
+
+
+def test_a_chi_file_is_checked_before_it_is_read(tmp_path, deto):
+    case = case_file(tmp_path, BASE)
+    huge = tmp_path / "huge.npy"
+    with open(huge, "wb") as fh:                 # a header that claims 1e12 values
+        np.lib.format.write_array_header_1_0(fh, {"descr": "<f8", "fortran_order": False,
+                                                  "shape": (10 ** 12,)})
+    rc, err = deto("evaluate", case, "--chi", huge)
+    refused(rc, err, "huge.npy", "expected")
+    rc, err = deto("evaluate", case, "--chi", "/dev/zero")
+    refused(rc, err, "--chi", "regular file")
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "{case}", "--max-iter", "-1"],
+    ["--ranks-per-engine", "0", "evaluate", "{case}"],
+    ["evaluate", "{case}", "--workers", "0"],
+    ["evaluate", "{case}", "--workers", "100000"],
+    ["sensitivity-check", "{case}", "--iterations", "abc"],
+    ["sensitivity-check", "{case}", "--iterations", "-3"],
+])
+def test_command_line_values_are_checked(tmp_path, deto, argv, capsys):
+    case = case_file(tmp_path, BASE)
+    with pytest.raises(SystemExit) as e:
+        main([a.format(case=case) for a in argv])
+    assert e.value.code == 2
+    assert f"argument {next(a for a in argv if a.startswith('--'))}" in capsys.readouterr().err
+
+
+def test_engine_options_from_the_command_line_are_yaml(tmp_path, deto):
+    rc, err = deto("evaluate", case_file(tmp_path, BASE), "--engine-option", "x=[unclosed")
+    refused(rc, err, "--engine-option x=[unclosed", "YAML")
+
+
+def test_compare_needs_one_registered_engine(tmp_path, deto):
+    rc, err = deto("compare", case_file(tmp_path, BASE), "--engines", ",,nosuch,",
+                   "--evaluate-only")
+    refused(rc, err, "--engines")
+
+
+def test_crafted_checkpoints_do_not_resume(tmp_path, deto):
+    case = case_file(tmp_path, with_("optimiser.max_iterations", 2))
+    out = tmp_path / "out"
+    rc, err = deto("run", case, "--out", out, "--quiet")
+    assert rc == 0, err
+    good = dict(np.load(out / "checkpoint.npz"))
+    n = len(good["chi"])
+    for field, value in [("chi", good["chi"][:-1]), ("chi", np.full(n, 7.0)),
+                         ("iteration", np.asarray(-5)),
+                         ("history", np.asarray(json.dumps([{"objective": 1}])))]:
+        np.savez(out / "checkpoint.npz", **{**good, field: value})
+        rc, err = deto("run", case, "--out", out, "--quiet", "--resume")
+        refused(rc, err, "checkpoint.npz", "not a checkpoint of this run")
