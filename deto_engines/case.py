@@ -373,7 +373,7 @@ def load_yaml(text, path, key, what):
             node = loader.get_single_node()
             if node is not None and _expanded_size(node, {}, set()) > MAX_YAML_NODES:
                 raise CaseError(path, key, f"{what} of at most {MAX_YAML_NODES:,} values "
-                                "(aliases expanded)", "more")
+                                "(aliases expanded)", "more, through aliases")
             return None if node is None else loader.construct_document(node)
         finally:
             loader.dispose()

@@ -396,7 +396,8 @@ def build_parser():
                    "domain decomposition); the groups' first ranks share finite differences")
     p.add_argument("--allow-engine-programs", action="store_true",
                    help="let case files set engine options that run programs or raw engine "
-                   "commands (commands, executable, python, yade_path): such a case is code")
+                   "commands (commands, executable, python, yade_path) or a keep_directory "
+                   "outside the output folder: such a case is code (docs/trust.md)")
     sub = p.add_subparsers(dest="command", required=True)
     for add in (_add_run, _add_evaluate, _add_compare, _add_study, _add_sensitivity_check,
                 _add_curve, _add_engines, _add_import_deto):

@@ -103,7 +103,7 @@ def test_arbitrary_bytes_end_in_a_clear_error(tmp_path, capsys, blob):
     ("a: " + "[" * 5000 + "]" * 5000, "nested less deeply"),
     ("a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
         f"{c}: &{c} [*{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}]\n"
-        for p, c in zip("abcdefgh", "bcdefghi")) + "name: *i\n", "name"),
+        for p, c in zip("abcdefgh", "bcdefghi")) + "name: *i\n", "aliases expanded"),
 ])
 def test_hostile_files_are_bounded_errors(tmp_path, capsys, text, expected):
     rc, err = _run(tmp_path, text, capsys)
