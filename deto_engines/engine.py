@@ -159,7 +159,10 @@ class Engine(ABC):
                                   f"known options: {sorted(self.default_options)}")
         for key, value in options.items():
             self._check_option(key, value)
-        self.options = {**self.default_options, **options}
+        whole = {k for k, v in self.default_options.items()       # 1e4 given for an integer
+                 if isinstance(v, int) and not isinstance(v, bool) and k not in self.option_choices}
+        self.options = {**self.default_options,
+                        **{k: int(v) if k in whole else v for k, v in options.items()}}
         self.model = None
         self._cache = None
 

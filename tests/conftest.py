@@ -100,3 +100,12 @@ def optimisation_agreement(engine_cls, nelx, nely, force=-1000.0, max_iterations
     a, b = results
     return (same_topology(a.chi, b.chi, 0.5),
             abs(a.final_objective - b.final_objective) / a.final_objective)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """How many generated inputs the fuzz suite tried (tests/test_fuzz_cases.py)."""
+    import sys
+    fuzz = sys.modules.get("test_fuzz_cases")
+    if fuzz is not None and fuzz.TRIED:
+        terminalreporter.write_line("fuzz inputs tried (each ended cleanly or failed a test): "
+                                    + ", ".join(f"{k} {v}" for k, v in sorted(fuzz.TRIED.items())))

@@ -2,6 +2,7 @@
 error that names the key, never a traceback, a hang or an accepted invalid value."""
 import copy
 import math
+from pathlib import Path
 
 import pytest
 import yaml
@@ -10,6 +11,7 @@ from hypothesis import strategies as st
 
 from conftest import beam_dict
 from deto_engines.cli import main
+from deto_engines.errors import CaseError
 
 BASE = beam_dict(nelx=8, nely=3)
 NOT_A_NUMBER = [math.nan, math.inf, -math.inf, "text", True, [1.0], {"a": 1}]
@@ -108,3 +110,93 @@ def test_arbitrary_bytes_end_in_a_clear_error(tmp_path, capsys, blob):
 def test_hostile_files_are_bounded_errors(tmp_path, capsys, text, expected):
     rc, err = _run(tmp_path, text, capsys)
     assert rc == 2 and expected in err and len(err) < 2000, err[:500]
+
+
+# --- beyond case keys: engine options, study files, command-line arguments ---------------------
+TRIED = {}               # kind of input -> how many were tried (conftest reports the count)
+HOSTILE_TEXT = st.one_of(
+    st.sampled_from(['"d$(id>pwned).gz" #/../d$(id>pwned).gz', "$(touch pwned)", "`id>pwned`",
+                     "a;touch pwned", "x|touch pwned", "${HOME}", "../..", "/tmp", "",
+                     "a\nshell touch pwned", "tmax 4", "file.gz", "&&", "%s%n"]),
+    st.text(max_size=30))
+ANY_VALUE = st.one_of(HOSTILE_TEXT, st.integers(-10 ** 30, 10 ** 30), st.floats(),
+                      st.booleans(), st.none(), st.lists(HOSTILE_TEXT, max_size=3),
+                      st.dictionaries(st.text(max_size=5), st.integers(), max_size=2))
+FAST = settings(FUZZ, max_examples=150)
+
+
+def _tried(name):
+    TRIED[name] = TRIED.get(name, 0) + 1
+
+
+def _no_escape(tmp_path):
+    assert not list(tmp_path.rglob("pwned")) and not Path("pwned").exists()
+
+
+@FAST
+@given(st.sampled_from(sorted(__import__("deto_backends.reference", fromlist=["x"])
+                              .ReferenceEngine.default_options) + ["keep_directory"]),
+       ANY_VALUE)
+def test_engine_options_of_any_value_end_cleanly(tmp_path, capsys, key, value):
+    _tried("engine options")
+    data = copy.deepcopy(BASE)
+    data["engine"] = {"name": "reference", "options": {key: value}}
+    rc, err = _run(tmp_path, yaml.safe_dump(data), capsys)
+    assert rc in (0, 2) and "internal error" not in err, (key, value, err)
+    if rc == 2 and not err.startswith("error: [reference]"):   # an engine's failure says
+        assert len(err.strip().splitlines()) == 1 and key in err, (key, value, err)  # how to fix
+    _no_escape(tmp_path)
+
+
+@FAST
+@given(st.lists(HOSTILE_TEXT, min_size=1, max_size=3))
+def test_study_labels_of_any_text_stay_in_the_study(tmp_path, capsys, labels):
+    _tried("study labels")
+    from deto_engines.study import load_study
+    from deto_engines.trust import folder_name, inside
+    (tmp_path / "case.yaml").write_text(yaml.safe_dump(BASE))
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({"case": "case.yaml", "variants": [
+        {"label": label, "set": {}} for label in labels]}))
+    try:
+        load_study(study)
+    except CaseError as e:
+        assert "label" in str(e)
+        return
+    for label in labels:
+        name = folder_name(label)
+        assert inside(tmp_path / "out" / name, tmp_path / "out") and name not in (".", "..")
+        assert "/" not in name and name
+
+
+COMMANDS = [["evaluate", "{case}", "--no-sensitivity"], ["run", "{case}", "--quiet"],
+            ["sensitivity-check", "{case}"], ["curve", "{case}"]]
+FLAGS = ["--workers", "--max-iter", "--iterations", "--steps", "--to", "--engine-option",
+         "--chi", "--engine", "--load-factors", "--ranks-per-engine"]
+
+
+@FAST
+@given(st.sampled_from(COMMANDS), st.sampled_from(FLAGS), ANY_VALUE.map(str))
+def test_command_line_values_end_cleanly(tmp_path, capsys, monkeypatch, command, flag, value):
+    """A wrong value is an argparse error or exit status 2, never a defect; commands whose
+    values pass are not run here (only parsed and checked)."""
+    _tried("command-line values")
+    from deto_engines import cli
+    monkeypatch.chdir(tmp_path)
+    case = tmp_path / "case.yaml"
+    case.write_text(yaml.safe_dump(BASE))
+    argv = [a.format(case=case) for a in command]
+    argv = ([flag, value] + argv) if flag == "--ranks-per-engine" else argv + [flag, value]
+    monkeypatch.setattr(cli, "cmd_run", lambda args: 0)          # parse, do not optimise
+    monkeypatch.setattr(cli, "cmd_sensitivity_check", lambda args: 0)
+    try:
+        args = cli.build_parser().parse_args(argv)
+    except SystemExit as e:
+        assert e.code == 2
+        return
+    if args.command in ("evaluate", "curve") and flag in ("--engine-option", "--chi", "--engine",
+                                                          "--to"):
+        rc = main(argv)
+        assert rc in (0, 2) and "internal error" not in capsys.readouterr().err, (argv,)
+    _no_escape(tmp_path)
+
