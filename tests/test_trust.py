@@ -68,6 +68,17 @@ def test_lammps_never_opens_a_file_named_by_the_case(tmp_path, run_here):
     assert (kept / "log.lammps").is_file() and (kept / "model.data").is_file()
 
 
+@pytest.mark.skipif(not engine_class("liggghts").availability()[0],
+                    reason="LIGGGHTS is not installed here")
+@pytest.mark.parametrize("keep", [HOSTILE, "k`touch pwned`", "k;touch pwned|x.bz2"])
+def test_liggghts_never_opens_a_file_named_by_the_case(tmp_path, run_here, keep):
+    data = small_case(engine={"name": "liggghts", "options": {"keep_directory": keep}},
+                      output={"directory": "."})
+    rc, err = run_here("evaluate", write_case(tmp_path, data), "--no-sensitivity")
+    assert rc == 0, err
+    assert not pwned(tmp_path) and (Path(keep) / "model.data").is_file()
+
+
 @needs_lammps
 def test_a_study_variant_cannot_reach_a_shell_through_keep_directory(tmp_path, run_here):
     write_case(tmp_path, small_case(optimiser={"max_iterations": 1}))
