@@ -123,8 +123,7 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None, r
             for key, value in v["set"].items():
                 set_key(case_data, key, value, path)
             case_data["name"] = f"{case_data.get('name')}-{folder.name}"
-            case_data["output"] = {**(case_data.get("output") or {}), "directory": str(folder)}
-            case = parse_case(case_data, base_path)
+            case = parse_case(case_data, base_path, {"output": {"directory": str(folder)}})
             model = Model.from_case(case)
             eng_name = eng_name or case.engine
             with output_lock(folder), engine_for_case(case, eng_name) as eng:
