@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from .engine import Engine, static_result
-from .errors import EngineError
+from .errors import EngineError, UnsupportedCase
 from .equilibrium import SolverOptions, StaticSolver
 from .scaling import InternalUnits
 
@@ -44,11 +44,18 @@ class DemEngine(Engine):
     }
     option_choices = dict(SolverOptions.CHOICES)
 
+    def __init__(self, **options):
+        super().__init__(**options)
+        try:
+            self._solver_options = SolverOptions.from_engine_options(self.options)
+        except UnsupportedCase as e:
+            raise UnsupportedCase(f"engine '{self.name}': {e} (engine.options or "
+                                  "--engine-option)") from None
+
     def _build(self, model):
         self.units = InternalUnits.of(model)
         self._warm = {}            # per simulation: (last equilibrium, the chi it was for)
-        self.solver = StaticSolver(self.name, model,
-                                   SolverOptions.from_engine_options(self.options))
+        self.solver = StaticSolver(self.name, model, self._solver_options)
         self._build_engine(model)
 
     def _run(self, sim, chi):

@@ -32,7 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import minimize
 
-from .errors import ConvergenceError, EngineError, MechanismError
+from .errors import ConvergenceError, EngineError, MechanismError, UnsupportedCase
 from .mechanics import bond_energy, bond_geometry, internal_force, saddle
 from .scaling import jacobi_masses
 from .tangent import (AMG_TOLERANCE, LinearSolveFailed, Tangent, descent_direction, forcing,
@@ -68,6 +68,19 @@ class SolverOptions:
 
     CHOICES = {"linear_solver": {"auto", "superlu", "pardiso", "amg"},
                "damped_steps": {"last", "first"}}
+
+    def __post_init__(self):
+        for key, low in (("newton_iterations", 1), ("min_load_steps", 1)):
+            if getattr(self, key) < low:
+                raise UnsupportedCase(f"engine option {key}: expected a whole number >= {low}, "
+                                      f"got {getattr(self, key)!r}")
+        if self.max_load_steps < self.min_load_steps:
+            raise UnsupportedCase(f"engine option max_load_steps: expected at least "
+                                  f"min_load_steps ({self.min_load_steps}), got "
+                                  f"{self.max_load_steps!r}")
+        if not 0 < self.accuracy <= self.max_error:
+            raise UnsupportedCase(f"engine option accuracy: expected a number in (0, max_error "
+                                  f"= {self.max_error:g}], got {self.accuracy!r}")
 
     @classmethod
     def engine_options(cls):
