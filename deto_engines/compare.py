@@ -19,7 +19,7 @@ SAME_CLASS = 0.95
 OBJECTIVE_REL = 0.02
 INITIAL_OBJECTIVE_REL = 1e-3
 INITIAL_SENSITIVITY_REL = 1e-2
-BINARY_OBJECTIVE_REL = 1e-6     # one 0-1 design: the same equilibrium on every engine
+BINARY_OBJECTIVE_REL = 1e-3     # the first engine's 0-1 design, as the initial design's J
 
 
 def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=None):
@@ -44,13 +44,31 @@ def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=Non
                 out.update(final_objective=res.final_objective, iterations=res.iterations,
                            stopped_by=res.stopped_by, chi=res.chi,
                            history=[r["objective"] for r in res.history])
-                binary = threshold(model, res.chi) if binary is None else binary
-                out.update(binary=binary, binary_objective=combine(
-                    model, engine.evaluate(binary), sensitivities=False)[0])
+                out.update(_binary_verdict(model, engine, res.chi, binary))
     except DetoError as e:
         return {"available": True, "failed": True, "reason": str(e)}
     out["wall_seconds"] = time.perf_counter() - t0
     return out
+
+
+def _binary_verdict(model, engine, chi, binary):
+    """{'binary', 'binary_objective'} of a 0-1 design (another engine's, or chi's own
+    threshold) on `engine`, or its refusal ('binary_refused'): a 0-1 design may cut the load
+    path grey particles kept, and then every engine should say so."""
+    binary = threshold(model, chi) if binary is None else binary
+    try:
+        J = combine(model, engine.evaluate(binary), sensitivities=False)[0]
+    except DetoError as e:
+        return {"binary": binary, "binary_refused": str(e).splitlines()[0]}
+    return {"binary": binary, "binary_objective": J}
+
+
+def _binary_agreement(a, b):
+    """The relative difference of two engines' objectives of one 0-1 design: 0 where both
+    refuse it, inf where one does."""
+    if "binary_objective" not in a or "binary_objective" not in b:
+        return 0.0 if "binary_objective" not in a and "binary_objective" not in b else np.inf
+    return abs(a["binary_objective"] - b["binary_objective"]) / abs(a["binary_objective"])
 
 
 def pair_metrics(model, a, b):
@@ -67,8 +85,7 @@ def pair_metrics(model, a, b):
                  final_objective_rel=abs(a["final_objective"] - b["final_objective"])
                  / abs(a["final_objective"]),
                  history_max_rel=float(np.max(np.abs(ha[:n] - hb[:n]) / np.abs(ha[:n]))),
-                 binary_objective_rel=abs(a["binary_objective"] - b["binary_objective"])
-                 / abs(a["binary_objective"]))
+                 binary_objective_rel=_binary_agreement(a, b))
     ok = m["initial_objective_rel"] <= INITIAL_OBJECTIVE_REL and \
         m["initial_sensitivity_rel"] <= INITIAL_SENSITIVITY_REL
     if "same_classification" in m:

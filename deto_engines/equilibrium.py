@@ -78,9 +78,10 @@ class SolverOptions:
             raise UnsupportedCase(f"engine option max_load_steps: expected at least "
                                   f"min_load_steps ({self.min_load_steps}), got "
                                   f"{self.max_load_steps!r}")
-        if not 0 < self.accuracy <= self.max_error:
-            raise UnsupportedCase(f"engine option accuracy: expected a number in (0, max_error "
-                                  f"= {self.max_error:g}], got {self.accuracy!r}")
+        for key in ("accuracy", "max_error", "warm_strain", "max_step"):
+            if not getattr(self, key) > 0:
+                raise UnsupportedCase(f"engine option {key}: expected a number > 0, got "
+                                      f"{getattr(self, key)!r}")
 
     @classmethod
     def engine_options(cls):
@@ -89,9 +90,9 @@ class SolverOptions:
         return {f.name: f.default for f in fields(cls) if f.name != "max_step"}
 
     @classmethod
-    def from_engine_options(cls, options, **overrides):
+    def from_engine_options(cls, options):
         names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in options.items() if k in names}, **overrides)
+        return cls(**{k: v for k, v in options.items() if k in names})
 
 
 @dataclass(frozen=True)
@@ -108,7 +109,7 @@ class _LoadStep:
     bond model, the merit of line searches and damped steps."""
 
     def __init__(self, sim, k, net_force, lam, free, model):
-        self.sim, self.k, self.lam, self.free, self.model = sim, k, lam, free, model
+        self.sim, self.k, self.free, self.model = sim, k, free, model
         self._net_force = net_force
         self.load = lam * sim.force.ravel()[free]
         self._rest = (1.0 - lam) * sim.force.ravel()[free]
@@ -136,7 +137,11 @@ class StaticSolver:
         stiffness k (what the engine solves with), from `start` (a previous equilibrium)
         or from rest. `extent` is the largest |coordinate| the engine stores (case units),
         which sets the round-off floor; default the model's extent about its centre."""
-        model, opt, t0 = self.model, self.options, time.perf_counter()
+        model, t0 = self.model, time.perf_counter()
+        if not np.all(np.isfinite(k)):
+            raise EngineError(self.engine, f"simulation '{sim.name}' of case '{model.name}': "
+                              "bond stiffnesses are not finite", "the design holds a chi that "
+                              "is not a finite number")
         fixed = (model.supported | sim.imposed).ravel()
         self._free, self._free_map = ~fixed, Tangent.free_map(fixed)
         self._extent = extent if extent is not None else float(np.abs(
@@ -152,12 +157,13 @@ class StaticSolver:
                 if why:
                     last = {**last, "why": why}
                     continue
-            if ok and stability(self.tangent, k, u, self._free_map) == "saddle":
+            certificate = stability(self.tangent, k, u, self._free_map) if ok else None
+            if certificate == "saddle":
                 ok, on_saddle = False, on_saddle or path.start is None
-                if path.start is None or same_design:      # a saddle on this design's path
-                    at_saddle = (u, path, last)
                 last = {**last, "why": f"a saddle of the potential after {path.steps} load "
                         "step" + ("s" if path.steps > 1 else "")}
+                if path.start is None or same_design:      # a saddle on this design's path
+                    at_saddle = (u, path, last)
                 log.info("%s: '%s' %s", self.engine, sim.name, last["why"])
                 continue
             if ok:
@@ -166,19 +172,18 @@ class StaticSolver:
             ok = False
             if at_saddle is not None:
                 u, path, last = at_saddle
-                ok, last, escapes = self._leave_saddle(_LoadStep(sim, k, net_force, 1.0,
-                                                                 self._free, model), u, last)
+                ok, last, escapes, certificate = self._leave_saddle(
+                    _LoadStep(sim, k, net_force, 1.0, self._free, model), u, last)
             if not ok:
                 self._refuse(sim, last)
-        certificate = stability(self.tangent, k, u, self._free_map)
         log.info("%s: '%s' in equilibrium after %d force evaluations (%d load step%s%s), "
                  "displacement error %.1e, %s", self.engine, sim.name, self._evaluations,
                  path.steps, "" if path.steps == 1 else "s", ", damped" if path.damped else "",
                  last["error"], certificate)
         return u, {"solver": "newton", "iterations": self._evaluations,
                    "load_steps": path.steps, "damped": path.damped, "relaxed": self._relaxed,
-                   "saddles_left": escapes, "residual": last["residual"], "displacement_error": last["error"],
-                   "objective_error": last["objective_error"], "floor": last["floor"],
+                   "saddles_left": escapes, "residual": last["residual"],
+                   "displacement_error": last["error"], "objective_error": last["objective_error"], "floor": last["floor"],
                    "stability": certificate, "warm_start": path.start is not None,
                    "seconds": time.perf_counter() - t0}
 
@@ -307,9 +312,13 @@ class StaticSolver:
             elif alpha == 1.0 and contraction <= 10 * used:
                 # the linear solve limited the step: the error left is about the step times
                 # the contraction (taken 10 times); the next solve brings it below accuracy
-                left = state["error"] * 10 * contraction
+                left = alpha * np.abs(du).max() * 10 * contraction / max(np.abs(u).max(), TINY)
                 eta = forcing(opt.accuracy, left)
-            if alpha < 1.0 or contraction > 0.1:
+            if hasattr(lu, "with_matrix") and contraction > 10 * AMG_TOLERANCE:
+                # an iterative solver takes the current tangent, preconditioned by the
+                # hierarchy it has: full Newton steps without building a hierarchy
+                lu = lu.with_matrix(self.tangent.matrix(problem.k, u, self._free_map))
+            elif alpha < 1.0 or contraction > 0.1:
                 lu = None          # the tangent no longer contracts fast: refactor
         state["why"] = f"{opt.newton_iterations} corrections"
         return False, state
@@ -437,7 +446,10 @@ class StaticSolver:
             if seen[0] % RELAX_CHECK == 0:
                 trial = u.copy()
                 trial.ravel()[free] = intermediate_result.x / sqrt_m
-                r = self._evaluate(problem, trial)
+                try:
+                    r = self._evaluate(problem, trial)
+                except EngineError:
+                    return
                 f_int = internal_force(model, problem.k, trial)[0].ravel()[free]
                 if np.linalg.norm(r) <= RELAX_HANDOVER * max(np.linalg.norm(f_int), scale):
                     raise StopIteration
@@ -450,12 +462,14 @@ class StaticSolver:
                                                      "maxcor": 30, "ftol": 0.0, "gtol": 0.0})
             u.ravel()[free] = found.x / sqrt_m
             self._relaxed += found.nit
+            before = self._evaluations
+            previous = state.get("error", np.inf)
             ok, state = self._correct(problem, u, True)
             log.info("%s: '%s' relaxed by %d L-BFGS iterations, then Newton: displacement "
                      "error %.1e", self.engine, problem.sim.name, found.nit, state["error"])
-            done += max(found.nit, 1)
-            if ok or found.nit < RELAX_CHECK:     # converged, or L-BFGS stopped on its own
-                return ok, state
+            done += max(found.nit, 1) + self._evaluations - before
+            if ok or found.nit < RELAX_CHECK or not state["error"] < 0.5 * previous:
+                return ok, state      # converged, L-BFGS stopped on its own, or no progress
         return False, state
 
     def _leave_saddle(self, problem, u, last):
@@ -465,12 +479,14 @@ class StaticSolver:
         that lower the potential, so the saddle cannot be reached again; up to SADDLE_ESCAPES
         times while the new equilibrium is a saddle too. What a DEM run's noise does at a
         bifurcation (a symmetric design pressed past saturation, whose stable equilibria are
-        its asymmetric shear bands), this does on purpose. Returns (ok, state, escapes)."""
+        its asymmetric shear bands), this does on purpose. Returns (ok, state, escapes,
+        stability certificate)."""
         L = self.model.length_scale
         for escape in range(1, SADDLE_ESCAPES + 1):
             v = descent_direction(self.tangent, problem.k, u, self._free_map)
             if v is None:
-                return False, last, escape - 1
+                return False, {**last, "why": last["why"] + ", and no direction of negative "
+                               "curvature was found to leave it by"}, escape - 1, None
 
             def along(t):
                 trial = u.copy()
@@ -488,7 +504,8 @@ class StaticSolver:
                     break
                 t, best = 2.0 * t, farther
             if not best[0] < pi_saddle:
-                return False, last, escape
+                return False, {**last, "why": last["why"] + ", and the potential does not fall "
+                               "along its unstable direction"}, escape, None
             trial = best[1]
             ok, last = self._correct(problem, trial, True, mu=DAMPING_START)
             if not ok and self.options.relax_iterations:
@@ -496,11 +513,12 @@ class StaticSolver:
             if not ok:
                 last["why"] += (f", and {escape} step{'s' if escape > 1 else ''} along the "
                                 "saddle's unstable direction did not reach a stable state")
-                return False, last, escape
+                return False, last, escape, None
             u[...] = trial
             log.info("%s: '%s' left a saddle along its unstable direction (%.2g diameters)",
                      self.engine, problem.sim.name, t / L)
-            if stability(self.tangent, problem.k, u, self._free_map) != "saddle":
-                return True, last, escape
+            certificate = stability(self.tangent, problem.k, u, self._free_map)
+            if certificate != "saddle":
+                return True, last, escape, certificate
         last["why"] = f"{SADDLE_ESCAPES} saddles in a row"
-        return False, last, SADDLE_ESCAPES
+        return False, last, SADDLE_ESCAPES, None

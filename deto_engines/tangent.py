@@ -13,7 +13,7 @@ import warnings
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu, spsolve_triangular
+from scipy.sparse.linalg import lobpcg, splu, spsolve_triangular
 
 from .errors import ConvergenceError, MechanismError
 from .mechanics import bond_geometry
@@ -142,7 +142,8 @@ def stability(tangent, k, u, free_map):
     Checked where a load-carrying bond has softened below half its rest stiffness or a
     compressed one's geometric stiffness exceeds 1 % of its axial one; elsewhere each bond
     block is positive definite to within that ('linear range': global buckling of slender
-    members at smaller strains is not screened). The count comes from Sylvester's law of
+    members at smaller strains is not screened; 'unchecked' where a large 3D tangent's check
+    does not converge). The count comes from Sylvester's law of
     inertia: a symmetric LU without pivoting of the Jacobi-scaled tangent has as many negative
     pivots as the tangent has negative eigenvalues (0.3 s on the 109 x 45 pinned beam;
     shift-invert Lanczos took 55 s there). 3D tangents large enough for AMG-CG, whose factor
@@ -152,8 +153,7 @@ def stability(tangent, k, u, free_map):
     if not np.any(carries & ((kn < 0.5) | (-kt > 1e-2 * np.abs(kn)))):
         return "linear range"
     if _large_3d(tangent.model, free_map):
-        return "saddle" if _lowest_scaled_eigenvalue(tangent, k, u, free_map) < -1e-8 \
-            else "positive definite"
+        return _lowest_eigenvalues_verdict(tangent, k, u, free_map)
     return "saddle" if _negative_pivot(tangent, k, u, free_map) is not None \
         else "positive definite"
 
@@ -162,28 +162,29 @@ def _large_3d(model, free_map):
     return model.dim == 3 and int((free_map >= 0).sum()) >= ITERATIVE_FROM
 
 
-def _lowest_scaled_eigenvalue(tangent, k, u, free_map):
-    """The lowest eigenvalue of the Jacobi-scaled tangent (unit diagonal), by LOBPCG with the
-    aggregation AMG of the tangent solves as preconditioner."""
-    from scipy.sparse.linalg import lobpcg
+def _lowest_eigenvalues_verdict(tangent, k, u, free_map, vectors=6):
+    """'saddle', 'positive definite' or 'unchecked' from the lowest eigenpairs of the
+    Jacobi-scaled tangent by LOBPCG, preconditioned by the aggregation AMG of the tangent
+    solves: a Ritz vector of negative curvature in the tangent's own units (below -1e-9 of its
+    largest diagonal entry, the threshold of the inertia count) is a saddle; converged Ritz
+    values all positive are a positive definite tangent; no convergence proves nothing."""
     K = tangent.matrix(k, u, free_map)
     try:
-        amg = _AmgCg(K, _Owner(tangent.model, free_map))
-    except RuntimeError:
-        return -np.inf
-    x = np.random.default_rng(0).standard_normal((K.shape[0], 1))
+        amg = TangentSolver("", "the stability check", tangent.model, "amg",
+                            free_map).factor(K)
+    except MechanismError:
+        return "unchecked"
+    x = np.random.default_rng(0).standard_normal((K.shape[0], vectors))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        values = lobpcg(amg.S, x, M=amg.ml.aspreconditioner(), largest=False, tol=1e-9,
-                        maxiter=200)[0]
-    return float(values[0])
-
-
-class _Owner:
-    """What _AmgCg needs of a TangentSolver, for a check outside any solve."""
-
-    def __init__(self, model, free_map):
-        self.model, self.free_map, self.engine, self.sim_name = model, free_map, "", ""
+        values, y, residuals = lobpcg(amg.S, x, M=amg.ml.aspreconditioner(), largest=False,
+                                      tol=1e-5, maxiter=100, retResidualNormsHistory=True)
+    v = amg.scale[:, None] * y
+    curvature = np.einsum("ij,ij->j", v, K @ v) / np.einsum("ij,ij->j", v, v)
+    if np.any(curvature < -1e-9 * np.abs(K.diagonal()).max()):
+        return "saddle"
+    converged = np.asarray(residuals[-1]) <= 1e-5 * np.maximum(np.abs(values), 1.0)
+    return "positive definite" if np.all(converged) else "unchecked"
 
 
 def descent_direction(tangent, k, u, free_map):

@@ -184,7 +184,7 @@ def test_mpirun_reports_an_engine_failure_on_any_rank(tmp_path):
     proc = subprocess.run([mpirun, "-n", "2", sys.executable, "-m", "deto_engines", "evaluate",
                            str(case)], capture_output=True, text=True, timeout=300)
     assert proc.returncode != 0
-    assert "Newton-Raphson did not reach a stable equilibrium" in proc.stderr
+    assert "no stable equilibrium reached" in proc.stderr
 
 
 MPI_POOL_SCRIPT = """
@@ -235,7 +235,7 @@ def test_process_pool_raises_the_engine_error_of_a_worker():
     bad = m.initial_design()
     bad[3] = np.nan
     with PerturbationPool("reference", {}, m, workers=2) as pool, \
-            pytest.raises(EngineError, match=r"\[reference\].*mechanism"):
+            pytest.raises(EngineError, match=r"\[reference\].*not finite"):
         pool.values(m.simulations[0], [bad, m.initial_design()])
 
 

@@ -182,3 +182,25 @@ def test_a_saturated_weak_design_agrees_on_the_reference_engine_and_lammps():
     found = verdicts(model, chi, ["reference", "lammps"])
     J, _, stability = assert_one_verdict(found)
     assert stability == ["positive definite"]
+
+
+def test_the_large_3d_stability_check_agrees_with_the_inertia_count(monkeypatch):
+    """Large 3D tangents (AMG-CG, no factor in memory) are certified by LOBPCG's lowest
+    eigenpairs: on a block squeezed uniformly (2 % and 5 %: soft members buckle) it finds
+    what the inertia of a symmetric factorisation counts; unsqueezed there is nothing to
+    check."""
+    import deto_engines.tangent as tangent
+    from deto_engines.tangent import Tangent, stability
+    model = deto.Model.from_case(deto.parse_case(block_dict(nelx=14, nely=7, nelz=5)))
+    sim, k = model.simulations[0], model.bond_stiffness(
+        np.random.default_rng(1).uniform(0.05, 1.0, model.n))
+    free_map = Tangent.free_map((model.supported | sim.imposed).ravel())
+    found = {}
+    for squeeze in (0.0, 2e-2, 5e-2):
+        u = -squeeze * (model.positions - model.positions.min(0))
+        exact = stability(Tangent(model), k, u, free_map)
+        monkeypatch.setattr(tangent, "ITERATIVE_FROM", 1000)
+        found[squeeze] = (exact, stability(Tangent(model), k, u, free_map))
+        monkeypatch.setattr(tangent, "ITERATIVE_FROM", 30_000)
+    assert found[0.0] == ("linear range", "linear range")
+    assert found[2e-2] == found[5e-2] == ("saddle", "saddle")
