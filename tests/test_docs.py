@@ -369,3 +369,22 @@ def test_settlement_tables_are_the_committed_cross_material_summary():
     s = cross["summary"]
     assert f"Lin-from-Weak stiffness loss {100 * s['lin_from_weak_stiffness_loss']:.1f} %" in section
     assert f"Weak {100 * s['weak_from_lin_max_force_loss']:.1f} % (the" in section
+
+
+def test_the_hard_design_table_is_the_committed_result():
+    """docs/validation.md's hard-design table is what validation/one_equilibrium.py makes of
+    its committed results, and the figure quoted from before the one solver is that file's."""
+    import importlib.util
+    import json
+    root = DOCS.parent
+    spec = importlib.util.spec_from_file_location("one_equilibrium",
+                                                  root / "validation/one_equilibrium.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    results = root / "validation/results"
+    text = (DOCS / "validation.md").read_text()
+    assert script.markdown(json.loads((results / "one_equilibrium.json").read_text())) in text
+    before = json.loads((results / "one_equilibrium_before.json").read_text())
+    sample = before["designs"]["DETO_3D sample_input.dat"]["reference"]
+    assert f"{sample['objective']:.2f} J at {100 * sample['max_bond_strain']:.0f} % bond strain" \
+        in text
