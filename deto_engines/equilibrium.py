@@ -284,10 +284,11 @@ class StaticSolver:
             if not np.all(np.isfinite(du)):
                 state["why"] = "the tangent solve gave non-finite corrections"
                 return False, state
-            self._estimate(problem, u, r, du, state)
+            self._estimate(problem, u, du, state)
             verdict = self._verdict(state["error"], previous, fresh, state["floor"],
                                     np.abs(u).max())
             if verdict is not None:
+                self._report(problem, u, r, du, state)
                 state["why"] = verdict[1]
                 return verdict[0], state
             previous, best = state["error"], float(np.linalg.norm(r))
@@ -302,6 +303,7 @@ class StaticSolver:
                 if damped:
                     mu = DAMPING_START
                     continue
+                self._report(problem, u, r, du, state)
                 return state["error"] <= opt.max_error, state
             trial, r_trial, norm, alpha, halvings = found
             contraction = norm / max(best, TINY)
@@ -320,6 +322,7 @@ class StaticSolver:
                 lu = lu.with_matrix(self.tangent.matrix(problem.k, u, self._free_map))
             elif alpha < 1.0 or contraction > 0.1:
                 lu = None          # the tangent no longer contracts fast: refactor
+        self._report(problem, u, r, None, state)
         state["why"] = f"{opt.newton_iterations} corrections"
         return False, state
 
@@ -327,20 +330,26 @@ class StaticSolver:
         self._evaluations += 1
         return problem.residual(u)
 
-    def _estimate(self, problem, u, r, du, state):
-        """The error estimates of the Newton correction du at u (residual r), into state."""
+    def _estimate(self, problem, u, du, state):
+        """The displacement error estimate of the Newton correction du at u, and its round-off
+        floor, into state."""
         u_scale = max(np.abs(u).max(), TINY)
-        f_int, energy = internal_force(self.model, problem.k, u)
-        strain = max(2.0 * float(energy.sum()), TINY)
         with np.errstate(over="ignore"):     # at rest every relative measure is infinite
-            state.update(
-                error=float(np.abs(du).max()) / u_scale,
-                floor=FLOOR_FACTOR * EPS * self._extent / u_scale,
-                residual=float(np.linalg.norm(r)) / max(float(np.linalg.norm(f_int)), TINY),
-                objective_error=(abs(float(problem.load @ du)) + abs(float(du @ r))) / strain)
-        log.debug("%s: '%s' correction %d: displacement error %.2e, force residual %.2e",
-                  self.engine, problem.sim.name, self._evaluations, state["error"],
-                  state["residual"])
+            state.update(error=float(np.abs(du).max()) / u_scale,
+                         floor=FLOOR_FACTOR * EPS * self._extent / u_scale)
+        log.debug("%s: '%s' correction %d: displacement error %.2e", self.engine,
+                  problem.sim.name, self._evaluations, state["error"])
+
+    def _report(self, problem, u, r, du, state):
+        """The figures of a settled solve into state: the relative force residual and, with
+        the last Newton correction du, the estimated relative error of the objective,
+        |F.du| + |du.r| over 2 U."""
+        f_int, energy = internal_force(self.model, problem.k, u)
+        state["residual"] = float(np.linalg.norm(r)) / max(float(np.linalg.norm(f_int)), TINY)
+        if du is not None:
+            strain = max(2.0 * float(energy.sum()), TINY)
+            state["objective_error"] = (abs(float(problem.load @ du)) +
+                                        abs(float(du @ r))) / strain
 
     def _verdict(self, error, previous, fresh, floor, u_scale):
         """(converged, why) once the estimated displacement error settles the solve, else None:

@@ -91,7 +91,7 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     assert np.allclose(grid.point_data["chi"], np.load(out / "chi.npy"))
     assert result["fingerprint"] and result["deto_version"] and result["solver"]["load"]
     # the 0-1 design after 4 iterations drops the grey load point: reported, not a failure
-    assert "not reach a stable equilibrium" in result["thresholded"]["error"]
+    assert "no stable equilibrium reached" in result["thresholded"]["error"]
     assert (out / "chi_thresholded.npy").is_file()
     assert "0-1 design not carried" in capsys.readouterr().out
     # resume continues to a larger iteration budget from the checkpoint

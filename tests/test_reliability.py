@@ -9,7 +9,7 @@ import pytest
 from conftest import beam_dict, model_of
 from deto_engines.case import parse_case
 from deto_engines.cli import main
-from deto_engines.errors import CaseError, EngineError, UnsupportedCase
+from deto_engines.errors import CaseError, ConvergenceError, EngineError, UnsupportedCase
 from deto_engines.registry import create_engine, engine_class
 
 
@@ -113,13 +113,22 @@ def test_a_result_above_the_undeformed_potential_is_refused():
             eng.evaluate(np.ones(model.n))
 
 
-def test_absurd_loads_are_flagged():
-    model = model_of(beam_dict(nelx=20, nely=6, force=-1e6))
-    with create_engine("reference") as eng:
+@pytest.mark.parametrize("engine", ["reference", "lammps"])
+def test_absurd_loads_are_flagged(engine):
+    """200 kN on a 20 mm beam of 1e8 N/m bonds strains them by 59 %: flagged alike by every
+    engine (interaction.max_strain); at 1 MN the load point would move further than the beam
+    is long, out of the engines' box: refused alike."""
+    model = model_of(beam_dict(nelx=20, nely=6, force=-2e5))
+    with create_engine(engine) as eng:
         eng.setup(model)
         info = eng.evaluate(np.ones(model.n)).results["load"].info
     assert info["max_bond_strain"] > 0.5
-    assert any("beyond 50%" in w for w in info["warnings"])
+    assert any("beyond interaction.max_strain 20%" in w for w in info["warnings"])
+    model = model_of(beam_dict(nelx=20, nely=6, force=-1e6))
+    with create_engine(engine) as eng, pytest.raises(ConvergenceError,
+                                                      match="no stable equilibrium reached"):
+        eng.setup(model)
+        eng.evaluate(np.ones(model.n))
     model = model_of(copy.deepcopy(beam_dict(nelx=20, nely=6)))
     with create_engine("reference") as eng:
         eng.setup(model)
@@ -282,7 +291,7 @@ def test_command_line_faults_are_one_line_errors(tmp_path, capsys):
     (tmp_path / "afile").write_text("")
     for argv, expected in [
             (["evaluate", str(case), "--chi", str(tmp_path / "chi.txt")], "not a readable .npy"),
-            (["evaluate", str(case), "--chi", str(tmp_path / "missing.npy")], "not a readable"),
+            (["evaluate", str(case), "--chi", str(tmp_path / "missing.npy")], "No such file"),
             (["evaluate", str(case), "--chi", str(tmp_path / "neg.npy")], "must lie in"),
             (["run", str(case), "--out", str(tmp_path / "afile"), "--quiet"], "afile"),
             (["run", str(case), "--out", str(tmp_path / "afile" / "inside"), "--quiet"], "afile")]:
