@@ -48,6 +48,9 @@ DAMPING_END = 1e-8        # below this shift the steps are Newton's again
 DAMPING_TRIES = 40        # shifts tried (x4 each) before a damped step gives up
 RELAX_HANDOVER = 1e-6     # L-BFGS hands over to Newton at this relative force residual
 RELAX_CHECK = 10          # L-BFGS iterations between two looks at the residual
+RELAX_FROM = 0.5          # damped steps that stalled with less than half the force balanced
+                          # (relative residual) are far from any equilibrium (a 0-1 design
+                          # that cut its load path): no relaxation
 SADDLE_STEP = 1e-2        # the first step off a saddle, in diameters
 SADDLE_ESCAPES = 4        # saddles left one after another before a solve gives up
 
@@ -211,7 +214,7 @@ class StaticSolver:
             predict(self.tangent, self._solver(sim), k, u, lam * target, fixed, self._free_map)
             problem = _LoadStep(sim, k, net_force, lam, self._free, model)
             ok, state = self._correct(problem, u, path.damped)
-            if not ok and path.damped and opt.relax_iterations:
+            if not ok and path.damped and self._relaxable(state):
                 ok, state = self._relax(problem, u)
             if not ok:
                 state["why"] += f" (load step {step}/{path.steps}" + \
@@ -236,11 +239,13 @@ class StaticSolver:
         return None
 
     def _refuse(self, sim, last):
+        figures = [f"{label} {last[key]:{fmt}}" for key, label, fmt in (
+            ("error", "estimated relative displacement error", ".2e"),
+            ("floor", "round-off floor", ".1e"), ("residual", "relative force residual", ".2e"))
+            if np.isfinite(last.get(key, np.inf)) and last.get(key, np.inf) < 1e100]
         raise ConvergenceError(
             self.engine, f"simulation '{sim.name}' of case '{self.model.name}': no stable "
-            f"equilibrium reached ({last['why']}; estimated relative displacement error "
-            f"{last.get('error', np.inf):.2e}, round-off floor {last.get('floor', np.inf):.1e}, "
-            f"relative force residual {last.get('residual', np.inf):.2e}, "
+            f"equilibrium reached ({'; '.join([last['why']] + figures)}; "
             f"{self._evaluations} force evaluations)",
             "the design may be close to a mechanism or the load beyond what the potential "
             "carries; lower the load, or raise engine option max_load_steps")
@@ -427,6 +432,11 @@ class StaticSolver:
             mu *= 4.0
         return None
 
+    def _relaxable(self, state):
+        """Whether a stalled damped solve goes on to relaxation: it is asked for, and the
+        damped steps came close (a creeping saturated region), not far from any equilibrium."""
+        return bool(self.options.relax_iterations) and state.get("residual", np.inf) <= RELAX_FROM
+
     def _relax(self, problem, u):
         """Minimise the total potential from u in place by L-BFGS on Jacobi-scaled DOFs, in
         rounds, each handed over to damped Newton at RELAX_HANDOVER; (converged, state).
@@ -517,7 +527,7 @@ class StaticSolver:
                                "along its unstable direction"}, escape, None
             trial = best[1]
             ok, last = self._correct(problem, trial, True, mu=DAMPING_START)
-            if not ok and self.options.relax_iterations:
+            if not ok and self._relaxable(last):
                 ok, last = self._relax(problem, trial)
             if not ok:
                 last["why"] += (f", and {escape} step{'s' if escape > 1 else ''} along the "
