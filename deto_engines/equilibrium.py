@@ -88,8 +88,8 @@ class SolverOptions:
 
     @classmethod
     def engine_options(cls):
-        """The engine options these settings are (name -> default), max_step aside: an
-        engine's box and neighbour lists set it."""
+        """The engine options these settings are (name -> default), max_step aside: it is
+        what the engines' boxes and neighbour lists are built to follow, not a choice."""
         return {f.name: f.default for f in fields(cls) if f.name != "max_step"}
 
     @classmethod

@@ -260,10 +260,29 @@ def _particles(case):
     if diam is None:
         diam = np.full(len(pos), g.diameter)
     if g.lattice == "file":
+        _check_particles(case.path, pos, diam, g.diameter)
         volume = float(np.prod(pos.max(0) - pos.min(0) + diam.max()))
     else:
         volume = lattice_volume(g.lattice, g.nelx, g.nely, g.nelz, g.diameter)
     return pos, diam, dim, volume
+
+
+def _check_particles(path, pos, diam, diameter):
+    """A particle file's diameters lie within a factor of 10 of geometry.diameter (the bond
+    cutoff and the internal units are set by it) and no two particles overlap by more than
+    half the smaller one: a typo or a duplicated row, not a structure."""
+    from scipy.spatial import cKDTree
+    odd = np.flatnonzero(~((diam > 0.1 * diameter) & (diam < 10.0 * diameter)))
+    if len(odd):
+        raise CaseError(path, "geometry.file", f"particle diameters within a factor of 10 of "
+                        f"geometry.diameter {diameter:g}", f"particle {odd[0] + 1}: diameter "
+                        f"{diam[odd[0]]:g}")
+    pairs = cKDTree(pos).query_pairs(0.5 * float(diam.min()), output_type="ndarray")
+    if len(pairs):
+        i, j = pairs[0]
+        raise CaseError(path, "geometry.file", "particles that do not overlap by more than "
+                        "half a diameter", f"particles {i + 1} and {j + 1} "
+                        f"{float(np.linalg.norm(pos[i] - pos[j])):.3g} apart")
 
 
 class _Picker:

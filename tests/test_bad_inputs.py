@@ -128,7 +128,9 @@ def test_devices_fifos_and_symlink_loops_are_not_inputs(tmp_path, deto):
 
 
 @pytest.mark.parametrize("rows", ["x,y\n0,0\n0.001,nan\n", "x,y\n0,0\ninf,0\n",
-                                  "x,y,x\n0,0,0\n0.001,0,0\n"])
+                                  "x,y,x\n0,0,0\n0.001,0,0\n",
+                                  "x,y\n0,0\n0.001,0\n0.0010001,0\n",          # a duplicate
+                                  "x,y,diameter\n0,0,0.001\n0.001,0,1.0\n"])    # 1000 D
 def test_particle_files_hold_finite_distinct_columns(tmp_path, deto, rows):
     (tmp_path / "p.csv").write_text(rows)
     data = with_("geometry", {"lattice": "file", "file": "p.csv", "diameter": 1e-3})
