@@ -385,6 +385,7 @@ def test_the_hard_design_table_is_the_committed_result():
     text = (DOCS / "validation.md").read_text()
     assert script.markdown(json.loads((results / "one_equilibrium.json").read_text())) in text
     before = json.loads((results / "one_equilibrium_before.json").read_text())
+    assert (results / "iteration_time_one_solver.md").read_text() in text
     sample = before["designs"]["DETO_3D sample_input.dat"]["reference"]
     assert f"{sample['objective']:.2f} J at {100 * sample['max_bond_strain']:.0f} % bond strain" \
         in text
