@@ -59,7 +59,12 @@ def test_same_topology_as_reference(tmp_path, engine, name):
     pair = report["pairs"][f"reference/{engine}"]
     assert pair["same_classification"] >= 0.95, pair
     assert pair["final_objective_rel"] <= 0.02, pair
-    assert pair["agree"]
+    if engine == "linear" and "binary_refused" in report["engines"]["reference"]:
+        # a 0-1 design that cut its load path: the geometrically exact engines refuse it, a
+        # small-displacement solve answers it, and the verdict says they disagree there
+        assert pair["binary_objective_rel"] == np.inf and not pair["agree"]
+    else:
+        assert pair["agree"], pair
 
 
 def test_compare_cli_reports_missing_engines(tmp_path, capsys):

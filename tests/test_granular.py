@@ -258,7 +258,8 @@ def test_a_3d_bed_has_a_floor_across_z_and_four_walls(tmp_path):
     with pytest.raises(CaseError, match="granular.gravity"):
         parse_case(bad)
     plane = tmp_path / "plane.csv"                  # a plane particle file in a 3D container
-    np.savetxt(plane, m.positions[body, :2], delimiter=",", header="x,y", comments="")
+    layer = body & np.isclose(m.positions[:, 2], m.positions[body, 2].min())    # one layer
+    np.savetxt(plane, m.positions[layer, :2], delimiter=",", header="x,y", comments="")
     bad = copy.deepcopy(data)
     bad["geometry"] = {"lattice": "file", "file": str(plane), "diameter": D}
     bad["design"]["fixed"][0]["select"] = {"ids": [1]}
