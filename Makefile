@@ -20,6 +20,7 @@ validate: validate-fast
 	$(DETO) run cases/l_shape.yaml --quiet
 	$(DETO) compare cases/l_shape_deto.yaml --engines reference,lammps,yade,liggghts
 	$(PYTHON) validation/held_out.py runs/held-out
+	$(PYTHON) validation/one_equilibrium.py
 	$(PYTHON) bench/static_solvers.py
 	$(DETO) study studies/filter.yaml --quiet
 	$(DETO) study studies/volume_fraction.yaml --quiet
