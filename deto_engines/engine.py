@@ -312,6 +312,12 @@ class Engine(ABC):
             raise EngineError(self.name, f"simulation '{sim.name}' of case '{self.model.name}':"
                               " the engine returned non-finite displacements or energies",
                               "check the loads and supports; the design may be a mechanism")
+        if (sim.force.any() or (sim.imposed & (sim.displacement != 0)).any()) and \
+                result.strain_energy == 0.0:
+            raise EngineError(self.name, f"simulation '{sim.name}' of case '{self.model.name}':"
+                              " the loads leave no strain energy that double precision holds",
+                              "the loads are too small for this stiffness: scale them (or k0) "
+                              "up; objectives and designs scale with them")
         potential = above_rest(sim, result.strain_energy, result.external_work)
         if potential is not None:
             raise EngineError(

@@ -209,3 +209,12 @@ def test_crafted_checkpoints_do_not_resume(tmp_path, deto):
         np.savez(out / "checkpoint.npz", **{**good, field: value})
         rc, err = deto("run", case, "--out", out, "--quiet", "--resume")
         refused(rc, err, "checkpoint.npz", "not a checkpoint of this run")
+
+
+def test_a_load_too_small_for_double_precision_is_refused(tmp_path, deto):
+    """A force of 1e-300 N leaves a strain energy that underflows to 0: refused, not an
+    optimisation of J = 0 that stops at once."""
+    data = with_("simulations.0.loads.0.force", [0.0, -1e-300])
+    rc, err = deto("evaluate", case_file(tmp_path, data), "--no-sensitivity")
+    assert rc == 2 and "no strain energy that double precision holds" in err, err
+    assert "internal error" not in err
