@@ -70,8 +70,8 @@ class DemEngine(Engine):
                 # the coordinates the engine stores are the centred units.x0 (+ u): their
                 # largest size sets the round-off floor
                 u, info = self.solver.solve(
-                    sim, state.stiffness, self._in_box(state.net_force), start,
-                    float(np.abs(self.units.x0).max()) * self.units.L0,
+                    sim, state.stiffness, self._in_box(state.net_force),
+                    float(np.abs(self.units.x0).max()) * self.units.L0, start,
                     same_design=np.array_equal(chi_before, chi))
             else:
                 u, info = self._minimise(sim, chi, start)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import EngineError, UnsupportedCase
-from .mechanics import above_rest, bond_geometry
+from .mechanics import above_rest, max_bond_strain
 from .supports import check_supported
 from .trust import unsafe_text
 
@@ -327,8 +327,7 @@ class Engine(ABC):
                 "saddle or spurious equilibrium, not a stable one",
                 "follow the loading path (engine option min_load_steps) or "
                 "lower the load")
-        _, _, _, stretch = bond_geometry(self.model, u)
-        strain = float(np.abs(stretch / self.model.rest_length).max(initial=0.0))
+        strain = max_bond_strain(self.model, u)
         result.info["max_bond_strain"] = strain
         if strain > self.model.max_strain:
             result.info.setdefault("warnings", []).append(

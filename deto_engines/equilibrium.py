@@ -33,7 +33,7 @@ import scipy.sparse as sp
 from scipy.optimize import minimize
 
 from .errors import ConvergenceError, EngineError, MechanismError, UnsupportedCase
-from .mechanics import bond_energy, bond_geometry, internal_force, saddle
+from .mechanics import bond_energy, internal_force, max_bond_strain, saddle
 from .scaling import jacobi_masses
 from .tangent import (AMG_TOLERANCE, LinearSolveFailed, Tangent, descent_direction, forcing,
                       predict, saturated, stability)
@@ -135,11 +135,11 @@ class StaticSolver:
         self.tangent = Tangent(model)
 
     # --- the ladder ---------------------------------------------------------------------------
-    def solve(self, sim, k, net_force, start=None, extent=None, same_design=False):
+    def solve(self, sim, k, net_force, extent, start=None, same_design=False):
         """(u, info): the equilibrium displacements (n, dim) of simulation `sim` with bond
         stiffness k (what the engine solves with), from `start` (a previous equilibrium)
         or from rest. `extent` is the largest |coordinate| the engine stores (case units),
-        which sets the round-off floor; default the model's extent about its centre."""
+        which sets the round-off floor."""
         model, t0 = self.model, time.perf_counter()
         if not np.all(np.isfinite(k)):
             raise EngineError(self.engine, f"simulation '{sim.name}' of case '{model.name}': "
@@ -147,8 +147,7 @@ class StaticSolver:
                               "is not a finite number")
         fixed = (model.supported | sim.imposed).ravel()
         self._free, self._free_map = ~fixed, Tangent.free_map(fixed)
-        self._extent = extent if extent is not None else float(np.abs(
-            model.positions - 0.5 * (model.positions.min(0) + model.positions.max(0))).max())
+        self._extent = extent
         self._evaluations, self._relaxed, escapes = 0, 0, 0
         last, on_saddle, at_saddle = {"why": "no path tried"}, False, None
         for path in self._ladder(start):
@@ -186,7 +185,8 @@ class StaticSolver:
         return u, {"solver": "newton", "iterations": self._evaluations,
                    "load_steps": path.steps, "damped": path.damped, "relaxed": self._relaxed,
                    "saddles_left": escapes, "residual": last["residual"],
-                   "displacement_error": last["error"], "objective_error": last["objective_error"], "floor": last["floor"],
+                   "displacement_error": last["error"],
+                   "objective_error": last["objective_error"], "floor": last["floor"],
                    "stability": certificate, "warm_start": path.start is not None,
                    "seconds": time.perf_counter() - t0}
 
@@ -204,7 +204,7 @@ class StaticSolver:
 
     def _follow(self, sim, k, net_force, path):
         """(u, converged, state) along one path's load steps, each from the predictor."""
-        model, opt = self.model, self.options
+        model = self.model
         fixed = ~self._free
         target = np.where(sim.imposed, sim.displacement, 0.0)
         u = np.zeros((model.n, model.dim)) if path.start is None else path.start.copy()
@@ -231,8 +231,7 @@ class StaticSolver:
             return None
         if saturated(self.model, k, u):
             return "the warm start from another design saturated bonds"
-        _, _, _, stretch = bond_geometry(self.model, u)
-        strain = float(np.abs(stretch / self.model.rest_length).max(initial=0.0))
+        strain = max_bond_strain(self.model, u)
         if strain > self.options.warm_strain:
             return (f"the warm start from another design strained bonds by {strain:.1%}, "
                     f"beyond warm_strain {self.options.warm_strain:.1%}")

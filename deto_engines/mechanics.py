@@ -20,6 +20,12 @@ def bond_geometry(model, u):
     return d, r, d / r[:, None], s
 
 
+def max_bond_strain(model, u):
+    """The largest |stretch| / rest length over the bonds at displacements u."""
+    _, _, _, s = bond_geometry(model, u)
+    return float(np.abs(s / model.rest_length).max(initial=0.0))
+
+
 def bond_energy(model, k, u):
     """Energy of each bond, k g(s), at displacements u."""
     _, _, _, s = bond_geometry(model, u)

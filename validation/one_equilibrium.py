@@ -32,7 +32,8 @@ def designs(work):
     from deto_engines.registry import engine_class
     out = []
     model = deto.Model.from_case(deto.load_case(ROOT / "cases" / "l_shape_deto.yaml"))
-    out.append(("0-1 L-shape (DETO tutorial)", model, np.load(ROOT / "tests/data/l_shape_deto_01.npy"),
+    out.append(("0-1 L-shape (DETO tutorial)", model,
+                np.load(ROOT / "tests/data/l_shape_deto_01.npy"),
                 np.load(ROOT / "tests/data/l_shape_deto_grey.npy")))
     shutil.copytree(ROOT / "tests/data/deto3d_original", work / "deck")
     for deck in ("sample_input.dat", "sparse_input.dat"):
