@@ -34,10 +34,14 @@ def threshold(model, chi):
 
 
 def evaluate_threshold(model, engine, chi, names):
-    """{'chi', 'objective', 'simulations', 'volume_fraction', 'grey_level'} of the thresholded
-    design on `engine` (simulations `names`), or {'error': ...} where the engine cannot carry it
-    (a 0-1 design may cut the load path that grey particles kept)."""
-    binary = threshold(model, chi)
+    """evaluate_binary of chi's thresholded design."""
+    return evaluate_binary(model, engine, threshold(model, chi), names)
+
+
+def evaluate_binary(model, engine, binary, names=None):
+    """{'chi', 'objective', 'simulations', 'volume_fraction', 'grey_level'} of the 0-1 design
+    `binary` on `engine` (simulations `names`, default all), or {'error': ...} where the engine
+    cannot carry it (a 0-1 design may cut the load path that grey particles kept)."""
     out = {"volume_fraction": float(binary[model.design_mask].mean()),
            "grey_level": grey_level(model, binary), "chi": binary}
     try:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .binary import solid, threshold
+from .binary import evaluate_binary, solid, threshold
 from .errors import DetoError
 from .finite_difference import fd_gradients
 from .objectives import combine
@@ -44,23 +44,17 @@ def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=Non
                 out.update(final_objective=res.final_objective, iterations=res.iterations,
                            stopped_by=res.stopped_by, chi=res.chi,
                            history=[r["objective"] for r in res.history])
-                out.update(_binary_verdict(model, engine, res.chi, binary))
+                binary = threshold(model, res.chi) if binary is None else binary
+                found = evaluate_binary(model, engine, binary)
+                out["binary"] = binary
+                if "objective" in found:
+                    out["binary_objective"] = found["objective"]
+                else:
+                    out["binary_refused"] = found["error"]
     except DetoError as e:
         return {"available": True, "failed": True, "reason": str(e)}
     out["wall_seconds"] = time.perf_counter() - t0
     return out
-
-
-def _binary_verdict(model, engine, chi, binary):
-    """{'binary', 'binary_objective'} of a 0-1 design (another engine's, or chi's own
-    threshold) on `engine`, or its refusal ('binary_refused'): a 0-1 design may cut the load
-    path grey particles kept, and then every engine should say so."""
-    binary = threshold(model, chi) if binary is None else binary
-    try:
-        J = combine(model, engine.evaluate(binary), sensitivities=False)[0]
-    except DetoError as e:
-        return {"binary": binary, "binary_refused": str(e).splitlines()[0]}
-    return {"binary": binary, "binary_objective": J}
 
 
 def _binary_agreement(a, b):
