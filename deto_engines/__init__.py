@@ -1,25 +1,38 @@
 """deto-engines: Discrete Element Topology Optimisation on several DEM engines.
 
 The Python API (docs/python-api.md): load a case, open an engine, evaluate designs, optimise.
+The names below are imported on first use, so that `import deto_engines` (and the `deto`
+command's start) stays cheap.
 """
+from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version
-
-from .case import Case, load_case, parse_case
-from .engine import Capabilities, Engine, Evaluation, SimulationResult
-from .errors import (CaseError, ConvergenceError, DetoError, EngineError,
-                     EngineUnavailable, MechanismError, UnsupportedCase)
-from .model import Model
-from .objectives import combine
-from .optimiser import OptimisationResult, Optimiser
-from .registry import create_engine, engine_for_case, engine_names
 
 try:
     __version__ = version("deto-engines")        # one source: pyproject.toml
 except PackageNotFoundError:                     # a source tree that is not installed
     __version__ = "unknown"
 
-__all__ = ["Case", "load_case", "parse_case", "Capabilities", "Engine", "Evaluation",
-           "SimulationResult", "CaseError", "ConvergenceError", "DetoError", "EngineError",
-           "EngineUnavailable", "MechanismError", "UnsupportedCase", "Model", "combine",
-           "OptimisationResult", "Optimiser", "create_engine", "engine_for_case",
-           "engine_names"]
+_HOME = {
+    "Case": "case", "load_case": "case", "parse_case": "case",
+    "Capabilities": "engine", "Engine": "engine", "Evaluation": "engine",
+    "SimulationResult": "engine",
+    "CaseError": "errors", "ConvergenceError": "errors", "DetoError": "errors",
+    "EngineError": "errors", "EngineUnavailable": "errors", "MechanismError": "errors",
+    "UnsupportedCase": "errors",
+    "Model": "model", "combine": "objectives",
+    "OptimisationResult": "optimiser", "Optimiser": "optimiser",
+    "create_engine": "registry", "engine_for_case": "registry", "engine_names": "registry",
+}
+__all__ = list(_HOME)
+
+
+def __getattr__(name):
+    if name not in _HOME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(f".{_HOME[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -3,7 +3,6 @@ import argparse
 import json
 import logging
 import os
-import signal
 import sys
 import tempfile
 import traceback
@@ -192,10 +191,10 @@ def cmd_curve(args):
     def progress(k, n, row):
         print(f"step {k}/{n}: drive {row['drive']:.6g}, response {row['response']:.6g}",
               file=sys.stderr)
-    with engine:
+    with output_lock(out), engine:
         engine.setup(model)
         curve = load_path(engine, model, name, chi, args.steps, args.to, progress)
-    write_curve(out, f"{case.name} ({engine_name}), {name}", curve)
+        write_curve(out, f"{case.name} ({engine_name}), {name}", curve)
     print(f"{case.name} on {engine_name}, '{name}': stiffness {curve['stiffness']:.6g}, "
           f"maximum force {curve['max_force']:.6g}, work {curve['work']:.6g}, strain energy at "
           f"the end {curve['strain_energy']:.6g} -> {out}")
@@ -226,7 +225,8 @@ def cmd_compare(args):
         raise DetoError(f"--engines: expected comma-separated names, at least one of the "
                         f"registered engines {engine_names()}, got {args.engines!r}")
     out = Path(args.out) if args.out else case.output.directory / "compare"
-    report = compare(case, model, engines, out, args.evaluate_only, args.max_iter)
+    with output_lock(out):
+        report = compare(case, model, engines, out, args.evaluate_only, args.max_iter)
     print((out / "compare.md").read_text())
     return 0 if report["all_agree"] else 1
 
@@ -247,8 +247,9 @@ def cmd_sensitivity_check(args):
     from .sensitivity_check import check
     case = load_case(args.case)
     out = Path(args.out) if args.out else case.output.directory / "sensitivity-check"
-    check(case, args.engine or case.engine, args.load_factors,
-          args.iterations, out, args.workers, args.scheme)
+    with output_lock(out):
+        check(case, args.engine or case.engine, args.load_factors,
+              args.iterations, out, args.workers, args.scheme)
     print((out / "check.md").read_text())
     print(f"-> {out}")
     return 0
@@ -422,7 +423,6 @@ def main(argv=None):
     except RuntimeError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    signal.signal(signal.SIGTERM, _terminate)     # what `timeout` and schedulers send
     if group is not None and group.rank > 0:      # runs its leader's LAMMPS with it
         return engine_class("lammps").follow(group)
     if comm is not None and comm.rank > 0:
@@ -455,12 +455,3 @@ def main(argv=None):
         if group is not None:
             engine_class("lammps").stop_followers(group)
 
-
-def _terminate(signum, frame):
-    """SIGTERM ends a run as Ctrl-C does: the checkpoint stays, engines close their
-    processes and temporary folders on the way out."""
-    raise KeyboardInterrupt
-
-
-if __name__ == "__main__":
-    sys.exit(main())

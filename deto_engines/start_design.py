@@ -57,7 +57,23 @@ def read_dump_design(path):
     for axis, name in enumerate("xyz"):
         if name in names:
             pos[:, axis] = table[:, names.index(name)]
-    return pos, table[:, names.index("chi")]
+    chi = table[:, names.index("chi")]
+    bad = np.flatnonzero((chi < 0) | (chi > 1))
+    if bad.size:
+        raise ValueError(f"row {bad[0] + 1} after 'ITEM: ATOMS' has chi {chi[bad[0]]:g}: "
+                         "chi lies in [0, 1]")
+    _refuse_coincident(pos)
+    return pos, chi
+
+
+def _refuse_coincident(pos):
+    """Two dumped particles at one place would leave the nearest-particle chi to chance."""
+    scale = float(np.ptp(pos, axis=0).max()) if len(pos) > 1 else 0.0
+    pairs = cKDTree(pos).query_pairs(1e-9 * scale if scale > 0 else 0.0, output_type="ndarray")
+    if len(pairs):
+        i, j = sorted(pairs[0])
+        raise ValueError(f"rows {i + 1} and {j + 1} after 'ITEM: ATOMS' are at the same "
+                         "position: one particle each")
 
 
 def interpolate_design(source_positions, source_chi, positions, fit):

@@ -113,43 +113,43 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None, r
     data, base_path, base, variants = load_study(path)
     name = data.get("name", Path(path).stem)
     out = Path(out or data.get("output") or f"runs/studies/{name}")
-    out.mkdir(parents=True, exist_ok=True)
-    rows, designs = [], []
-    for v in variants:
-        folder = out / folder_name(v["label"])
-        eng_name = engine or data.get("engine") or ""
-        try:
-            case_data = copy.deepcopy(base)
-            for key, value in v["set"].items():
-                set_key(case_data, key, value, path)
-            case_data["name"] = f"{case_data.get('name')}-{folder.name}"
-            case = parse_case(case_data, base_path, {"output": {"directory": str(folder)}})
-            model = Model.from_case(case)
-            eng_name = eng_name or case.engine
-            with output_lock(folder), engine_for_case(case, eng_name) as eng:
-                eng.setup(model)
-                observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
-                observers += [progress] if progress else []
-                res = Optimiser(model, eng, case.optimiser, observers=observers,
-                                checkpoint=folder / "checkpoint.npz").run(max_iterations,
-                                                                          resume)
-        except DetoError as e:        # one failed variant is reported, the others still run
-            rows.append({"variant": v["label"], "engine": eng_name,
-                         "error": str(e).splitlines()[0]})
-            continue
-        history = [r["objective"] for r in res.history]
-        row = {"variant": v["label"], "engine": eng_name,
-               "engine_version": type(eng).availability()[1],
-               "final_objective": res.final_objective,
-               "iterations": res.iterations, "stopped_by": res.stopped_by,
-               "volume_fraction": float(res.chi[model.design_mask].mean()),
-               "seconds": round(res.wall_seconds, 2)}
-        row.update({f"C[{k}]": v for k, v in res.history[-1]["simulations"].items()})
-        if data.get("fit") == "exponential" and len(history) >= 4:
-            row.update(zip(("k1", "k2", "k3"), fit_exponential(history)))
-        rows.append(row)
-        designs.append((v["label"], model, res.chi, history))
-    _write_summary(out, name, rows, designs, path)
+    with output_lock(out):              # one study per output folder
+        rows, designs = [], []
+        for v in variants:
+            folder = out / folder_name(v["label"])
+            eng_name = engine or data.get("engine") or ""
+            try:
+                case_data = copy.deepcopy(base)
+                for key, value in v["set"].items():
+                    set_key(case_data, key, value, path)
+                case_data["name"] = f"{case_data.get('name')}-{folder.name}"
+                case = parse_case(case_data, base_path, {"output": {"directory": str(folder)}})
+                model = Model.from_case(case)
+                eng_name = eng_name or case.engine
+                with output_lock(folder), engine_for_case(case, eng_name) as eng:
+                    eng.setup(model)
+                    observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
+                    observers += [progress] if progress else []
+                    res = Optimiser(model, eng, case.optimiser, observers=observers,
+                                    checkpoint=folder / "checkpoint.npz").run(max_iterations,
+                                                                              resume)
+            except DetoError as e:        # one failed variant is reported, the others still run
+                rows.append({"variant": v["label"], "engine": eng_name,
+                             "error": str(e).splitlines()[0]})
+                continue
+            history = [r["objective"] for r in res.history]
+            row = {"variant": v["label"], "engine": eng_name,
+                   "engine_version": type(eng).availability()[1],
+                   "final_objective": res.final_objective,
+                   "iterations": res.iterations, "stopped_by": res.stopped_by,
+                   "volume_fraction": float(res.chi[model.design_mask].mean()),
+                   "seconds": round(res.wall_seconds, 2)}
+            row.update({f"C[{k}]": v for k, v in res.history[-1]["simulations"].items()})
+            if data.get("fit") == "exponential" and len(history) >= 4:
+                row.update(zip(("k1", "k2", "k3"), fit_exponential(history)))
+            rows.append(row)
+            designs.append((v["label"], model, res.chi, history))
+        _write_summary(out, name, rows, designs, path)
     return rows, out
 
 

@@ -138,11 +138,13 @@ def test_particle_files_hold_finite_distinct_columns(tmp_path, deto, rows):
     refused(rc, err, "case.yaml", "geometry.file")
 
 
-def test_start_designs_that_are_truncated_or_not_finite(tmp_path, deto):
+def test_start_designs_that_are_truncated_out_of_range_or_coincident(tmp_path, deto):
     dump = "ITEM: NUMBER OF ATOMS\n2\nITEM: ATOMS id x y chi\n1 0 0 nan\n2 1 0 0.5\n"
     (tmp_path / "nan.lammpstrj").write_text(dump)
     (tmp_path / "cut.lammpstrj.gz").write_bytes(gzip.compress(dump.encode() * 50)[:40])
-    for name in ("nan.lammpstrj", "cut.lammpstrj.gz"):
+    (tmp_path / "seven.lammpstrj").write_text(dump.replace("nan", "7"))
+    (tmp_path / "twice.lammpstrj").write_text(dump.replace("nan", "0.2").replace("2 1 0", "2 0 0"))
+    for name in ("nan.lammpstrj", "cut.lammpstrj.gz", "seven.lammpstrj", "twice.lammpstrj"):
         data = with_("design.initial", {"file": name})
         rc, err = deto("evaluate", case_file(tmp_path, data))
         refused(rc, err, "case.yaml", "design.initial.file", name)

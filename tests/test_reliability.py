@@ -2,6 +2,7 @@
 work, mistyped engine options, spurious equilibria."""
 import copy
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -229,7 +230,7 @@ def test_a_killed_run_leaves_no_engine_process_or_folder(tmp_path, sig):
     import time
     if not engine_class("liggghts").availability()[0]:
         pytest.skip("liggghts is not installed: apt-get install -y liggghts")
-    proc = subprocess.Popen([sys.executable, "-m", "deto_engines.cli", "run",
+    proc = subprocess.Popen([sys.executable, "-m", "deto_engines", "run",
                              "cases/simply_supported_beam.yaml", "--engine", "liggghts",
                              "--out", str(tmp_path / "run"), "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -252,6 +253,36 @@ def test_a_killed_run_leaves_no_engine_process_or_folder(tmp_path, sig):
         with create_engine("liggghts") as eng:      # the next engine sweeps orphans
             eng.setup(model_of(beam_dict(nelx=10, nely=4)))
     assert not any(os.path.exists(f) for f in folders)
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="needs Linux's /proc")
+def test_sigterm_during_start_up_is_an_interrupt(tmp_path):
+    """SIGTERM sent while numpy, scipy and the engines are still being imported (numpy's core
+    library is mapped, about half a second before the command runs) ends the command as Ctrl-C
+    does: exit 130, no traceback."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    proc = subprocess.Popen([sys.executable, "-m", "deto_engines", "run",
+                             "cases/simply_supported_beam.yaml", "--out", str(tmp_path / "r"),
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t_end = time.monotonic() + 60
+    while not _maps(proc.pid, "_multiarray_umath"):
+        assert time.monotonic() < t_end and proc.poll() is None, proc.communicate()
+        time.sleep(0.002)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and b"interrupted" in err and b"Traceback" not in err, err
+
+
+def _maps(pid, library):
+    """Whether process `pid` has mapped a file whose name holds `library` (/proc/PID/maps)."""
+    try:
+        with open(f"/proc/{pid}/maps") as fh:
+            return library in fh.read()
+    except OSError:
+        return False
 
 
 @pytest.mark.parametrize("formula, expected", [

@@ -152,20 +152,30 @@ def test_an_invalid_variant_does_not_stop_the_others(tmp_path, run_here):
 
 
 def test_one_run_per_output_folder(tmp_path, run_here):
+    """Every command that writes an output folder holds its lock: a live holder's folder is
+    refused before anything is written."""
     import json
     import socket
     import subprocess
     import sys
     from deto_engines.output import LOCK
     case = write_case(tmp_path, small_case(optimiser={"max_iterations": 1}))
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({"case": "case.yaml", "variants": [
+        {"label": "p3", "set": {"design.penalty": 3}}]}))
     out = tmp_path / "out"
     out.mkdir()
     holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
         (out / LOCK).write_text(json.dumps({"pid": holder.pid, "host": socket.gethostname(),
                                             "started": "now"}))
-        rc, err = run_here("run", case, "--out", out, "--quiet")
-        assert rc == 2 and f"pid {holder.pid}" in err and not (out / "history.csv").exists()
+        for argv in (["run", case, "--quiet"], ["curve", case, "--steps", "2"],
+                     ["compare", case, "--engines", "reference", "--evaluate-only"],
+                     ["sensitivity-check", case, "--iterations", "0"],
+                     ["study", study, "--quiet"]):
+            rc, err = run_here(*argv, "--out", out)
+            assert rc == 2 and f"pid {holder.pid}" in err, (argv, err)
+            assert sorted(p.name for p in out.iterdir()) == [LOCK], argv
     finally:
         holder.kill()
         holder.wait()
