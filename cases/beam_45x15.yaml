@@ -2,6 +2,7 @@
 # beam, r_min = 1.1 mm, delta = 0.01; `deto sensitivity-check` scales the 1 kN load to 0.2, 2
 # and 20 kN. Otherwise the base case (D = 1 mm, k0 = 100 kN/mm, f = 0.6).
 name: beam-45x15
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 45, nely: 15, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8}

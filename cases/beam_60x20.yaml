@@ -1,5 +1,6 @@
 # A small, quick simply supported beam (60 x 20 lattice), same physics as the thesis's base case.
 name: beam-60x20
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 60, nely: 20, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8}

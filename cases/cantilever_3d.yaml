@@ -12,6 +12,7 @@
 # (cantilever_3d_coarse.yaml, 11,219 particles, a few minutes): from the uniform start this
 # lattice was still reorganising its members after 150 iterations (J 0.03495 J, 71 min).
 name: cantilever-3d
+units: SI
 # The static solver stops each solve at an estimated relative displacement error of 1e-4 (its
 # default, 1e-10, is for cross-checking engines): at an
 # iteration-28 design that changes J by 1e-9 and the bond-energy sensitivities by 2e-5 of their

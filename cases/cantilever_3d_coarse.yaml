@@ -8,6 +8,7 @@
 #   deto run cases/cantilever_3d_coarse.yaml
 #   gzip -c runs/cantilever-3d-coarse/final.lammpstrj > cases/data/cantilever_3d_coarse.lammpstrj.gz
 name: cantilever-3d-coarse
+units: SI
 engine:
   name: reference
   options: {accuracy: 1.0e-4}

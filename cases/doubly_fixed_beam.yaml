@@ -11,6 +11,7 @@
 # equilibrium of the geometrically exact lattice (8.56 J instead of 0.049 J for the uniform
 # design, measured), and a warm start carries it from design to design.
 name: doubly-fixed-beam
+units: SI
 engine: {name: reference, options: {warm_start: false, min_load_steps: 8}}
 geometry: {lattice: hex2d, nelx: 135, nely: 45, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8, a: 4.0e5}

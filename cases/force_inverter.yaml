@@ -6,6 +6,7 @@
 # The design domain's left corners are held. Pair penalty p = 2 (k ~ chi^2p: p = 3 per pair
 # would leave the uniform start far softer than the input spring).
 name: force-inverter
+units: mm-N-s
 engine: reference
 geometry:
   lattice: hex2d

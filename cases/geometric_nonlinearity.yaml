@@ -4,6 +4,7 @@
 # Chosen here (not in the thesis): the horizontal rigid-body motion of the roller system is held
 # at the loaded centre particle, which by symmetry does not move along x.
 name: geometric-nonlinearity
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 135, nely: 45, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8}

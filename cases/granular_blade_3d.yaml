@@ -10,6 +10,7 @@
 # bed (docs/validation.md gives the measured cost here), so run it on many cores:
 # mpirun -n 152 deto run cases/granular_blade_3d.yaml (one engine instance per rank).
 name: granular-blade-3d
+units: SI
 engine: liggghts
 geometry: {lattice: hcp3d, nelx: 2, nely: 10, nelz: 14, diameter: 2.0e-3}
 interaction: {potential: harmonic, k0: 2000.0, density: 2500.0}

@@ -1,6 +1,7 @@
 # cases/granular_blade_3d.yaml with the loose bed its settled bed file was made from:
 # deto settle cases/granular_blade_3d_loose.yaml --steps 60000 -o cases/data/blade_3d_bed.csv
 name: granular-blade-3d
+units: SI
 engine: liggghts
 geometry: {lattice: hcp3d, nelx: 2, nely: 10, nelz: 14, diameter: 2.0e-3}
 interaction: {potential: harmonic, k0: 2000.0, density: 2500.0}

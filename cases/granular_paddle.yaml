@@ -9,6 +9,7 @@
 # LIGGGHTS), so that every design starts from the same packing. Finite differences over the
 # design particles, one chi level per step.
 name: granular-paddle
+units: SI
 engine: liggghts
 geometry: {lattice: hex2d, nelx: 4, nely: 14, diameter: 2.0e-3}
 interaction: {potential: harmonic, k0: 2000.0, density: 2500.0}

@@ -1,6 +1,7 @@
 # cases/granular_paddle.yaml with the loose bed its settled bed file was made from:
 # deto settle cases/granular_paddle_loose.yaml --steps 60000 -o cases/data/paddle_bed.csv
 name: granular-paddle
+units: SI
 engine: liggghts
 geometry: {lattice: hex2d, nelx: 4, nely: 14, diameter: 2.0e-3}
 interaction: {potential: harmonic, k0: 2000.0, density: 2500.0}

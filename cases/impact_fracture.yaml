@@ -11,6 +11,7 @@
 # static load 1 mN (u ~ 0.02 D); the weights are alpha / U_frac and beta / U* of the uniform
 # design (2.51e-6 J and 1.93e-7 J), so that both terms count.
 name: impact-fracture
+units: SI
 # FIRE stalls near 1e-7 of the 1 mN load on some of these designs: 1e-6 is ample for U*
 engine: {name: lammps, options: {force_tolerance: 1.0e-6}}
 geometry: {lattice: hex2d, nelx: 15, nely: 5, diameter: 1.0e-3}

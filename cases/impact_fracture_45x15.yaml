@@ -8,6 +8,7 @@
 # ~1.7 s here, finite differences need ~670 of them per iteration: run it on many cores, e.g.
 # mpirun -n 32 deto run cases/impact_fracture_45x15.yaml (one LAMMPS instance per rank).
 name: impact-fracture-45x15
+units: SI
 engine: {name: lammps, options: {force_tolerance: 1.0e-6}}
 geometry: {lattice: hex2d, nelx: 45, nely: 15, diameter: 1.0e-3}
 interaction:

@@ -3,6 +3,7 @@
 # f = 0.5, move limit 0.1, an 11-level chi map (DETO_3D's Table 3.1).
 # Chosen here: D = 1 mm, k0 = 100 kN/mm, load 100 N at the top corner of the right tip.
 name: l-shape
+units: SI
 engine: reference
 geometry:
   lattice: hex2d

@@ -12,6 +12,7 @@
 # ebond = U* = F.u - U, which this project minimises as `compliance`. DETO_3D's docs give no
 # filter; 1.5 D is this project's default.
 name: l-shape-deto
+units: SI
 engine: reference
 geometry:
   lattice: file

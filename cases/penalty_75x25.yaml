@@ -3,6 +3,7 @@
 # D = 1 mm, k0 = 100 kN/mm, F = 100 N (c scales with F^2; this puts c in the thesis's range),
 # f = 0.6, and the stop rules of the base case.
 name: penalty-75x25
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 75, nely: 25, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8}

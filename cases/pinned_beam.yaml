@@ -1,6 +1,7 @@
 # Pinned beam, thesis Fig. 4.1d-f: 109 x 45 lattice, both bottom corners pinned, 1 kN at the
 # top middle; otherwise the base case (D = 1 mm, k0 = 100 kN/mm, f = 0.6, r_min = 1.5 mm).
 name: pinned-beam
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 109, nely: 45, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8}

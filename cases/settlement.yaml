@@ -7,6 +7,7 @@
 # mid support the central 8, all solid non-design particles held in x (the lateral ones in y
 # too); settlement 0.1 mm (at 0.2 mm the Newton solver cannot follow saturated Weak designs).
 name: settlement
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 60, nely: 30, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8, a: 4.0e5}

@@ -2,6 +2,7 @@
 # 135 x 45 hexagonal lattice, D = 1 mm, k0 = 100 kN/mm, F = 1 kN at the top middle,
 # pin at the bottom-left corner, roller at the bottom-right corner.
 name: simply-supported-beam
+units: SI
 engine: reference
 geometry:
   lattice: hex2d

@@ -7,6 +7,7 @@
 # (the thesis: 0.4 mm on its own lattice; at 0.4 mm here the saturated Weak bonds turn designs
 # into near-mechanisms that the Newton solver cannot follow).
 name: three-supports
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 60, nely: 30, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8, a: 4.0e5}

@@ -9,6 +9,7 @@
 # is capped by its support and branches to the lateral supports add strength.
 # studies/material_nonlinearity_30x15.yaml runs Lin and Weak (a = 400 / mm, Table 4.3).
 name: three-supports-30x15
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 30, nely: 15, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8, a: 4.0e5}

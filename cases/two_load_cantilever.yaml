@@ -3,6 +3,7 @@
 # C = 0.5 C1 + 0.5 C2 (Eq. 5.1). The design comes out symmetric about the mid-height.
 # Chosen here: 60 x 30 lattice, D = 1 mm, k0 = 100 kN/mm, 100 N at the right end, f = 0.4.
 name: two-load-cantilever
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 60, nely: 31, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8}

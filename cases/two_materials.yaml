@@ -5,6 +5,7 @@
 # 0.55 (DETO_3D's local_avgchi), so the soft half spreads as a lattice instead of solid members.
 # A bond across the two halves has k0 = 2 k_a k_b / (k_a + k_b) = 4e7 N/m (half-bonds in series).
 name: two-materials
+units: SI
 engine: reference
 geometry: {lattice: hex2d, nelx: 60, nely: 20, diameter: 1.0e-3}
 interaction: {potential: harmonic, k0: 1.0e8}

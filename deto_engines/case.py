@@ -15,6 +15,7 @@ import yaml
 from .errors import CaseError
 from .potentials import POTENTIALS
 from .trust import engine_text, input_file, max_workers, read_input
+from .units import Units, parse_units
 
 log = logging.getLogger(__name__)
 
@@ -197,6 +198,7 @@ class Case:
     warnings: list = field(repr=False, default_factory=list)   # keys read but not used
     filter_type: str = "sensitivity"     # sensitivity (Eq. 3.10) | density (of x)
     granular: Granular | None = None     # a granular bed the body moves through
+    units: Units = field(default_factory=Units)   # what the case's numbers are in (labels)
 
 
 class _Loader(yaml.SafeLoader):
@@ -858,7 +860,8 @@ def parse_case(data, path=None, overrides=None):
     data = _merge(data if isinstance(data, dict) else r.fail("(top level)", "a mapping", data),
                   overrides)
     r.section(data, "", ("name", "engine", "geometry", "interaction", "design", "filter",
-                         "supports", "simulations", "optimiser", "output", "granular"),
+                         "supports", "simulations", "optimiser", "output", "granular",
+                         "units"),
               required=("name", "geometry", "interaction", "design", "simulations"))
     base = path.parent if path else Path(".")
     name = r.label(data["name"], "name")
@@ -887,7 +890,8 @@ def parse_case(data, path=None, overrides=None):
     return Case(name, path, engine, engine_options, geometry, interaction, design, filter_radius,
                 _supports_section(r, data, dim), simulations,
                 _optimiser_section(r, data, simulations, design), _output_section(r, data, name),
-                raw=data, warnings=r.warnings, filter_type=filter_type, granular=granular)
+                raw=data, warnings=r.warnings, filter_type=filter_type, granular=granular,
+                units=parse_units(data.get("units"), lambda want, got: r.fail("units", want, got)))
 
 
 def _granular_box(r, value, key, dim, axes):

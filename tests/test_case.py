@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import yaml
 
-from deto_engines import CaseError, load_case
+from deto_engines import CaseError, load_case, parse_case
 from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_backends.reference import ReferenceEngine
@@ -130,3 +130,26 @@ def test_unit_systems_give_the_same_design(length, force):
     J_a = np.array([r["objective"] for r in a.history])
     J_b = np.array([r["objective"] for r in b.history])
     assert np.allclose(J_b, J_a * force * length, rtol=1e-9)
+
+
+@pytest.mark.parametrize("units, energy, stress2, stress3", [
+    ("SI", "J", "N/m", "Pa"), ("mm-N-s", "mJ", "N/mm", "MPa"),
+    ({"length": "mm", "force": "kN", "time": "ms"}, "kN·mm", "kN/mm", "kN/mm²")])
+def test_units_name_every_derived_quantity(units, energy, stress2, stress3):
+    case = parse_case({**beam_dict(), "units": units})
+    assert case.units.of("energy") == energy
+    assert case.units.of("stress", 2) == stress2 and case.units.of("stress", 3) == stress3
+    assert case.units.label("objective", "energy") == f"objective [{energy}]"
+
+
+def test_a_case_without_units_is_labelled_in_words():
+    units = parse_case(beam_dict()).units
+    assert not units.stated and units.label("objective", "energy") == \
+        "objective, energy (case units)"
+
+
+@pytest.mark.parametrize("units", ["cgs", {"length": "m"}, {"length": "m", "force": "N",
+                                                           "time": "s\n"}, 3])
+def test_units_that_are_no_system_are_refused(units):
+    with pytest.raises(CaseError, match="units"):
+        parse_case({**beam_dict(), "units": units})
