@@ -1,6 +1,7 @@
 """deto-engines: Discrete Element Topology Optimisation on several DEM engines.
 
-The Python API (docs/python-api.md): load a case, open an engine, evaluate designs, optimise.
+The Python API (docs/python-api.md): one call per task (`run`, `evaluate`, `compare`), or the
+pieces they are made of: load a case, open an engine, evaluate designs, optimise.
 The names below are imported on first use, so that `import deto_engines` (and the `deto`
 command's start) stays cheap.
 """
@@ -13,6 +14,7 @@ except PackageNotFoundError:                     # a source tree that is not ins
     __version__ = "unknown"
 
 _HOME = {
+    "run": "api", "evaluate": "api", "compare": "api",
     "Case": "case", "load_case": "case", "parse_case": "case",
     "Capabilities": "engine", "Engine": "engine", "Evaluation": "engine",
     "SimulationResult": "engine",

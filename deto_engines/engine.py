@@ -62,8 +62,11 @@ class Capabilities:
     damping: bool = False                # viscous damping in dynamic runs (simulation.damping)
     level_columns: frozenset = frozenset()   # chi-map columns applied per level in dynamic runs
 
-    def problems(self, model):
-        """Human-readable list of what `model` needs and these capabilities lack."""
+    def problems(self, model, simulations=None):
+        """Human-readable list of what `model` needs and these capabilities lack, for its
+        `simulations` (default all of them)."""
+        sims = model.simulations if simulations is None else simulations
+        dynamic = any(s.type == "dynamic" for s in sims)
         out = []
         if model.dim not in self.dimensions:
             out.append(f"{model.dim}D models (supports {sorted(self.dimensions)}D)")
@@ -72,19 +75,17 @@ class Capabilities:
         kind = "continuous" if model.chi_map.continuous else "levels"
         if kind not in self.chi_maps:
             out.append(f"{kind} chi maps (supports {sorted(self.chi_maps)})")
-        if model.break_strain is not None and not self.breakable_bonds and \
-                any(s.type == "dynamic" for s in model.simulations):
+        if model.break_strain is not None and not self.breakable_bonds and dynamic:
             out.append("breakable bonds (interaction.break_strain)")
-        if model.contact is not None and not self.contacts and \
-                any(s.type == "dynamic" for s in model.simulations):
+        if model.contact is not None and not self.contacts and dynamic:
             out.append("contacts (interaction.contact)")
         if model.granular is not None and not self.granular:
             out.append("granular beds (case section granular)")
         lacking = sorted(set(model.level_columns) - self.level_columns)
-        if lacking and any(s.type == "dynamic" for s in model.simulations):
+        if lacking and dynamic:
             out.append(f"per-level chi map columns {lacking} in dynamic runs (applies "
                        f"{sorted(self.level_columns) or 'none'}; LAMMPS applies mass)")
-        for s in model.simulations:
+        for s in sims:
             if s.quantities and self.quantities is None:
                 out.append(f"engine quantities (simulation '{s.name}' quantities: "
                            f"{sorted(s.quantities)})")
@@ -174,16 +175,21 @@ class Engine(ABC):
     # --- lifecycle ------------------------------------------------------------------------
     def setup(self, model):
         """Build the engine's model once; fails early if the case needs what it lacks or a static
-        simulation leaves a part free to move as a rigid body (the same check on every engine)."""
-        problems = self.capabilities.problems(model)
-        if problems:
-            raise UnsupportedCase(f"engine '{self.name}' cannot run case '{model.name}': it does "
-                                  "not support " + "; ".join(problems))
+        simulation leaves a part free to move as a rigid body (the same check on every engine).
+        A simulation of weight 0 is not run by an optimisation (unless a constraint bounds it):
+        what it needs is checked when it is asked for."""
+        self._refuse(model, [s for s in model.simulations if s.weight != 0])
         check_supported(model, self.name)
         self.model = model
         self._cache = None
         self._build(model)
         return self
+
+    def _refuse(self, model, simulations):
+        problems = self.capabilities.problems(model, simulations)
+        if problems:
+            raise UnsupportedCase(f"engine '{self.name}' cannot run case '{model.name}': it does "
+                                  "not support " + "; ".join(problems))
 
     def close(self):
         """Release processes, files and libraries. Safe to call twice."""
@@ -265,6 +271,7 @@ class Engine(ABC):
             raise ValueError(f"chi has shape {chi.shape}, expected ({self.model.n},)")
         used = self.model.chi_map.quantise(chi)
         sims = [s for s in self.model.simulations if names is None or s.name in names]
+        self._refuse(self.model, [s for s in sims if s.weight == 0])
         if self._cache is not None and np.array_equal(self._cache.chi, used) and \
                 set(self._cache.results) == {s.name for s in sims}:
             return self._cache

@@ -299,7 +299,11 @@ class _Picker:
         if len(idx) and (idx.min() < 0 or idx.max() >= len(self.pos)):
             raise CaseError(self.path, key, f"ids between 1 and {len(self.pos)}", sel)
         if len(idx) == 0:
-            raise CaseError(self.path, key, "a selection that picks at least one particle", sel)
+            lo, hi = self.pos.min(0), self.pos.max(0)
+            span = ", ".join(f"{a} in [{lo[k]:.6g}, {hi[k]:.6g}]"
+                             for k, a in enumerate("xyz"[:self.dim]))
+            raise CaseError(self.path, key, "a selection that picks at least one particle (the "
+                            f"particle centres lie at {span})", sel)
         return idx
 
 

@@ -271,7 +271,7 @@ class Optimiser:
                 row["next_change"] = change
             row["seconds"] = time.perf_counter() - t0
             log.info("%s iteration %d: J %.6g, volume fraction %.4f, change %.3g, %.2f s",
-                     model.name, it, J, row["volume_fraction"], change, row["seconds"])
+                     model.name, it, J, row["volume_fraction"], row["change"], row["seconds"])
             self._notify("on_iteration", it, material, ev, row)
             if stopped_by is not None:
                 break
@@ -279,10 +279,13 @@ class Optimiser:
             if self.checkpoint:
                 self.checkpoint.save(chi=x, iteration=it, history=history, recent=recent,
                                      meta=self._meta, **self._method_state())
+        if st.threshold:
+            self._notify("on_phase", "0-1 evaluation (the design thresholded at its volume)")
         thresholded = self._threshold(material) if st.threshold else None
         result = OptimisationResult(material, it, stopped_by != "max_iterations", stopped_by, J,
                                     history, wall0 + time.perf_counter() - t_start, ev,
                                     thresholded)
+        self._notify("on_phase", "writing results")
         self._notify("on_finish", result)
         return result
 

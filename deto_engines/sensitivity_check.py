@@ -31,10 +31,12 @@ def scaled(case_data, factor):
     return data
 
 
-def check(case, engine_name, factors, iterations, out, workers=1, scheme=None):
+def check(case, engine_name, factors, iterations, out, workers=1, scheme=None, options=None):
     plt = pyplot()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    with engine_for_case(case, engine_name, options):    # its name and options, checked once:
+        pass                                             # a load factor's failure is a row
     rows = []
     for factor in factors:
         data = scaled(case.raw, factor)
@@ -45,7 +47,8 @@ def check(case, engine_name, factors, iterations, out, workers=1, scheme=None):
         c = parse_case(data, case.path)
         model = Model.from_case(c)
         try:
-            rows += _compare(model, c, engine_name, workers, factor, iterations, out, plt)
+            rows += _compare(model, c, (engine_name, options), workers, factor, iterations,
+                             out, plt)
         except DetoError as e:       # e.g. no equilibrium at this load: reported, not hidden
             rows.append({"load_factor": factor, "error": str(e).splitlines()[0]})
     (out / "check.json").write_text(json.dumps(rows, indent=2))
@@ -57,9 +60,11 @@ def check(case, engine_name, factors, iterations, out, workers=1, scheme=None):
     return rows
 
 
-def _compare(model, c, engine_name, workers, factor, iterations, out, plt):
+def _compare(model, c, engine, workers, factor, iterations, out, plt):
+    """One load factor's rows; `engine`: (name, options)."""
     rows = []
-    with engine_for_case(c, engine_name) as eng, \
+    engine_name, options = engine
+    with engine_for_case(c, engine_name, options) as eng, \
             PerturbationPool(engine_name, eng.options, model, workers) as pool:
         eng.setup(model)
         for it in iterations:

@@ -26,6 +26,7 @@ from .errors import DetoError
 from .model import Model
 from .optimiser import Optimiser
 from .output import RunWriter, draw_design, output_lock, pyplot, write_rows
+from .progress import Progress
 from .registry import engine_for_case
 from .trust import folder_name
 
@@ -107,9 +108,12 @@ def load_study(path):
     return data, base_path, base, variants
 
 
-def run_study(path, out=None, engine=None, max_iterations=None, progress=None, resume=False):
+def run_study(path, out=None, engine=None, max_iterations=None, progress=False, resume=False,
+              engine_options=None):
     """Run every variant to its end; each keeps a checkpoint in its folder, from which
-    resume=True continues it (a finished variant costs one evaluation of its last design)."""
+    resume=True continues it (a finished variant costs one evaluation of its last design).
+    `progress`: show each variant's on stderr; `engine_options` go to every variant's
+    engine."""
     data, base_path, base, variants = load_study(path)
     name = data.get("name", Path(path).stem)
     out = Path(out or data.get("output") or f"runs/studies/{name}")
@@ -126,10 +130,11 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None, r
                 case = parse_case(case_data, base_path, {"output": {"directory": str(folder)}})
                 model = Model.from_case(case)
                 eng_name = eng_name or case.engine
-                with output_lock(folder), engine_for_case(case, eng_name) as eng:
+                with output_lock(folder), \
+                        engine_for_case(case, eng_name, engine_options) as eng:
                     eng.setup(model)
                     observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
-                    observers += [progress] if progress else []
+                    observers += [Progress(case.name, case.optimiser)] if progress else []
                     res = Optimiser(model, eng, case.optimiser, observers=observers,
                                     checkpoint=folder / "checkpoint.npz").run(max_iterations,
                                                                               resume)

@@ -7,7 +7,7 @@ import yaml
 
 from deto_engines.case import parse_case
 from deto_engines.cli import main
-from deto_engines.compare import compare
+from deto_engines.comparison import compare
 from deto_engines.model import Model
 from deto_engines.registry import describe_engines, engine_class
 

@@ -28,6 +28,20 @@ def test_annotated_case_example_is_a_valid_case(tmp_path):
     assert model.n > 1000 and model.design_mask.sum() < model.n
 
 
+def test_annotated_case_example_runs_on_its_own_engine(tmp_path, monkeypatch):
+    """Its weight-0 dynamic simulation is not run by the optimisation, so the reference
+    engine (static only) optimises it; asked for that simulation, it says why not."""
+    from deto_engines import api
+    from deto_engines.errors import UnsupportedCase
+    text = (DOCS / "case-format.md").read_text()
+    data = yaml.load(re.search(r"```yaml\n(name: .*?)```", text, re.S).group(1), Loader=_Loader)
+    monkeypatch.chdir(tmp_path)
+    result = api.run(data, out=tmp_path / "run", max_iterations=1)
+    assert result.iterations == 1 and (tmp_path / "run" / "result.json").is_file()
+    with pytest.raises(UnsupportedCase, match="dynamic simulation 'drop'"):
+        api.evaluate(data, sensitivity=False)
+
+
 @pytest.mark.parametrize("name", ["reference", "lammps", "yade", "liggghts"])
 def test_every_engine_option_is_documented(name):
     rows = [line.split("|") for line in (DOCS / "case-format.md").read_text().splitlines()

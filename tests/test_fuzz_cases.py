@@ -187,8 +187,8 @@ def test_command_line_values_end_cleanly(tmp_path, capsys, monkeypatch, command,
     case.write_text(yaml.safe_dump(BASE))
     argv = [a.format(case=case) for a in command]
     argv = ([flag, value] + argv) if flag == "--ranks-per-engine" else argv + [flag, value]
-    monkeypatch.setattr(cli, "cmd_run", lambda args: 0)          # parse, do not optimise
-    monkeypatch.setattr(cli, "cmd_sensitivity_check", lambda args: 0)
+    monkeypatch.setitem(cli.COMMANDS, "run", lambda args: 0)          # parse, do not optimise
+    monkeypatch.setitem(cli.COMMANDS, "sensitivity-check", lambda args: 0)
     try:
         args = cli.build_parser().parse_args(argv)
     except SystemExit as e:

@@ -344,12 +344,7 @@ def test_a_defect_is_one_line_with_the_traceback_in_a_file(tmp_path, capsys, mon
 
     def broken(args):
         raise ZeroDivisionError("a defect")
-    monkeypatch.setattr(cli, "cmd_evaluate", broken)
-    parser = cli.build_parser()
-    monkeypatch.setattr(cli, "build_parser", lambda: parser)
-    for action in parser._subparsers._group_actions[0].choices.values():
-        if action.get_default("func").__name__ == "cmd_evaluate":
-            action.set_defaults(func=broken)
+    monkeypatch.setitem(cli.COMMANDS, "evaluate", broken)
     assert cli.main(["evaluate", str(case)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("internal error: ZeroDivisionError: a defect (traceback in ")
@@ -380,10 +375,13 @@ def test_python_api_page_runs(tmp_path, monkeypatch):
     import pathlib
     import re
     text = (pathlib.Path(__file__).parents[1] / "docs/python-api.md").read_text()
-    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
     monkeypatch.chdir(tmp_path)
-    exec(compile(code, "docs/python-api.md", "exec"), {})
-    assert (tmp_path / "chi.npy").is_file()
+    assert len(blocks) == 2
+    for code in blocks:
+        exec(compile(code, "docs/python-api.md", "exec"), {})
+    assert (tmp_path / "chi.npy").is_file() and (tmp_path / "runs" / "api-beam" /
+                                                 "result.json").is_file()
 
 
 @pytest.mark.parametrize("name", ["x" * 50_000_000, "two\nlines", ""])

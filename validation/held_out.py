@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 
 from deto_engines.case import parse_case
-from deto_engines.compare import compare
+from deto_engines.comparison import compare
 from deto_engines.geometry import hcp3d, hex2d
 from deto_engines.model import Model
 from deto_engines.registry import create_engine

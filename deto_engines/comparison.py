@@ -7,12 +7,13 @@ from pathlib import Path
 import numpy as np
 
 from .binary import evaluate_binary, solid, threshold
-from .errors import DetoError
+from .errors import DetoError, UnsupportedCase
 from .finite_difference import fd_gradients
 from .objectives import combine
 from .optimiser import Optimiser
 from .output import draw_design, pyplot
-from .registry import engine_for_case, engine_names
+from .progress import Progress
+from .registry import engine_class, engine_for_case, engine_names
 
 # agreement thresholds of the verdict (the cross-engine tests use the same)
 SAME_CLASS = 0.95
@@ -22,11 +23,16 @@ INITIAL_SENSITIVITY_REL = 1e-2
 BINARY_OBJECTIVE_REL = 1e-3     # the first engine's 0-1 design, as the initial design's J
 
 
-def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=None):
+def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=None,
+               options=None, progress=False):
     """One engine's results, or {'available': False, 'reason': ...}. `binary`: a 0-1 design
-    (another engine's thresholded optimum) this engine evaluates too; default its own."""
+    (another engine's thresholded optimum) this engine evaluates too; default its own.
+    `options`: engine options, those this engine declares are used; `progress`: show the
+    optimisation's progress on stderr."""
+    known = engine_class(name).default_options
     try:
-        engine = engine_for_case(case, name)
+        engine = engine_for_case(case, name, {k: v for k, v in (options or {}).items()
+                                              if k in known})
     except DetoError as e:
         return {"available": False, "reason": str(e)}
     out = {"available": True}
@@ -40,7 +46,10 @@ def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=Non
                                                          case.optimiser.workers, ev.results))
             out.update(initial_objective=J0, initial_sensitivity=dJ0)
             if not evaluate_only:
-                res = Optimiser(model, engine, case.optimiser).run(max_iterations)
+                shown = [Progress(f"{model.name} on {name}", case.optimiser)] \
+                    if progress else []
+                res = Optimiser(model, engine, case.optimiser, observers=shown).run(
+                    max_iterations)
                 out.update(final_objective=res.final_objective, iterations=res.iterations,
                            stopped_by=res.stopped_by, chi=res.chi,
                            history=[r["objective"] for r in res.history])
@@ -90,10 +99,19 @@ def pair_metrics(model, a, b):
     return m
 
 
-def compare(case, model, engines, out_dir, evaluate_only=False, max_iterations=None):
+def compare(case, model, engines, out_dir, evaluate_only=False, max_iterations=None,
+            options=None, progress=False):
     """Run every engine (default: every registered one, the reference first), write
-    compare.json / compare.md / designs.png; return the report."""
+    compare.json / compare.md / designs.png; return the report. `options` (engine options)
+    go to every engine that declares them; one that none declares is refused."""
     engines = engines or sorted(engine_names(), key=lambda n: (n != "reference", n))
+    declared = set().union(*(engine_class(n).default_options for n in engines
+                             if n in engine_names()))
+    unknown = sorted(set(options or {}) - declared)
+    if unknown:
+        raise UnsupportedCase(f"engine option {unknown[0]!r}: none of the compared engines "
+                              f"{engines} has it (deto engines lists their options in "
+                              "docs/case-format.md)")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     known = set(engine_names())
@@ -102,7 +120,8 @@ def compare(case, model, engines, out_dir, evaluate_only=False, max_iterations=N
         if name not in known:
             runs[name] = {"available": False, "reason": f"no engine named '{name}' is registered"}
         else:
-            runs[name] = run_engine(name, case, model, evaluate_only, max_iterations, binary)
+            runs[name] = run_engine(name, case, model, evaluate_only, max_iterations, binary,
+                                    options, progress)
             binary = runs[name].get("binary", binary)
     ok = [n for n, r in runs.items() if r.get("available") and not r.get("failed")]
     pairs = {f"{a}/{b}": pair_metrics(model, runs[a], runs[b]) for a, b in combinations(ok, 2)}
