@@ -342,7 +342,7 @@ def import_deck(path, out, run_script):
                for t, chi in zip(m.properties["type"], m.levels)}
     groups = sorted({g for _, g, _ in deck.supports} |
                     {g for s in deck.sims.values() for _, g, _ in s["loads"]})
-    x, types, masks, dim = run_script(deck.lammps, groups)
+    x, types, masks, dim, _ = run_script(deck.lammps, groups)
     nn = float(np.min(cKDTree(x).query(x, k=2)[0][:, 1]))
     data = {"name": stem, "engine": "lammps",
             "geometry": {"lattice": "file", "file": f"{stem}_particles.csv",

@@ -7,6 +7,7 @@ wrote in a folder it made. Text that reaches an engine's command language passes
 a folder name made from input passes `folder_name`. Every refusal is a CaseError naming the
 file, the key and what was expected (exit status 2 at the command line).
 """
+import math
 import os
 import re
 import stat
@@ -130,9 +131,32 @@ def engine_text(text, source, key, formula=False):
     return text
 
 
+def cores():
+    """The cores this process may run on (its CPU affinity where the system tells it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def max_workers():
     """The most worker processes a case or command line may ask for: 4 per core."""
-    return 4 * max(1, os.cpu_count() or 1)
+    return 4 * cores()
+
+
+def checked_number(source, key, word, lo=None, hi=None, integer=False):
+    """A number read from an input's text: finite, in [lo, hi], whole if asked, or a CaseError
+    naming the file and the key (a deck's line)."""
+    try:
+        value = int(word) if integer else float(word)
+    except (TypeError, ValueError):
+        value = None
+    if value is None or not math.isfinite(value) or (lo is not None and value < lo) or \
+            (hi is not None and value > hi):
+        kind = "a whole number" if integer else "a finite number"
+        bounds = f" in [{lo}, {hi}]" if lo is not None or hi is not None else ""
+        raise CaseError(source, key, kind + bounds, word)
+    return value
 
 
 _SLUG = re.compile(r"[^A-Za-z0-9_.=+-]+")

@@ -9,9 +9,10 @@ from .library import load_lammps
 
 
 def run_script(commands, groups=()):
-    """(positions (n, dim), types (n,), {group: bool mask}, dimension) after the commands
-    [(line number, command)], atoms in id order. A command LAMMPS refuses raises an
-    EngineError naming its line."""
+    """(positions (n, dim), types (n,), {group: bool mask}, dimension, atom ids (n,)) after
+    the commands [(line number, command)], atoms in id order (ids may have gaps: a deck's
+    formulas name atoms by id). A command LAMMPS refuses raises an EngineError naming its
+    line."""
     try:
         lammps = load_lammps()
     except ImportError as e:
@@ -31,13 +32,14 @@ def run_script(commands, groups=()):
         if n == 0:
             raise EngineError("lammps", "the deck's LAMMPS lines create no atoms",
                               "check its lattice, region and create_atoms lines")
-        order = np.argsort(lmp.numpy.extract_atom("id")[:n])
+        ids = np.array(lmp.numpy.extract_atom("id")[:n])
+        order = np.argsort(ids)
         x = np.array(lmp.numpy.extract_atom("x")[:n, :dim])[order]
         types = np.array(lmp.numpy.extract_atom("type")[:n])[order]
         masks = {}
         for g in groups:
             lmp.command(f"variable deto_in_{g} atom gmask({g})")
             masks[g] = np.array(lmp.numpy.extract_variable(f"deto_in_{g}", None, 1)[:n])[order] > 0
-        return x, types, masks, dim
+        return x, types, masks, dim, ids[order]
     finally:
         lmp.close()
