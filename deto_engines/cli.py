@@ -268,12 +268,15 @@ def cmd_engines(args):
 
 
 def cmd_import_deto(args):
-    from .deto_deck import import_deck
-    out = Path(args.out or Path(args.deck).with_suffix(".yaml").name)
-    data, untranslated = import_deck(args.deck, out, engine_class("lammps").run_script)
-    for no, text, why in untranslated:
+    from .deto_deck import case_name, flow, import_deck
+    out = Path(args.out or f"{case_name(args.deck)}.yaml")
+    imported = import_deck(args.deck, out, engine_class("lammps").run_script)
+    for no, text, why in imported.untranslated:
         print(f"not translated: {no}: {text}\n    ({why})")
-    print(f"-> {out} ({len(untranslated)} line(s) not translated, listed at its top)")
+    for key, value, why in imported.defaults:
+        print(f"default: {key}: {flow(value)}\n    ({why})")
+    print(f"-> {out} ({len(imported.untranslated)} line(s) not translated, "
+          f"{len(imported.defaults)} default(s); both listed at its top)")
     return 0
 
 
@@ -281,8 +284,9 @@ def _add_import_deto(sub):
     i = sub.add_parser("import-deto", help="turn a DETO_3D input deck into a case file (its "
                        "geometry built by LAMMPS)")
     i.add_argument("deck", help="DETO_3D input file")
-    i.add_argument("-o", "--out", help="case file to write (default: DECK.yaml here); its "
-                   "particle file and chi map are written beside it")
+    i.add_argument("-o", "--out", help="case file to write (default: NAME.yaml here, NAME the "
+                   "deck's name, in.NAME's NAME); its particle file and chi map are written "
+                   "beside it")
     i.set_defaults(func=cmd_import_deto)
 
 

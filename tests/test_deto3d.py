@@ -11,9 +11,11 @@ import yaml
 
 import deto_engines as deto
 from deto_engines import CaseError
+from deto_engines.cli import main
 from deto_engines.deto_deck import import_deck
 from deto_engines.potfile import match_law, read_potfile
 from deto_engines.registry import engine_class
+from deto_engines.trust import cores
 from conftest import beam_dict, evaluate
 
 DATA = Path(__file__).parent / "data" / "deto3d"
@@ -137,9 +139,11 @@ def optimise_file(path, engine, iterations):
         return model, deto.Optimiser(model, eng, case.optimiser).run()
 
 
-def imported(tmp_path, deck, text=None):
+def imported(tmp_path, deck, text=None, data=DATA):
+    """What importing `deck` (a copy of the folder `data`, the deck's text replaced by `text`)
+    made, its case written to tmp_path/case/DECK.yaml."""
     src = tmp_path / "deck"
-    shutil.copytree(DATA, src)
+    shutil.copytree(data, src)
     if text:
         (src / deck).write_text(text)
     return import_deck(src / deck, tmp_path / "case" / (Path(deck).stem + ".yaml"),
@@ -147,8 +151,9 @@ def imported(tmp_path, deck, text=None):
 
 
 def test_the_l_shape_deck_imports_and_optimises_alike(tmp_path):
-    data, untranslated = imported(tmp_path, "lshape.dat")
-    assert {no for no, *_ in untranslated} == {"in.lshape_lmp:10", "in.lshape_lmp:24",
+    imp = imported(tmp_path, "lshape.dat")
+    data = imp.data
+    assert {no for no, *_ in imp.untranslated} == {"in.lshape_lmp:10", "in.lshape_lmp:24",
                                                "in.lshape_lmp:32", "lshape.dat:6"}
     assert data["optimiser"]["move_limit"] == 0.1 and data["design"]["volume_fraction"] == 0.5
     assert data["interaction"]["k0"] == pytest.approx(200.0)
@@ -165,7 +170,10 @@ def test_the_l_shape_deck_imports_and_optimises_alike(tmp_path):
 
 
 def test_the_sample_deck_lists_what_it_cannot_translate(tmp_path):
-    data, untranslated = imported(tmp_path, "sample_beam.dat")
+    """Sim1's objectives are pe (translated: U - F.u, the load's energy counted) and press
+    (listed); its other simulations are a load search and a repeat table, listed."""
+    imp = imported(tmp_path, "sample_beam.dat")
+    data, untranslated = imp.data, imp.untranslated
     lines = {}
     for no, _, why in untranslated:
         lines[no] = lines.get(no, "") + why + "; "
@@ -173,22 +181,27 @@ def test_the_sample_deck_lists_what_it_cannot_translate(tmp_path):
     assert "cstgs" in lines["sample_beam.dat:56"]
     assert "repeat" in lines["sample_beam.dat:62"]
     assert "no material steel" in lines["sample_beam.dat:43"]
-    assert "press" in lines["sample_beam.dat:54"] and "pe" in lines["sample_beam.dat:53"]
-    assert [s["name"] for s in data["simulations"]] == ["Sim1"]
-    assert data["optimiser"]["workers"] == 4
+    assert "press" in lines["sample_beam.dat:54"] and "sample_beam.dat:53" not in lines
+    assert "-F.x0" in lines["sample_beam.dat:47"]          # the constant pe holds, left out
+    assert [(s["name"], s["objective"], s["expression"], s["sensitivity"])
+            for s in data["simulations"]] == [("Sim1", "expression", "strain - work",
+                                               "finite_difference")]
+    assert data["optimiser"].get("workers", 1) == min(4, cores())
     text = (tmp_path / "case" / "sample_beam.yaml").read_text()
     assert text.count("# not translated:") == len(untranslated)
+    assert text.count("# default:") == len(imp.defaults)
     case = deto.load_case(tmp_path / "case" / "sample_beam.yaml")
     model = deto.Model.from_case(case)
-    J = {e: evaluate(deto.create_engine(e, {}), model, model.initial_design())[1][0]
-         for e in ("reference", "lammps")}
+    J = {e: objective(e, model, model.initial_design()) for e in ("reference", "lammps")}
     assert J["lammps"] == pytest.approx(J["reference"], rel=1e-6)
 
 
 def test_the_appendix_a_deck_imports_at_full_size(tmp_path):
-    data, untranslated = imported(tmp_path, "appendix_a.dat")
+    imp = imported(tmp_path, "appendix_a.dat")
+    data = imp.data
     assert all("output" in why or "diagnostic" in why or "own runs" in why
-               or "time step" in why for _, _, why in untranslated), untranslated
+               or "time step" in why or "sensitivit" in why
+               for _, _, why in imp.untranslated), imp.untranslated
     n = sum(1 for _ in open(tmp_path / "case" / "appendix_a_particles.csv")) - 1
     assert n == 82_925                            # the thesis: "about 82,000 particles"
     load = data["simulations"][0]["loads"][0]
@@ -205,7 +218,7 @@ def test_the_appendix_a_deck_at_reduced_size_optimises_alike(tmp_path):
     for name, full, small in (("nelx", 75, 16), ("nely", 45, 9), ("nelz", 25, 7)):
         text = text.replace(f"variable      {name} equal {full}", f"variable      {name} "
                             f"equal {small}")
-    data, _ = imported(tmp_path, "appendix_a.dat", text)
+    imported(tmp_path, "appendix_a.dat", text)
     chi = {}
     for engine in ("reference", "lammps"):
         _, res = optimise_file(tmp_path / "case" / "appendix_a.yaml", engine, 4)
@@ -218,8 +231,9 @@ def test_the_appendix_a_deck_at_reduced_size_optimises_alike(tmp_path):
 def test_a_two_material_deck_imports_with_its_constraints_and_optimises_alike(tmp_path):
     """avgchi per material, local_avgchi on one, materials' K0 from the potential file; the
     quantised designs (what the engines run) come out the same on both engines."""
-    data, untranslated = imported(tmp_path, "two_materials.dat")
-    assert untranslated == []
+    imp = imported(tmp_path, "two_materials.dat")
+    data = imp.data
+    assert imp.untranslated == []
     alpha, beta = data["design"]["materials"]
     assert (alpha["k0"], beta["k0"]) == (pytest.approx(200.0), pytest.approx(100.0))
     assert (alpha["volume_fraction"], beta["volume_fraction"]) == (0.5, 0.3)
@@ -295,10 +309,11 @@ def test_a_potential_file_that_is_no_law_runs_as_given_on_every_engine(tmp_path)
     """Weakest-link bonds, K = 100 min(chi_a, chi_b)^2: no k0 chi_a^p chi_b^p. The import
     keeps the file as interaction.table with finite differences; every engine runs its
     coefficients, and an optimisation step is the same on the reference engine and LAMMPS."""
-    data, untranslated = imported(tmp_path, "lshape_table.dat")
+    imp = imported(tmp_path, "lshape_table.dat")
+    data = imp.data
     assert data["interaction"]["table"] == "lshape_table_potfile.dat"
     assert all(s["sensitivity"] == "finite_difference" for s in data["simulations"])
-    assert any("run as given" in why for *_, why in untranslated)
+    assert any("run as given" in why for *_, why in imp.untranslated)
     path = tmp_path / "case" / "lshape_table.yaml"
     case = deto.load_case(path)
     model = deto.Model.from_case(case)
@@ -349,3 +364,231 @@ def test_a_potential_table_must_cover_every_bonded_type_pair(tmp_path):
     model = deto.Model.from_case(deto.parse_case(data, tmp_path / "c.yaml"))
     chi = model.chi_map.quantise(np.full(model.n, 0.5))
     assert np.allclose(model.bond_stiffness(chi), 2 * 100 * 0.5 ** 4)   # the law, as listed
+
+
+ORIGINAL = Path(__file__).parent / "data" / "deto3d_original"
+LSHAPE = (DATA / "lshape.dat").read_text()
+SIM = """simulation      {name} run    repeat no
+add_attribute {name}  fix         {fix} force_group addforce {force}
+add_attribute {name}  fix_modify  {fix} energy yes
+add_attribute {name}  minimize    1.0e-12 1.0e-12 1000000 20000000
+"""
+
+
+def lshape_with(objective_function, *sims):
+    """The L-shape deck with its objective_function and simulations replaced: each sim
+    (name, fix, force, {cN: (variable, formula)})."""
+    head = LSHAPE.split("simulation")[0].replace("objective_function v_c1",
+                                                 objective_function)
+    body = ""
+    for name, fix, force, objectives in sims:
+        body += SIM.format(name=name, fix=fix, force=force)
+        for c, (var, formula) in objectives.items():
+            body += f"add_attribute {name} variable {var} equal {formula}\n"
+            body += f"add_objective {name} {c} {var}\n"
+    return head + body
+
+
+def why(imp, line):
+    """Every reason the import lists for deck line `line`."""
+    return "; ".join(w for no, _, w in imp.untranslated if no == line)
+
+
+def line_of(text, start, name="lshape.dat"):
+    """The label of the first line of deck `text` that starts with `start`."""
+    n = next(k for k, line in enumerate(text.splitlines(), 1) if line.startswith(start))
+    return f"{name}:{n}"
+
+
+@pytest.mark.parametrize("spelling", ["pertibation", "perturbation"])
+def test_detos_spelling_of_perturbation_keeps_move_limit_and_finite_differences(tmp_path,
+                                                                                spelling):
+    """update.cpp compares with "pertibation": that spelling and the correct one are the same
+    method; opt_type's k-th method is the k-th simulation's."""
+    text = LSHAPE.replace("opt_type 0.1 0.5 gradient_descent",
+                          f"opt_type 0.1 0.5 {spelling}")
+    imp = imported(tmp_path, "lshape.dat", text)
+    assert why(imp, "lshape.dat:2") == "" and "lshape.dat:2" in imp.translated
+    assert imp.data["optimiser"]["move_limit"] == 0.1
+    assert imp.data["design"]["volume_fraction"] == 0.5
+    assert imp.data["simulations"][0]["sensitivity"] == "finite_difference"
+    two = lshape_with("objective_function v_c1 + v_c2",
+                      ("Sim1", "force", "0 -0.1 0", {"c1": ("e1", "ebond")}),
+                      ("Sim2", "push", "0.05 0 0", {"c2": ("e2", "ebond")}))
+    two = two.replace("opt_type 0.1 0.5 gradient_descent",
+                      f"opt_type 0.1 0.5 gradient_descent {spelling}")
+    sims = imported(tmp_path / "two", "lshape.dat", two).data["simulations"]
+    assert [s.get("sensitivity", "direct") for s in sims] == ["direct", "finite_difference"]
+
+
+def test_weights_follow_exactly_what_was_translated(tmp_path):
+    """objective_function 2*v_c1 - 0.5*v_c2 + v_c3: c1 (ebond) weighs 2; c2 (pe) 0.5,
+    maximised (its coefficient is negative); c3 (press) is not translated and is listed, not
+    folded into another simulation's weight."""
+    text = lshape_with("objective_function 2*v_c1 - 0.5*v_c2 + v_c3",
+                       ("Sim1", "force", "0 -0.1 0", {"c1": ("e1", "ebond"),
+                                                      "c3": ("p", "press")}),
+                       ("Sim2", "push", "0.05 0 0", {"c2": ("e2", "pe")}))
+    imp = imported(tmp_path, "lshape.dat", text)
+    sims = {s["name"]: s for s in imp.data["simulations"]}
+    assert (sims["Sim1"]["objective"], sims["Sim1"]["weight"]) == ("compliance", 2.0)
+    assert (sims["Sim2"]["expression"], sims["Sim2"]["weight"], sims["Sim2"]["maximise"]) == \
+        ("strain - work", 0.5, True)
+    assert "v_c3 is left out of J" in why(imp, "lshape.dat:3")
+    assert "press" in why(imp, line_of(text, "add_objective Sim1 c3"))
+    J = {e: objective(e, *_model_and_start(tmp_path)) for e in ("reference", "lammps")}
+    assert J["lammps"] == pytest.approx(J["reference"], rel=1e-6)
+    # DETO_3D's sparse_input.dat: v_c1 + v_c2, c2 untranslated: c1's weight alone, 3 positions
+    sparse = imported(tmp_path / "sparse", "sparse_input.dat", data=ORIGINAL)
+    (sim,) = sparse.data["simulations"]
+    assert sim["weight"] == 3.0 and "v_c2 is left out of J" in why(sparse,
+                                                                   "sparse_input.dat:9")
+
+
+def objective(engine, model, chi):
+    """J of design chi on a fresh engine (no sensitivities: some objectives need finite
+    differences)."""
+    with deto.create_engine(engine, {}) as eng:
+        eng.setup(model)
+        return deto.combine(model, eng.evaluate(chi), sensitivities=False)[0]
+
+
+def _model_and_start(tmp_path, name="lshape"):
+    model = deto.Model.from_case(deto.load_case(tmp_path / "case" / f"{name}.yaml"))
+    return model, model.initial_design()
+
+
+def test_every_line_ends_translated_or_listed_and_every_default_is_listed(tmp_path):
+    for folder, deck in [(DATA, "lshape.dat"), (DATA, "sample_beam.dat"),
+                         (DATA, "two_materials.dat"), (ORIGINAL, "sample_input.dat"),
+                         (ORIGINAL, "sparse_input.dat")]:
+        imp = imported(tmp_path / deck, deck, data=folder)
+        listed = {no for no, *_ in imp.untranslated}
+        assert [no for no, _ in imp.lines if no not in listed and no not in imp.translated] \
+            == [], deck
+        text = (tmp_path / deck / "case" / (Path(deck).stem + ".yaml")).read_text()
+        head = [line for line in text.splitlines() if line.startswith("#")]
+        assert sum(line.startswith("# default: ") for line in head) == len(imp.defaults)
+        assert all(f"# default: {key}: " in text for key, _, _ in imp.defaults)
+    defaults = {key: (v, why) for key, v, why in imported(tmp_path / "s", "sample_beam.dat")
+                .defaults}
+    assert defaults["design.volume_fraction"][0] == 0.5 and "opt_type" in \
+        defaults["design.volume_fraction"][1]
+    assert defaults["filter.radius"][0] == 0.0 and "optimiser.max_iterations" in defaults
+
+
+def test_a_simulation_whose_objectives_do_not_translate_gets_no_stand_in(tmp_path, capsys):
+    """press is no objective here: its simulation is left out and listed; where no simulation
+    is left, the import is refused (exit status 2), one line naming the deck."""
+    text = lshape_with("objective_function v_c1 + v_c2",
+                       ("Sim1", "force", "0 -0.1 0", {"c1": ("e1", "ebond")}),
+                       ("Sim2", "push", "0.05 0 0", {"c2": ("p", "press")}))
+    imp = imported(tmp_path, "lshape.dat", text)
+    assert [s["name"] for s in imp.data["simulations"]] == ["Sim1"]
+    assert "none of its objectives is translated" in why(imp, line_of(text, "simulation "
+                                                                      "     Sim2"))
+    only = lshape_with("objective_function v_c1", ("Sim1", "force", "0 -0.1 0",
+                                                   {"c1": ("p", "press")}))
+    src = tmp_path / "only"
+    shutil.copytree(DATA, src)
+    (src / "lshape.dat").write_text(only)
+    assert main(["import-deto", str(src / "lshape.dat"), "-o", str(tmp_path / "o.yaml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "lshape.dat" in err[0] and "no simulation" in err[0]
+    assert not (tmp_path / "o.yaml").exists()
+
+
+def test_subcomm_is_capped_by_the_cores_and_said_so(tmp_path, monkeypatch):
+    import deto_engines.deto_deck as deck_module
+    monkeypatch.setattr(deck_module, "cores", lambda: 2)
+    imp = imported(tmp_path, "sample_beam.dat")             # subcomm 4
+    assert imp.data["optimiser"]["workers"] == 2
+    (key, value, reason), = [d for d in imp.defaults if d[0] == "optimiser.workers"]
+    assert value == 2 and "subcomm 4" in reason and "2 cores" in reason
+
+
+def test_a_deck_named_in_dot_name_makes_a_case_named_name(tmp_path, monkeypatch, capsys):
+    """LAMMPS's convention names inputs in.NAME: the case (and its default file) is NAME."""
+    src = tmp_path / "deck"
+    shutil.copytree(DATA, src)
+    (src / "lshape.dat").rename(src / "in.Lshape")
+    monkeypatch.chdir(tmp_path)
+    assert main(["import-deto", str(src / "in.Lshape")]) == 0, capsys.readouterr().err
+    assert yaml.safe_load((tmp_path / "Lshape.yaml").read_text())["name"] == "Lshape"
+
+
+def test_a_sum_of_positions_is_a_displacement_objective_on_the_right_particles(tmp_path):
+    """-(y[i] + y[j]): the mean y displacement of atoms i, j maximised, weight 2. The atoms are
+    read from a data file with ids out of order and with gaps: each id names its own atom."""
+    rng = np.random.default_rng(3)
+    x = deto.geometry.hex2d(10, 4, 1.0)
+    ids = rng.permutation(np.arange(1, 400, 7))[:len(x)]           # gaps, shuffled
+    atoms = "\n".join(f"{i} {12 if p[0] < 1 else 6} {p[0]:.6f} {p[1]:.6f} 0.0"
+                      for i, p in zip(ids, x))
+    src = tmp_path / "deck"
+    shutil.copytree(DATA, src)
+    (src / "grid.data").write_text(f"grid\n\n{len(x)} atoms\n12 atom types\n\n-1 11 xlo xhi\n"
+                                   f"-1 5 ylo yhi\n-0.5 0.5 zlo zhi\n\nMasses\n\n" +
+                                   "\n".join(f"{t} 1" for t in range(1, 13)) +
+                                   f"\n\nAtoms # atomic\n\n{atoms}\n")
+    a, b = int(ids[-1]), int(ids[-3])               # the top row's last atoms
+    deck = f"""opt_type 0.2 0.5 gradient_descent
+objective_function v_c1
+lammps dimension 2
+lammps units si
+lammps boundary s s p
+lammps atom_style atomic
+lammps read_data grid.data
+lammps region wall block INF 0.9 INF INF INF INF
+lammps group wall region wall
+lammps fix wall wall setforce 0 0 0
+lammps region tip block 9.4 INF INF INF INF INF
+lammps group tip region tip
+opt_map_chi chimap_11.dat
+read_potentials potfile_11.dat
+simulation Sim1 run repeat no
+add_attribute Sim1 fix force tip addforce 0 -0.001 0
+add_attribute Sim1 fix_modify force energy yes
+add_attribute Sim1 minimize 1e-12 1e-12 1000 10000
+add_attribute Sim1 variable tipy equal -(y[{a}] + y[{b}])
+add_objective Sim1 c1 tipy
+"""
+    (src / "tip.dat").write_text(deck)
+    imp = import_deck(src / "tip.dat", tmp_path / "case" / "tip.yaml",
+                      engine_class("lammps").run_script)
+    (sim,) = imp.data["simulations"]
+    assert (sim["objective"], sim["maximise"], sim["weight"]) == ("displacement", True, 2.0)
+    assert sim["output"]["direction"] == [0.0, 1.0]
+    model, chi = _model_and_start(tmp_path, "tip")
+    rows = np.array(sim["output"]["select"]["ids"]) - 1
+    assert np.allclose(model.positions[rows], x[[len(x) - 1, len(x) - 3]], atol=1e-6)
+    with deto.create_engine("reference", {}) as eng:
+        eng.setup(model)
+        ev = eng.evaluate(chi)
+    J = deto.combine(model, ev, sensitivities=False)[0]
+    u = ev.results["Sim1"].displacement           # DETO_3D's J less its constant: -(u_a + u_b)
+    assert J == pytest.approx(-u[rows, 1].sum(), rel=1e-9) and J > 0
+    missing = deck.replace(f"y[{a}]", "y[100000]")
+    (src / "tip.dat").write_text(missing)
+    with pytest.raises(deto.DetoError, match="no simulation"):
+        import_deck(src / "tip.dat", tmp_path / "case" / "tip2.yaml",
+                    engine_class("lammps").run_script)
+
+
+@pytest.mark.parametrize("folder, deck, run", [
+    (ORIGINAL, "sample_input.dat", False),      # DETO_3D's test/sample_input.dat
+    (ORIGINAL, "sparse_input.dat", False),      # DETO_3D's test/sparse_input.dat
+    (DATA, "lshape.dat", True),                 # the L-shape tutorial's deck
+])
+def test_imported_example_decks_run(tmp_path, monkeypatch, capsys, folder, deck, run):
+    """`deto import-deto` and then `deto evaluate` (and a short `deto run`) on the case."""
+    shutil.copytree(folder, tmp_path / "deck")
+    monkeypatch.chdir(tmp_path)
+    assert main(["import-deto", f"deck/{deck}", "-o", "case.yaml"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "case.yaml", "--no-sensitivity", "--json"]) == 0
+    J = yaml.safe_load(capsys.readouterr().out)["objective"]
+    assert np.isfinite(J) and J != 0
+    if run:
+        assert main(["run", "case.yaml", "--max-iter", "2", "--out", "run", "--quiet"]) == 0
+        assert (tmp_path / "run" / "result.json").is_file()

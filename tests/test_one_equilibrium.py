@@ -144,18 +144,20 @@ def imported(tmp_path, deck):
 def test_detos_sample_input_deck_has_one_verdict(tmp_path):
     """DETO_3D's test/sample_input.dat as it is (1 N per atom on chi 0.3, K = 100 N/m): the
     beam deflects by metres; every engine reaches the same stable equilibrium (once: 36.61 J
-    on the reference engine, refused by the DEM engines) and warns of the same strains."""
+    of compliance on the reference engine, refused by the DEM engines) and warns of the same
+    strains. Its objective pe is U - F.u (the load's energy counted), minus the compliance."""
     installed(["lammps"])
     _, model = imported(tmp_path, "sample_input.dat")
     J, warnings, stability = assert_one_verdict(verdicts(model, model.initial_design()))
-    assert J == pytest.approx(32.44439098, rel=1e-8)
+    assert J == pytest.approx(-32.44439098, rel=1e-8)
     assert "bond strains up to 72%" in warnings[0] and stability == ["positive definite"]
 
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_detos_sparse_input_deck_runs_to_the_same_refusal(tmp_path, engine):
-    """DETO_3D's test/sparse_input.dat: its initial design evaluates alike everywhere
-    (4.636907623e-4 J); optimised, its two-level chi map drops the particles around the load
+    """DETO_3D's test/sparse_input.dat: its objective -(y[138]+y[137]+y[259]) (the deflection
+    of three particles, maximised) evaluates alike everywhere on its initial design
+    (5.687530773e-3 m); optimised, its two-level chi map drops the particles around the load
     to void at iteration 3, where no equilibrium holds the load (void bonds 2e-4 N/m under
     0.05 N): every engine refuses that iteration, and says which it is."""
     installed(["lammps", engine])
@@ -163,7 +165,7 @@ def test_detos_sparse_input_deck_runs_to_the_same_refusal(tmp_path, engine):
     with deto.create_engine(engine, {}) as eng:
         eng.setup(model)
         J0 = combine(model, eng.evaluate(model.initial_design()), sensitivities=False)[0]
-        assert J0 == pytest.approx(4.636907623e-4, rel=1e-8)
+        assert J0 == pytest.approx(5.687530773e-3, rel=1e-8)
         with pytest.raises(ConvergenceError, match=r"iteration 3 of the optimisation: "
                            r"simulation 'Sim1' of case 'sparse_input': no stable equilibrium"):
             Optimiser(model, eng, case.optimiser).run(max_iterations=10)

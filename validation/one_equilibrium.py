@@ -71,7 +71,7 @@ def markdown(results):
             if "refused" in v:
                 rows.append(f"| {label} | {name} | refused | | | |")
             else:
-                rows.append(f"| {label} | {name} | {v['objective']:.10g} J | "
+                rows.append(f"| {label} | {name} | {v['objective']:.10g} | "
                             f"{v['max_bond_strain']:.1%} | {v['stability'] or '-'} | "
                             f"{v['seconds']:.1f} |")
     return "\n".join(rows)
