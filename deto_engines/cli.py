@@ -281,9 +281,9 @@ def cmd_import_deto(args):
 
 
 def _add_import_deto(sub):
-    i = sub.add_parser("import-deto", help="turn a DETO_3D input deck into a case file (its "
-                       "geometry built by LAMMPS)")
-    i.add_argument("deck", help="DETO_3D input file")
+    i = sub.add_parser("import-deto", help="turn a DETO_3D input deck (its geometry built by "
+                       "LAMMPS) or a DETO_2D one into a case file")
+    i.add_argument("deck", help="DETO_3D or DETO_2D input file")
     i.add_argument("-o", "--out", help="case file to write (default: NAME.yaml here, NAME the "
                    "deck's name, in.NAME's NAME); its particle file and chi map are written "
                    "beside it")

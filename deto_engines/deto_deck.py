@@ -1,4 +1,5 @@
-"""`deto import-deto`: a DETO_3D input deck turned into a case file.
+"""`deto import-deto`: a DETO_3D input deck (or a DETO_2D one, deto2d_deck.py) turned into a
+case file.
 
 The deck's geometry is built by running its `lammps` lines (lattice, region, create_box,
 create_atoms, group, set, ...) in LAMMPS itself, so `$(...)` expressions, lattices and regions
@@ -54,6 +55,7 @@ from scipy.spatial import cKDTree
 
 from .case import parse_case
 from .chimap import read_materials, write_materials
+from .deto2d_deck import deto2d_case, is_deto2d
 from .errors import CaseError, DetoError
 from .potfile import match_law, read_potfile
 from .trust import (beside, checked_number, cores, engine_path, engine_text, max_workers,
@@ -471,11 +473,17 @@ def _weights(deck, translated):
 
 def import_deck(path, out, run_script):
     """Write the case of deck `path` to `out` (YAML, with its particle file and chi map beside
-    it) and return what the import made (Imported). run_script(commands, groups) builds the
-    deck's geometry (LAMMPS's, engines/lammps/script.py)."""
+    it; a DETO_2D deck: deto2d_deck.py) and return what the import made (Imported).
+    run_script(commands, groups) builds a DETO_3D deck's geometry (LAMMPS's,
+    engines/lammps/script.py)."""
     path, out = Path(path), Path(out)
     deck = _Deck(path)
     lines = _logical_lines(deck, path)
+    if is_deto2d(lines):
+        data, untranslated, defaults, used = deto2d_case(path, lines, case_name(path), out.stem)
+        imported = Imported(data, _in_deck_order(untranslated, lines), defaults, used, lines)
+        _write(path, out, imported, [], "a DETO_2D deck", deck.inputs)
+        return imported
     parse_deck(deck, lines)
     data, written = _case(deck, path, out, run_script)
     imported = Imported(data, _in_deck_order(deck.listed(), deck.lines), deck.defaults,

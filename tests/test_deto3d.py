@@ -367,6 +367,7 @@ def test_a_potential_table_must_cover_every_bonded_type_pair(tmp_path):
 
 
 ORIGINAL = Path(__file__).parent / "data" / "deto3d_original"
+DETO2D = Path(__file__).parent / "data" / "deto2d"
 LSHAPE = (DATA / "lshape.dat").read_text()
 SIM = """simulation      {name} run    repeat no
 add_attribute {name}  fix         {fix} force_group addforce {force}
@@ -461,7 +462,7 @@ def _model_and_start(tmp_path, name="lshape"):
 def test_every_line_ends_translated_or_listed_and_every_default_is_listed(tmp_path):
     for folder, deck in [(DATA, "lshape.dat"), (DATA, "sample_beam.dat"),
                          (DATA, "two_materials.dat"), (ORIGINAL, "sample_input.dat"),
-                         (ORIGINAL, "sparse_input.dat")]:
+                         (ORIGINAL, "sparse_input.dat"), (DETO2D, "beam.dat")]:
         imp = imported(tmp_path / deck, deck, data=folder)
         listed = {no for no, *_ in imp.untranslated}
         assert [no for no, _ in imp.lines if no not in listed and no not in imp.translated] \
@@ -575,10 +576,65 @@ add_objective Sim1 c1 tipy
                     engine_class("lammps").run_script)
 
 
+def test_a_deto2d_deck_becomes_its_case(tmp_path):
+    """DETO_2D's own format (tests/data/deto2d/beam.dat): the same hex rows in the same order
+    (its particle I is case id I + 1), supports, the load, filter, penalty, bounds and OC."""
+    imp = imported(tmp_path, "beam.dat", data=DETO2D)
+    d = imp.data
+    assert d["geometry"] == {"lattice": "hex2d", "nelx": 30, "nely": 10, "diameter": 1.0}
+    assert d["interaction"] == {"potential": "harmonic", "k0": 100.0}
+    assert d["design"] == {"volume_fraction": 0.5, "penalty": 2.0, "chi_min": 0.001,
+                           "initial": 0.5}
+    assert d["filter"] == {"radius": 1.5}
+    assert d["supports"] == [{"select": {"ids": [1]}, "fix": ["x", "y"]},
+                             {"select": {"ids": [30]}, "fix": ["y"]}]
+    (sim,) = d["simulations"]
+    assert sim["loads"] == [{"select": {"ids": [281]}, "force": [0.0, -0.01]}]
+    assert sim["objective"] == "compliance"
+    assert (d["optimiser"]["move_limit"], d["optimiser"]["tolerance"]) == (0.2, 0.01)
+    model, _ = _model_and_start(tmp_path, "beam")
+    top = model.positions[:, 1].max()
+    assert model.positions[280, 1] == pytest.approx(top)            # DETO_2D's particle 280
+    assert model.positions[280, 0] == pytest.approx(model.positions[:, 0].mean())
+    assert {no for no, *_ in imp.untranslated} == {"beam.dat:6", "beam.dat:22", "beam.dat:31",
+                                                   "beam.dat:32"}     # mass, quickmin, thermo
+
+
+@pytest.mark.parametrize("old, new, key", [
+    ("interaction lin 100", "interaction sinh 100 40", "sinh"),
+    ("geometry 30 10 1 1", "", "no geometry"),
+    ("setforce y 280 -0.01", "", "no setforce or setdisp load"),
+    ("setforce y 280 -0.01", "setforce y 300 -0.01", "particle 300"),
+    ("ppow 2", "ppow two", "ppow"),
+    ("quickmin 5e-9 10 0.01 0.01 10000", "minimize 1 2", "minimize"),
+])
+def test_a_deto2d_deck_is_refused_naming_what_is_missing(tmp_path, monkeypatch, capsys, old,
+                                                         new, key):
+    deck = tmp_path / "beam.dat"
+    deck.write_text((DETO2D / "beam.dat").read_text().replace(old, new))
+    assert main(["import-deto", str(deck), "-o", str(tmp_path / "case.yaml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "beam.dat" in err[0] and key in err[0], err
+    assert not (tmp_path / "case.yaml").exists()
+
+
+def test_a_deto2d_imposed_displacement_maximises_the_strain_energy(tmp_path):
+    """DETO_2D's cant.dat style: setdisp on a particle, no force: its -dU/dchi sensitivity
+    stiffens the structure, the case's strain_energy objective (maximised)."""
+    text = (DETO2D / "beam.dat").read_text().replace("setforce y 280 -0.01",
+                                                     "setdisp y 280 -0.05 1e-4")
+    imp = imported(tmp_path, "beam.dat", text, data=DETO2D)
+    (sim,) = imp.data["simulations"]
+    assert sim["objective"] == "strain_energy"
+    assert sim["loads"] == [{"select": {"ids": [281]}, "displacement": [None, -0.05]}]
+    assert "RATE" in why(imp, line_of(text, "setdisp", "beam.dat"))
+
+
 @pytest.mark.parametrize("folder, deck, run", [
     (ORIGINAL, "sample_input.dat", False),      # DETO_3D's test/sample_input.dat
     (ORIGINAL, "sparse_input.dat", False),      # DETO_3D's test/sparse_input.dat
     (DATA, "lshape.dat", True),                 # the L-shape tutorial's deck
+    (DETO2D, "beam.dat", True),                 # a DETO_2D deck
 ])
 def test_imported_example_decks_run(tmp_path, monkeypatch, capsys, folder, deck, run):
     """`deto import-deto` and then `deto evaluate` (and a short `deto run`) on the case."""
