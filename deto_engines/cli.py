@@ -225,12 +225,15 @@ def cmd_engines(args):
 
 
 def cmd_import_deto(args):
-    from .deto_deck import import_deck
-    out = Path(args.out or Path(args.deck).with_suffix(".yaml").name)
-    data, untranslated = import_deck(args.deck, out, engine_class("lammps").run_script)
-    for no, text, why in untranslated:
+    from .deto_deck import case_name, flow, import_deck
+    out = Path(args.out or f"{case_name(args.deck)}.yaml")
+    imported = import_deck(args.deck, out, engine_class("lammps").run_script)
+    for no, text, why in imported.untranslated:
         print(f"not translated: {no}: {text}\n    ({why})")
-    print(f"-> {out} ({len(untranslated)} line(s) not translated, listed at its top)")
+    for key, value, why in imported.defaults:
+        print(f"default: {key}: {flow(value)}\n    ({why})")
+    print(f"-> {out} ({len(imported.untranslated)} line(s) not translated, "
+          f"{len(imported.defaults)} default(s); both listed at its top)")
     return 0
 
 
