@@ -22,6 +22,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).parent))
 from iteration_time import SIZES, case_dict  # noqa: E402
+from deto_engines.output import read_history  # noqa: E402
 
 DETO = [sys.executable, "-m", "deto_engines"]
 PEAK = ("import resource, subprocess, sys; rc = subprocess.run(sys.argv[1:]).returncode; "
@@ -41,7 +42,7 @@ def run(case, ranks, iterations, out):
         raise SystemExit(proc.stderr[-2000:])
     peak = int(proc.stdout.split()[-1]) / 1024
     history = json.loads((out / "result.json").read_text())
-    seconds = [float(r.split(",")[4]) for r in (out / "history.csv").read_text().splitlines()[1:]]
+    seconds = [float(r["seconds"]) for r in read_history(out / "history.csv")]
     return wall, seconds, peak, history["final_objective"]
 
 

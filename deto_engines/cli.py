@@ -255,6 +255,19 @@ def cmd_sensitivity_check(args):
     return 0
 
 
+def cmd_report(args):
+    from .report import write_report
+    print(f"-> {write_report(args.folder)}")
+    return 0
+
+
+def _add_report(sub):
+    r = sub.add_parser("report", help="write the HTML page of a run folder (also interrupted "
+                       "ones), a compare folder or a study folder")
+    r.add_argument("folder", type=Path, help="the folder a run, compare or study wrote")
+    r.set_defaults(func=cmd_report)
+
+
 def cmd_engines(args):
     rows = describe_engines()
     if args.json:
@@ -402,7 +415,7 @@ def build_parser():
                    "outside the output folder: such a case is code (docs/trust.md)")
     sub = p.add_subparsers(dest="command", required=True)
     for add in (_add_run, _add_evaluate, _add_compare, _add_study, _add_sensitivity_check,
-                _add_curve, _add_engines, _add_import_deto):
+                _add_curve, _add_engines, _add_import_deto, _add_report):
         add(sub)
     return p
 

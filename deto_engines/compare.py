@@ -11,8 +11,9 @@ from .errors import DetoError
 from .finite_difference import fd_gradients
 from .objectives import combine
 from .optimiser import Optimiser
-from .output import draw_design, pyplot
+from .output import RunWriter, case_units, draw_design, pyplot, quantity
 from .registry import engine_for_case, engine_names
+from .units import objective_dimension
 
 # agreement thresholds of the verdict (the cross-engine tests use the same)
 SAME_CLASS = 0.95
@@ -22,9 +23,11 @@ INITIAL_SENSITIVITY_REL = 1e-2
 BINARY_OBJECTIVE_REL = 1e-3     # the first engine's 0-1 design, as the initial design's J
 
 
-def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=None):
+def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=None,
+               folder=None):
     """One engine's results, or {'available': False, 'reason': ...}. `binary`: a 0-1 design
-    (another engine's thresholded optimum) this engine evaluates too; default its own."""
+    (another engine's thresholded optimum) this engine evaluates too; default its own.
+    `folder`: where its optimisation writes what `deto run` writes (its page included)."""
     try:
         engine = engine_for_case(case, name)
     except DetoError as e:
@@ -40,7 +43,11 @@ def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=Non
                                                          case.optimiser.workers, ev.results))
             out.update(initial_objective=J0, initial_sensitivity=dJ0)
             if not evaluate_only:
-                res = Optimiser(model, engine, case.optimiser).run(max_iterations)
+                observers = [] if folder is None else [RunWriter(
+                    folder, model, name, case.output.dump_every,
+                    {"engine_version": type(engine).availability()[1]})]
+                res = Optimiser(model, engine, case.optimiser,
+                                observers=observers).run(max_iterations)
                 out.update(final_objective=res.final_objective, iterations=res.iterations,
                            stopped_by=res.stopped_by, chi=res.chi,
                            history=[r["objective"] for r in res.history])
@@ -102,11 +109,13 @@ def compare(case, model, engines, out_dir, evaluate_only=False, max_iterations=N
         if name not in known:
             runs[name] = {"available": False, "reason": f"no engine named '{name}' is registered"}
         else:
-            runs[name] = run_engine(name, case, model, evaluate_only, max_iterations, binary)
+            runs[name] = run_engine(name, case, model, evaluate_only, max_iterations, binary,
+                                    None if evaluate_only else out_dir / name)
             binary = runs[name].get("binary", binary)
     ok = [n for n, r in runs.items() if r.get("available") and not r.get("failed")]
     pairs = {f"{a}/{b}": pair_metrics(model, runs[a], runs[b]) for a, b in combinations(ok, 2)}
     report = {"case": case.name, "evaluate_only": evaluate_only, "n_particles": model.n,
+              "objective_unit": case.units.of(objective_dimension(model.simulations)),
               "engines": {n: {k: v for k, v in r.items()
                               if k not in ("chi", "initial_sensitivity", "history", "binary")}
                           for n, r in runs.items()},
@@ -115,6 +124,7 @@ def compare(case, model, engines, out_dir, evaluate_only=False, max_iterations=N
     if not evaluate_only and ok:
         _plot_designs(out_dir / "designs.png", model, {n: runs[n] for n in ok})
     _write_markdown(out_dir / "compare.md", report, picture=not evaluate_only and bool(ok))
+    write_compare_page(out_dir, report)
     for n in ok:
         if "chi" in runs[n]:
             np.save(out_dir / f"chi_{n}.npy", runs[n]["chi"])
@@ -127,7 +137,9 @@ def _plot_designs(path, model, runs):
     for i, (name, r) in enumerate(runs.items()):
         ax = fig.add_subplot(len(runs), 1, i + 1, **({"projection": "3d"} if model.dim == 3 else {}))
         draw_design(fig, ax, model, r["chi"])
-        ax.set_title(f"{name}: J = {r['final_objective']:.5g}, {r['iterations']} iterations")
+        J = quantity(r["final_objective"], case_units(model),
+                     objective_dimension(model.simulations), fmt=".5g")
+        ax.set_title(f"{name}: J = {J}, {r['iterations']} iterations")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -166,3 +178,35 @@ def _write_markdown(path, report, picture):
     if picture:
         lines += ["", "![final designs](designs.png)"]
     path.write_text("\n".join(lines) + "\n")
+
+
+def write_compare_page(out_dir, report):
+    """compare.html: the comparison's tables, each engine's run page linked."""
+    from .report import run_link, write_index_page
+    out_dir, unit = Path(out_dir), report.get("objective_unit", "")
+    J = f"J [{unit}]" if unit else "J"
+    engines = []
+    for n, r in report.get("engines", {}).items():
+        status = "ok" if r.get("available") and not r.get("failed") else \
+            ("failed: " if r.get("failed") else "not available: ") + \
+            str(r.get("reason", "")).splitlines()[0]
+        engines.append([run_link(out_dir / n, out_dir), status, r.get("initial_objective"),
+                        r.get("final_objective"), r.get("binary_objective",
+                                                        r.get("binary_refused")),
+                        r.get("iterations"), r.get("wall_seconds")])
+    keys = ["initial_objective_rel", "initial_sensitivity_rel", "same_classification",
+            "chi_correlation", "final_objective_rel", "history_max_rel", "binary_objective_rel"]
+    pairs = [[p] + [m.get(k) for k in keys] + ["yes" if m.get("agree") else "NO"]
+             for p, m in report.get("pairs", {}).items()]
+    names = ["initial J rel. diff", "initial dJ rel. diff", "same class", "chi corr.",
+             "final J rel. diff", "max history rel. diff", "0-1 J rel. diff"]
+    verdict = "all engines agree" if report.get("all_agree") else "engines DISAGREE"
+    intro = [f"{report.get('n_particles')} particles; " + ("initial design only" if report.get(
+        "evaluate_only") else "full optimisation") + f". Verdict: {verdict} (compare.md states "
+        "the thresholds)."]
+    return write_index_page(out_dir / "compare.html", f"Cross-engine comparison: "
+                            f"{report.get('case')}", intro,
+                            [(["engine", "status", f"initial {J}", f"final {J}", f"0-1 {J}",
+                               "iterations", "wall [s]"], engines),
+                             (["pair"] + names + ["agree"], pairs)],
+                            [("designs.png", "final designs")])

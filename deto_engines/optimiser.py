@@ -217,13 +217,32 @@ class Optimiser:
                             + ". Delete the checkpoint or use another --out")
 
     def run(self, max_iterations=None, resume=False):
+        """Optimise to a stop rule; on Ctrl-C or SIGTERM before the result is handed out,
+        observers hear `on_interrupt` (their files of the last design) and the interrupt goes
+        on."""
         fd_sims = [s for s in self.model.simulations
                    if s.sensitivity == "finite_difference" and s.name in self._simulations_run]
-        if not fd_sims:
-            return self._run(max_iterations, resume, None, [])
-        with PerturbationPool(self.engine.name, self.engine.options, self.model,
-                              self.workers) as pool:
-            return self._run(max_iterations, resume, pool, fd_sims)
+        self._finishing = False
+        try:
+            if not fd_sims:
+                return self._run(max_iterations, resume, None, [])
+            with PerturbationPool(self.engine.name, self.engine.options, self.model,
+                                  self.workers) as pool:
+                return self._run(max_iterations, resume, pool, fd_sims)
+        except KeyboardInterrupt:
+            if not self._finishing:
+                self._interrupted()
+            raise
+
+    def _interrupted(self):
+        """Each observer's on_interrupt; one that fails is logged, so that the run still ends
+        as interrupted (exit 130, the checkpoint kept)."""
+        for o in self.observers:
+            try:
+                getattr(o, "on_interrupt", lambda: None)()
+            except Exception as e:            # noqa: BLE001 - the interrupt must go on
+                log.error("%s: writing the interrupted run's files failed: %s",
+                          self.model.name, e, exc_info=True)
 
     @functools.cached_property
     def _simulations_run(self):
@@ -283,6 +302,7 @@ class Optimiser:
         result = OptimisationResult(material, it, stopped_by != "max_iterations", stopped_by, J,
                                     history, wall0 + time.perf_counter() - t_start, ev,
                                     thresholded)
+        self._finishing = True            # an interrupt now stops the writing, nothing else
         self._notify("on_finish", result)
         return result
 

@@ -25,9 +25,11 @@ from .case import CaseError, parse_case, read_yaml
 from .errors import DetoError
 from .model import Model
 from .optimiser import Optimiser
-from .output import RunWriter, draw_design, output_lock, pyplot, write_rows
+from .output import (RunWriter, case_units, draw_design, output_lock, pyplot, quantity,
+                     write_rows)
 from .registry import engine_for_case
 from .trust import folder_name
+from .units import objective_dimension
 
 STUDY_KEYS = {"name", "case", "engine", "output", "parameter", "values", "variants", "fit"}
 _ITEM = re.compile(r"^(\w+)\[(\d+)\]$")
@@ -128,7 +130,8 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=None, r
                 eng_name = eng_name or case.engine
                 with output_lock(folder), engine_for_case(case, eng_name) as eng:
                     eng.setup(model)
-                    observers = [RunWriter(folder, model, eng_name, case.output.dump_every)]
+                    observers = [RunWriter(folder, model, eng_name, case.output.dump_every,
+                                           {"engine_version": type(eng).availability()[1]})]
                     observers += [progress] if progress else []
                     res = Optimiser(model, eng, case.optimiser, observers=observers,
                                     checkpoint=folder / "checkpoint.npz").run(max_iterations,
@@ -163,17 +166,19 @@ def _write_summary(out, name, rows, designs, path):
     md = [f"# Study {name}", "", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     md += ["| " + " | ".join(fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
     (out / "summary.md").write_text("\n".join(md) + "\n")
-    (out / "summary.json").write_text(json.dumps(
-        {"study": name, "study_file": str(path), "deto_version": __version__, "rows": rows},
-        indent=2) + "\n")
+    summary = {"study": name, "study_file": str(path), "deto_version": __version__,
+               "rows": rows}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if not designs:
+        write_study_page(out, summary)
         return
     ncol = min(3, len(designs))
     nrow = -(-len(designs) // ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.5 * ncol, 2.2 * nrow), squeeze=False)
     for ax, (label, model, chi, history) in zip(axes.ravel(), designs):
         draw_design(fig, ax, model, chi)
-        ax.set_title(f"{label}: c = {history[-1]:.4g}", fontsize=9)
+        J = quantity(history[-1], case_units(model), objective_dimension(model.simulations))
+        ax.set_title(f"{label}: J = {J}", fontsize=9)
     for ax in axes.ravel()[len(designs):]:
         ax.axis("off")
     fig.tight_layout()
@@ -182,9 +187,26 @@ def _write_summary(out, name, rows, designs, path):
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, _, _, history in designs:
         ax.plot(history, label=label)
+    from matplotlib.ticker import MaxNLocator
+    model = designs[0][1]
     ax.set_xlabel("iteration")
-    ax.set_ylabel("objective")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_ylabel(case_units(model).label("objective J", objective_dimension(model.simulations)))
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "convergence.png", dpi=120)
     plt.close(fig)
+    write_study_page(out, summary)
+
+
+def write_study_page(out, summary):
+    """summary.html: the study's table, each variant's run page linked, and its pictures."""
+    from .report import run_link, write_index_page
+    rows = summary.get("rows", [])
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    table = [[run_link(out / folder_name(r["variant"]), out, r["variant"]) if k == "variant" else r.get(k)
+              for k in keys] for r in rows]
+    return write_index_page(out / "summary.html", f"Study {summary.get('study')}",
+                            [f"Study file: {summary.get('study_file')}; deto "
+                             f"{summary.get('deto_version')}."], [(keys, table)],
+                            [("designs.png", "designs"), ("convergence.png", "convergence")])

@@ -1,5 +1,4 @@
 """The optimiser end to end on the reference engine: convergence, resume, CLI outputs."""
-import csv
 import json
 import os
 import shutil
@@ -12,6 +11,7 @@ from deto_engines.case import parse_case
 from deto_engines.cli import main
 from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
+from deto_engines.output import read_history
 from deto_backends.reference import ReferenceEngine
 
 from conftest import beam_dict, block_dict
@@ -63,7 +63,7 @@ def test_objective_decreases_and_volume_holds():
 
 
 def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
-    data = beam_dict(nelx=20, nely=6)
+    data = beam_dict(nelx=20, nely=6, units="SI")
     data["optimiser"] = {"max_iterations": 4}
     data["output"] = {"directory": str(tmp_path / "out"), "dump_every": 2}
     case = tmp_path / "beam.yaml"
@@ -74,9 +74,11 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
               "stress.png", "final.lammpstrj", "final.vtu", "dumps/design.00000.lammpstrj",
               "dumps/design.00002.lammpstrj"):
         assert (out / f).is_file(), f
-    rows = list(csv.DictReader(open(out / "history.csv")))
+    rows = read_history(out / "history.csv")
     assert [r["iteration"] for r in rows] == ["0", "1", "2", "3", "4"]
     assert set(rows[0]) == {"iteration", "objective", "volume_fraction", "change", "seconds", "load"}
+    assert (out / "history.csv").read_text().startswith(         # SI: the units in the headings
+        "iteration,objective [J],volume_fraction,change,seconds [s],load [J]\n")
     result = json.loads((out / "result.json").read_text())
     assert result["engine"] == "reference" and result["iterations"] == 4
     assert result["n_particles"] == 117 and result["converged"] is False
@@ -96,7 +98,7 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     assert "0-1 design not carried" in capsys.readouterr().out
     # resume continues to a larger iteration budget from the checkpoint
     assert main(["run", str(case), "--quiet", "--resume", "--max-iter", "6"]) == 0
-    rows2 = list(csv.DictReader(open(out / "history.csv")))
+    rows2 = read_history(out / "history.csv")
     assert len(rows2) == 7
     assert [r["objective"] for r in rows2[:5]] == [r["objective"] for r in rows]
     assert json.loads((out / "result.json").read_text())["iterations"] == 6
@@ -139,7 +141,7 @@ def test_history_csv_keeps_every_row_when_the_file_is_replaced_during_a_run(tmp_
         eng.setup(model)
         Optimiser(model, eng, case.optimiser, None,
                   [writer, ReplaceHistory(tmp_path / "history.csv")]).run()
-    rows = list(csv.DictReader(open(tmp_path / "history.csv")))
+    rows = read_history(tmp_path / "history.csv")
     assert [r["iteration"] for r in rows] == ["0", "1", "2", "3", "4"]
 
 def test_cli_evaluate_json(tmp_path, capsys):

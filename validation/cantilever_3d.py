@@ -16,7 +16,6 @@ its solid particles (chi > 0.5, float32) to docs/cantilever-3d/design_solid.vtu:
 design is 84k points, too large for the repository, and ParaView or OVITO show the solid part
 alone as the design.
 """
-import csv
 import json
 import shutil
 import sys
@@ -29,7 +28,7 @@ from deto_engines.binary import solid
 from deto_engines.case import load_case
 from deto_engines.model import Model
 from deto_engines.objectives import combine
-from deto_engines.output import plot_stress, pyplot
+from deto_engines.output import plot_stress, pyplot, read_history
 from deto_engines.registry import create_engine
 
 CASE = "cases/cantilever_3d.yaml"
@@ -38,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def run_summary(run):
     result = json.loads((run / "result.json").read_text())
-    seconds = [float(r["seconds"]) for r in csv.DictReader(open(run / "history.csv"))]
+    seconds = [float(r["seconds"]) for r in read_history(run / "history.csv")]
     return {"directory": str(run), "engine": result["engine"],
             "engine_options": result.get("engine_options"),
             "iterations": result["iterations"], "stopped_by": result["stopped_by"],
@@ -86,8 +85,7 @@ def histories_picture(runs, path):
     fig, ax = plt.subplots(figsize=(7, 3.5))
     lowest = np.inf
     for run in runs:
-        with open(run / "history.csv") as f:
-            rows = list(csv.DictReader(f))
+        rows = read_history(run / "history.csv")
         engine = json.loads((run / "result.json").read_text())["engine"]
         J = [float(r["objective"]) for r in rows]
         ax.plot([int(r["iteration"]) for r in rows], J, label=engine)

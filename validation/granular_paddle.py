@@ -8,7 +8,6 @@ the finite-difference noise at the start design, and pictures.
 
 writes validation/results/granular_paddle.json and docs/img/validation/granular_paddle_*.png.
 """
-import csv
 import json
 import sys
 import tempfile
@@ -20,7 +19,7 @@ from deto_engines.case import load_case
 from deto_engines.filter import SensitivityFilter
 from deto_engines.finite_difference import fd_gradient
 from deto_engines.model import Model
-from deto_engines.output import draw_design, pyplot
+from deto_engines.output import draw_design, pyplot, read_history
 from deto_engines.pools import PerturbationPool
 from deto_engines.registry import create_engine
 from deto_backends.lammps_family import read_frames
@@ -30,9 +29,8 @@ ENGINES = ("liggghts", "lammps")
 
 
 def history(folder):
-    with open(folder / "history.csv") as fh:
-        return [(int(r["iteration"]), float(r["stir"]), float(r["seconds"]))
-                for r in csv.DictReader(fh)]
+    return [(int(r["iteration"]), float(r["stir"]), float(r["seconds"]))
+            for r in read_history(folder / "history.csv")]
 
 
 def dumped_designs(folder, model):
