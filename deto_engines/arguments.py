@@ -6,6 +6,7 @@ folder takes -o/--out; one that prints progress takes -q/--quiet; one that runs 
 takes --engine and --engine-option KEY=VALUE (repeatable).
 """
 import argparse
+from pathlib import Path
 
 from .trust import max_workers
 
@@ -213,8 +214,15 @@ def _import_deto(sub):
     return i
 
 
+def _report(sub):
+    r = sub.add_parser("report", help="write the HTML page of a run folder (also interrupted "
+                       "ones), a compare folder or a study folder")
+    r.add_argument("folder", type=Path, help="the folder a run, compare or study wrote")
+    return r
+
+
 SUBCOMMANDS = (_run, _evaluate, _compare, _study, _sensitivity_check, _curve, _settle,
-               _engines, _import_deto)
+               _engines, _import_deto, _report)
 
 
 def build_parser():

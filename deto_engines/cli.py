@@ -211,6 +211,12 @@ def cmd_sensitivity_check(args):
     return 0
 
 
+def cmd_report(args):
+    from .report import write_report
+    print(f"-> {write_report(args.folder)}")
+    return 0
+
+
 def cmd_engines(args):
     rows = describe_engines()
     if args.json:
@@ -239,7 +245,8 @@ def cmd_import_deto(args):
 
 COMMANDS = {"run": cmd_run, "evaluate": cmd_evaluate, "compare": cmd_compare,
             "study": cmd_study, "sensitivity-check": cmd_sensitivity_check, "curve": cmd_curve,
-            "settle": cmd_settle, "engines": cmd_engines, "import-deto": cmd_import_deto}
+            "settle": cmd_settle, "engines": cmd_engines, "import-deto": cmd_import_deto,
+            "report": cmd_report}
 
 
 def main(argv=None):
