@@ -76,8 +76,15 @@ def _engine(sp, what="the engine to run on (default: the case's engine)"):
                     help="engine option (repeatable; VALUE parsed as YAML, e.g. accuracy=1e-8)")
 
 
+def path(text):
+    """argparse type: a path (no NUL character, which no file system takes)."""
+    if not text or "\x00" in text:
+        raise argparse.ArgumentTypeError(f"a path, got {text!r}")
+    return text
+
+
 def _out(sp, default):
-    sp.add_argument("-o", "--out", help=f"output folder (default: {default})")
+    sp.add_argument("-o", "--out", type=path, help=f"output folder (default: {default})")
 
 
 def _quiet(sp, what="no progress on stderr"):
@@ -193,7 +200,7 @@ def _settle(sub):
     _engine(b, "engine to settle on (default: the case's)")
     b.add_argument("--steps", type=whole(1), default=20000,
                    help="steps of the case's timestep (default 20000)")
-    b.add_argument("-o", "--out", required=True, metavar="BED.csv",
+    b.add_argument("-o", "--out", required=True, metavar="BED.csv", type=path,
                    help="bed file to write: x, y, diameter")
     return b
 
@@ -208,7 +215,7 @@ def _import_deto(sub):
     i = sub.add_parser("import-deto", help="turn a DETO_3D input deck (its geometry built by "
                        "LAMMPS) or a DETO_2D one into a case file")
     i.add_argument("deck", help="DETO_3D or DETO_2D input file")
-    i.add_argument("-o", "--out", metavar="CASE.yaml",
+    i.add_argument("-o", "--out", metavar="CASE.yaml", type=path,
                    help="case file to write (default: NAME.yaml here, NAME the deck's name, "
                    "in.NAME's NAME); its particle file and chi map are written beside it")
     return i

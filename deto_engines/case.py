@@ -14,7 +14,8 @@ import yaml
 
 from .errors import CaseError
 from .potentials import POTENTIALS
-from .trust import engine_text, input_file, max_workers, read_input
+from .trust import (engine_text, folder_name, input_file, max_workers, output_folder,
+                    read_input)
 from .units import Units, parse_units
 
 log = logging.getLogger(__name__)
@@ -844,15 +845,24 @@ def _constraints(r, o, method, sims):
     return out
 
 
-def _output_section(r, data, name):
-    """output: directory and dump interval."""
+def _output_section(r, data, name, chosen):
+    """output: directory and dump interval. A case file's folder stays inside the working
+    directory (trust.output_folder) unless `chosen`: given by the user (--out, a study, a
+    script); the default is runs/ and the case's name made a folder name."""
     out = data.get("output") or {}
     r.section(out, "output", ("directory", "dump_every"))
-    directory = out.get("directory", f"runs/{name}")
-    if not isinstance(directory, str):
+    directory = out.get("directory", f"runs/{folder_name(name)}")
+    if not isinstance(directory, (str, Path)) or "\x00" in str(directory):
         r.fail("output.directory", "a path", directory)
+    if r.path is not None and not chosen:
+        output_folder(directory, r.path, "output.directory")
     output = Output(Path(directory), r.number(out, "dump_every", "output", 10, integer=True, lo=0))
     return output
+
+
+def _chosen_output(overrides):
+    """Whether the caller (not the file) chose the output folder."""
+    return isinstance(overrides, dict) and "directory" in (overrides.get("output") or {})
 
 
 def parse_case(data, path=None, overrides=None):
@@ -889,7 +899,8 @@ def parse_case(data, path=None, overrides=None):
     granular = _granular_section(r, data, base, dim, interaction, design, simulations)
     return Case(name, path, engine, engine_options, geometry, interaction, design, filter_radius,
                 _supports_section(r, data, dim), simulations,
-                _optimiser_section(r, data, simulations, design), _output_section(r, data, name),
+                _optimiser_section(r, data, simulations, design),
+                _output_section(r, data, name, _chosen_output(overrides)),
                 raw=data, warnings=r.warnings, filter_type=filter_type, granular=granular,
                 units=parse_units(data.get("units"), lambda want, got: r.fail("units", want, got)))
 

@@ -176,7 +176,7 @@ def cmd_settle(args):
 
 def cmd_compare(args):
     case = api.as_case(args.case)
-    engines = [e.strip() for e in (args.engines or "").split(",") if e.strip()]
+    engines = list(dict.fromkeys(e.strip() for e in (args.engines or "").split(",") if e.strip()))
     if args.engines is not None and not set(engines) & set(engine_names()):
         raise DetoError(f"--engines: expected comma-separated names, at least one of the "
                         f"registered engines {engine_names()}, got {args.engines!r}")
@@ -184,7 +184,7 @@ def cmd_compare(args):
     report = api.compare(case, engines, out, args.evaluate_only, args.max_iter,
                          _engine_options(args), progress=not args.quiet)
     print((out / "compare.md").read_text())
-    return 0 if report["all_agree"] else 1
+    return 0 if report["all_agree"] else 3
 
 
 def cmd_study(args):

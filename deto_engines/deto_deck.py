@@ -213,6 +213,15 @@ def _number(deck, no, text, word, lo=None, hi=None, integer=False):
     return checked_number(deck.path, f"{no}: {text}", word, lo, hi, integer)
 
 
+def _group(deck, no, text, name):
+    """A group ID the deck names for loads or supports: a plain LAMMPS word, since it reaches
+    LAMMPS's command line (gmask)."""
+    if not re.fullmatch(r"[A-Za-z0-9_]{1,64}", name):
+        raise CaseError(deck.path, f"{no}: {text}", "a LAMMPS group ID (letters, digits, _)",
+                        name)
+    return name
+
+
 def parse_deck(deck, lines):
     """Sort every line of a DETO_3D deck into what it says or why not."""
     for no, text in lines:
@@ -293,8 +302,8 @@ def _lammps_line(deck, no, command):
         if bad:
             deck.skip(no, "lammps " + command, "setforce to a non-zero force")
         else:
-            deck.supports.append((no, words[2], [AXES[k] for k, v in enumerate(words[4:7])
-                                                 if v != "NULL"]))
+            deck.supports.append((no, _group(deck, no, command, words[2]),
+                                  [AXES[k] for k, v in enumerate(words[4:7]) if v != "NULL"]))
     elif cmd == "fix" and len(words) >= 4 and words[3] in ("nve", "property/atom"):
         deck.skip(no, "lammps " + command, "time integration / per-atom storage of DETO_3D's "
                   "own runs")
@@ -343,8 +352,8 @@ def _attribute(deck, no, text, args):
         if not all(_is_number(v) for v in words[4:7]):
             deck.skip(no, text, "addforce with variables")
         else:
-            sim.loads.append((no, words[1], words[2], [_number(deck, no, text, v)
-                                                       for v in words[4:7]]))
+            sim.loads.append((no, words[1], _group(deck, no, text, words[2]),
+                              [_number(deck, no, text, v) for v in words[4:7]]))
             deck.hold(no, text, part_of)
     elif words[0] == "minimize":
         sim.static.append(no)

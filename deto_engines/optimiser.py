@@ -88,6 +88,17 @@ def _with(x, design, values):
 HISTORY_KEYS = {"iteration", "objective", "volume_fraction", "change", "seconds", "simulations"}
 
 
+def _history_row(row):
+    """A history row as a run writes it: its keys, numbers where numbers go, every
+    simulation's value a number, and the change to the next design."""
+    def number(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+    return isinstance(row, dict) and HISTORY_KEYS | {"next_change"} <= set(row) and \
+        all(number(row[k]) for k in ("iteration", "objective", "volume_fraction", "change",
+                                     "seconds", "next_change")) and \
+        isinstance(row["simulations"], dict) and all(number(v) for v in row["simulations"].values())
+
+
 class Checkpoint:
     """Atomic checkpoint file: written to a temporary name, then renamed over the old one."""
 
@@ -132,10 +143,21 @@ class Checkpoint:
         elif it.shape != () or not np.issubdtype(it.dtype, np.integer) or int(it) < 0:
             why = f"an iteration >= 0, got {it!r}"
         elif not isinstance(state["history"], list) or len(state["history"]) != int(it) or \
-                not all(isinstance(r, dict) and HISTORY_KEYS <= set(r) for r in state["history"]):
-            why = f"a history of {int(it)} iterations"
-        elif recent.ndim != 2 or recent.shape[1] != n or not np.isfinite(recent).all():
-            why = f"recent designs of {n} values each"
+                not all(_history_row(r) for r in state["history"]):
+            why = f"a history of {int(it)} iterations of numbers"
+        elif recent.ndim != 2 or recent.shape[1] != n or not np.isfinite(recent).all() or \
+                (recent.size and (recent.min() < 0 or recent.max() > 1)):
+            why = f"recent designs of {n} values each in [0, 1]"
+        elif not isinstance(state["meta"], dict) or \
+                not isinstance(state["meta"].get("problem"), dict) or \
+                not all(isinstance(v, str) for v in state["meta"]["problem"].values()):
+            why = "the problem it belongs to (meta)"
+        elif set(k[4:] for k in state if k.startswith("mma_")) - set(vars(MmaState())) or \
+                len({state[k].shape for k in state if k.startswith("mma_")}) > 1 or \
+                any(state[k].ndim != 1 or len(state[k]) > n or
+                    not np.issubdtype(state[k].dtype, np.floating) or
+                    not np.isfinite(state[k]).all() for k in state if k.startswith("mma_")):
+            why = f"MMA's state: arrays {sorted(vars(MmaState()))} of one length, at most {n}"
         if why:
             raise DetoError(f"{self.path}: not a checkpoint of this run: expected {why}; "
                             "delete it to start afresh")

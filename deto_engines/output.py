@@ -15,6 +15,7 @@ from .errors import DetoError
 from .local_volume import LocalVolume
 from .mechanics import particle_stress
 from .objectives import simulations_run
+from .trust import folder_name, refuse_links
 from .units import OBJECTIVE_DIMENSIONS, Units, objective_dimension
 
 
@@ -55,6 +56,7 @@ def output_lock(directory):
     a process of this host that is gone is taken over."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    refuse_links(directory)
     path = directory / LOCK
     me = {"pid": os.getpid(), "host": socket.gethostname(),
           "started": datetime.now(timezone.utc).isoformat(timespec="seconds")}
@@ -112,7 +114,7 @@ def particle_fields(model, chi, evaluation):
         _, hyd, vm = particle_stress(model, k, res.displacement)
         u = np.zeros((n, 3))
         u[:, :dim] = res.displacement
-        tag = name.replace(" ", "_")
+        tag = folder_name(name)          # a column and XML attribute name: plain characters
         out.update({f"u_{tag}": u, f"shyd_{tag}": hyd, f"svm_{tag}": vm})
     return out
 

@@ -20,6 +20,7 @@ from .objectives import energy_sensitivity, objective_of
 from .optimiser import Optimiser
 from .output import draw_design, pyplot
 from .registry import engine_for_case
+from .trust import folder_name
 
 
 def scaled(case_data, factor):
@@ -78,7 +79,7 @@ def _compare(model, c, engine, workers, factor, iterations, out, plt):
                 full, runs = fd_gradient(pool, model, sim, chi)
                 d = model.design_mask
                 e = np.abs(full[d] - partial[d]) / np.abs(full[d]).mean()
-                tag = f"x{factor:g}-it{it}-{sim.name}"
+                tag = folder_name(f"x{factor:g}-it{it}-{sim.name}")
                 rows.append({"load_factor": factor, "iteration": it, "simulation": sim.name,
                              "runs": runs, "mean_e": float(e.mean()),
                              "median_e": float(np.median(e)), "max_e": float(e.max()),

@@ -29,7 +29,7 @@ from .output import (RunWriter, case_units, draw_design, output_lock, pyplot, qu
                      write_rows)
 from .progress import Progress
 from .registry import engine_for_case
-from .trust import folder_name
+from .trust import folder_name, output_folder
 from .units import objective_dimension
 
 STUDY_KEYS = {"name", "case", "engine", "output", "parameter", "values", "variants", "fit"}
@@ -76,16 +76,22 @@ def load_study(path):
     data = read_yaml(path, "a readable YAML study file")
     if not isinstance(data, dict) or "case" not in data:
         raise CaseError(path, "case", "the path of the base case file")
-    unknown = sorted(set(data) - STUDY_KEYS)
+    unknown = sorted(set(data) - STUDY_KEYS, key=str)
     if unknown:
-        raise CaseError(path, unknown[0], f"one of the known keys {sorted(STUDY_KEYS)}",
+        raise CaseError(path, str(unknown[0]), f"one of the known keys {sorted(STUDY_KEYS)}",
                         "unknown key")
+    for key in ("case", "name", "engine", "parameter"):
+        if key in data and not (isinstance(data[key], str) and data[key].strip()):
+            raise CaseError(path, key, "a non-empty string", data[key])
+    if "output" in data:
+        output_folder(data["output"], path, "output")
     if "variants" in data:
         variants = data["variants"]
-        if not isinstance(variants, list) or not all(isinstance(v, dict) and "label" in v
-                                                      and isinstance(v.get("set"), dict)
-                                                      for v in variants):
-            raise CaseError(path, "variants", "a list of {label: ..., set: {key: value}}")
+        if not isinstance(variants, list) or not variants or not all(
+                isinstance(v, dict) and "label" in v and isinstance(v.get("set"), dict)
+                and all(isinstance(k, str) and k for k in v["set"]) for v in variants):
+            raise CaseError(path, "variants", "a non-empty list of {label: ..., set: {key: "
+                            "value}} with dotted case keys")
     elif "parameter" in data and isinstance(data.get("values"), list) and data["values"]:
         variants = [{"label": f"{data['parameter']}={v}", "set": {data["parameter"]: v}}
                     for v in data["values"]]
@@ -118,7 +124,7 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=False, 
     engine."""
     data, base_path, base, variants = load_study(path)
     name = data.get("name", Path(path).stem)
-    out = Path(out or data.get("output") or f"runs/studies/{name}")
+    out = Path(out or data.get("output") or f"runs/studies/{folder_name(name)}")
     with output_lock(out):              # one study per output folder
         rows, designs = [], []
         for v in variants:

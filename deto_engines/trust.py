@@ -13,7 +13,7 @@ import re
 import stat
 from pathlib import Path
 
-from .errors import CaseError
+from .errors import CaseError, DetoError
 
 MAX_INPUT_BYTES = 10_000_000          # a case, study, deck or particle file beyond this is not one
 MAX_ARRAY_VALUES = 100_000_000        # a design or checkpoint array (~0.8 GB of float64)
@@ -97,6 +97,34 @@ def folder_in(value, folder, source, key):
     if not inside(resolved(value, source, key, expected), folder):
         raise CaseError(source, key, expected, value)
     return Path(value)
+
+
+def output_folder(value, source, key):
+    """The output folder a case or study file names: a relative path of printable names that
+    stays inside the working directory (no '..', no absolute path), so that a file from a
+    stranger cannot write over someone else's results; a place elsewhere is given on the
+    command line (--out) or from Python, which are the user's own."""
+    expected = ("a relative folder inside the working directory, without '..' (give another "
+                "place with --out)")
+    if not isinstance(value, str) or not value.strip() or len(value) > 1000 or \
+            any(not c.isprintable() for c in value):
+        raise CaseError(source, key, expected, value)
+    path = Path(value)
+    if path.is_absolute() or ".." in path.parts or not inside(path, "."):
+        raise CaseError(source, key, expected, value)
+    return path
+
+
+def refuse_links(folder):
+    """An output folder that holds a symbolic link (e.g. one unpacked from an archive) would
+    make a run write through it, outside the folder: refused, naming the link."""
+    for root, dirs, files in os.walk(folder):
+        for name in dirs + files:
+            link = os.path.join(root, name)
+            if os.path.islink(link):
+                raise DetoError(f"{link}: a symbolic link in the output folder {folder}: deto "
+                                "writes only regular files there (remove it or use another "
+                                "output folder)")
 
 
 def engine_path(path, source, key):

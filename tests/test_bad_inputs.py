@@ -205,9 +205,22 @@ def test_crafted_checkpoints_do_not_resume(tmp_path, deto):
     assert rc == 0, err
     good = dict(np.load(out / "checkpoint.npz"))
     n = len(good["chi"])
+    history = json.loads(str(good["history"]))
+
+    def rows(**change):
+        return np.asarray(json.dumps([{**r, **change} for r in history]))
+    no_next = np.asarray(json.dumps([{k: v for k, v in r.items() if k != "next_change"}
+                                     for r in history]))
     for field, value in [("chi", good["chi"][:-1]), ("chi", np.full(n, 7.0)),
                          ("iteration", np.asarray(-5)),
-                         ("history", np.asarray(json.dumps([{"objective": 1}])))]:
+                         ("history", np.asarray(json.dumps([{"objective": 1}]))),
+                         ("history", no_next), ("history", rows(seconds="x")),
+                         ("history", rows(next_change=None)), ("history", rows(simulations="x")),
+                         ("meta", np.asarray(json.dumps([1]))),
+                         ("meta", np.asarray(json.dumps({"problem": [1]}))),
+                         ("meta", np.asarray(json.dumps({"problem": {"a": 1}}))),
+                         ("recent", np.full_like(good["recent"], 7.0)),
+                         ("mma_bogus", np.zeros(n))]:
         np.savez(out / "checkpoint.npz", **{**good, field: value})
         rc, err = deto("run", case, "--out", out, "--quiet", "--resume")
         refused(rc, err, "checkpoint.npz", "not a checkpoint of this run")

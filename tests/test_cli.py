@@ -78,7 +78,7 @@ def test_engine_options_reach_every_command_that_runs_an_engine(case, capsys):
     assert "no_such_option" in capsys.readouterr().err
     rc = main(["compare", str(case), "--engines", "reference", "--evaluate-only", "-q",
                "--engine-option", "accuracy=1e-9", "-o", "cmp"])
-    assert rc in (0, 1) and (case.parent / "cmp" / "compare.json").is_file()
+    assert rc in (0, 3) and (case.parent / "cmp" / "compare.json").is_file()
 
 
 def test_progress_in_a_log_is_a_line_per_phase_and_iteration(case):

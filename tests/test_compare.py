@@ -78,7 +78,7 @@ def test_compare_cli_reports_missing_engines(tmp_path, capsys):
     assert report["engines"]["nosuch"]["available"] is False
     assert "no engine named 'nosuch'" in report["engines"]["nosuch"]["reason"]
     assert "not available" in (out / "compare.md").read_text()
-    assert rc == 1            # a single engine is no agreement
+    assert rc == 3            # a single engine is no agreement
 
 
 def test_compare_full_run_writes_pictures(tmp_path):

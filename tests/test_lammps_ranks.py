@@ -3,6 +3,7 @@ own domain decomposition gives the one-rank results to solver tolerance, static 
 alone and with the finite-difference pool over the groups' leaders."""
 import copy
 import json
+from pathlib import Path
 import subprocess
 import sys
 
@@ -16,9 +17,9 @@ from test_finite_difference import _mpirun, fd_beam
 DETO = [sys.executable, "-m", "deto_engines"]
 
 
-def deto(args, launch=(), timeout=600):
+def deto(args, launch=(), timeout=600, cwd=None):
     proc = subprocess.run(list(launch) + DETO + args, capture_output=True, text=True,
-                          timeout=timeout)
+                          timeout=timeout, cwd=cwd)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc.stdout
 
@@ -26,7 +27,8 @@ def deto(args, launch=(), timeout=600):
 def evaluate(case, ranks, *extra):
     launch = [_mpirun(), "-n", str(ranks)] if ranks > 1 else []
     group = ["--ranks-per-engine", str(ranks)] if ranks > 1 else []
-    return json.loads(deto(group + ["evaluate", str(case), "--json", *extra], launch))
+    return json.loads(deto(group + ["evaluate", str(case), "--json", *extra], launch,
+                           cwd=Path(case).parent))
 
 
 @pytest.mark.parametrize("chi_map, solver", [("continuous", "newton"), ({"levels": 11}, "newton"),
@@ -35,8 +37,8 @@ def test_two_ranks_per_instance_give_the_one_rank_static_result(tmp_path, chi_ma
     data = beam_dict(nelx=40, nely=12)
     data["design"]["chi_map"] = chi_map
     data["engine"] = {"name": "lammps", "options": {"static_solver": solver,
-                                                     "keep_directory": str(tmp_path / "lmp")}}
-    data["output"] = {"directory": str(tmp_path)}      # keep_directory lies inside it
+                                                     "keep_directory": "lmp"}}
+    data["output"] = {"directory": "."}      # keep_directory lies inside it
     case = tmp_path / "case.yaml"
     case.write_text(yaml.safe_dump(data))
     one, two = evaluate(case, 1), evaluate(case, 2)
@@ -51,7 +53,6 @@ def test_two_ranks_per_instance_give_the_one_rank_fracture_run(tmp_path):
     """A dynamic impact with bonds breaking: the same energies and broken bonds."""
     data = yaml.safe_load(open("cases/impact_fracture.yaml"))
     case = tmp_path / "impact.yaml"
-    data["output"] = {"directory": str(tmp_path / "out")}
     case.write_text(yaml.safe_dump(data))
     one, two = (evaluate(case, r, "--engine", "lammps", "--no-sensitivity") for r in (1, 2))
     impact = [r["simulations"]["impact"] for r in (one, two)]

@@ -65,10 +65,10 @@ def test_objective_decreases_and_volume_holds():
 def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     data = beam_dict(nelx=20, nely=6, units="SI")
     data["optimiser"] = {"max_iterations": 4}
-    data["output"] = {"directory": str(tmp_path / "out"), "dump_every": 2}
+    data["output"] = {"dump_every": 2}
     case = tmp_path / "beam.yaml"
     case.write_text(yaml.safe_dump(data))
-    assert main(["run", str(case), "--quiet"]) == 0
+    assert main(["run", str(case), "--quiet", "--out", str(tmp_path / "out")]) == 0
     out = tmp_path / "out"
     for f in ("history.csv", "result.json", "chi.npy", "design.png", "convergence.png",
               "stress.png", "final.lammpstrj", "final.vtu", "dumps/design.00000.lammpstrj",
@@ -97,7 +97,8 @@ def test_cli_run_writes_outputs_and_resumes(tmp_path, capsys):
     assert (out / "chi_thresholded.npy").is_file()
     assert "0-1 design not carried" in capsys.readouterr().out
     # resume continues to a larger iteration budget from the checkpoint
-    assert main(["run", str(case), "--quiet", "--resume", "--max-iter", "6"]) == 0
+    assert main(["run", str(case), "--quiet", "--resume", "--max-iter", "6",
+                 "--out", str(tmp_path / "out")]) == 0
     rows2 = read_history(out / "history.csv")
     assert len(rows2) == 7
     assert [r["objective"] for r in rows2[:5]] == [r["objective"] for r in rows]
@@ -109,10 +110,10 @@ def test_a_3d_run_draws_its_design_and_stress(tmp_path):
     """3D pictures: the solid particles in 3D axes, the hydrostatic stress likewise."""
     data = block_dict(nelx=6, nely=4, nelz=3)
     data["optimiser"] = {"max_iterations": 2}
-    data["output"] = {"directory": str(tmp_path / "out"), "dump_every": 0}
+    data["output"] = {"dump_every": 0}
     case = tmp_path / "block.yaml"
     case.write_text(yaml.safe_dump(data))
-    assert main(["run", str(case), "--quiet"]) == 0
+    assert main(["run", str(case), "--quiet", "--out", str(tmp_path / "out")]) == 0
     for f in ("design.png", "stress.png", "final.vtu"):
         assert (tmp_path / "out" / f).stat().st_size > 1000, f
 

@@ -32,11 +32,12 @@ def test_a_short_run_draws_without_warnings_and_states_its_units(tmp_path, itera
     """--max-iter 0 / 1: one or two evaluations still draw (no 'identical low and high ylims'
     or any other warning), and history.csv, result.json and the page carry the units."""
     data = beam_dict(nelx=12, nely=4, units="SI")
-    data["output"] = {"directory": str(tmp_path / "out"), "dump_every": 1}
+    data["output"] = {"dump_every": 1}
     case = write_case(tmp_path, data)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert main(["run", str(case), "--quiet", "--max-iter", str(iterations)]) == 0
+        assert main(["run", str(case), "--quiet", "--max-iter", str(iterations),
+                     "--out", str(tmp_path / "out")]) == 0
     out = tmp_path / "out"
     header = (out / "history.csv").read_text().splitlines()[0]
     assert header == "iteration,objective [J],volume_fraction,change,seconds [s],load [J]"
@@ -56,8 +57,9 @@ def test_a_short_run_draws_without_warnings_and_states_its_units(tmp_path, itera
 def test_headings_without_stated_units_stay_bare(tmp_path):
     """A case that states no units gets no guessed unit in its headings (wall time is s)."""
     data = beam_dict(nelx=10, nely=4)
-    data["output"] = {"directory": str(tmp_path / "out"), "dump_every": 0}
-    assert main(["run", str(write_case(tmp_path, data)), "--quiet", "--max-iter", "1"]) == 0
+    data["output"] = {"dump_every": 0}
+    assert main(["run", str(write_case(tmp_path, data)), "--quiet", "--max-iter", "1",
+                 "--out", str(tmp_path / "out")]) == 0
     assert (tmp_path / "out" / "history.csv").read_text().startswith(
         "iteration,objective,volume_fraction,change,seconds [s],load\n")
 
@@ -98,8 +100,8 @@ def interrupted_run(tmp_path, name="test-beam"):
     """A run on the reference engine interrupted after iteration 2, its folder."""
     data = beam_dict(nelx=16, nely=5, units="SI", name=name)
     data["optimiser"] = {"max_iterations": 20}
-    data["output"] = {"directory": str(tmp_path / "run"), "dump_every": 0}
-    case = parse_case(data, tmp_path / "beam.yaml")
+    data["output"] = {"dump_every": 0}
+    case = parse_case(data, tmp_path / "beam.yaml", {"output": {"directory": str(tmp_path / "run")}})
     model = Model.from_case(case)
     with ReferenceEngine() as eng:
         eng.setup(model)
@@ -149,9 +151,10 @@ def test_sigterm_leaves_a_page_of_the_run(tmp_path):
     of the last design evaluated are there."""
     data = beam_dict(nelx=40, nely=12, units="SI")
     data["optimiser"] = {"max_iterations": 500, "stop": ["change"], "tolerance": 0.0}
-    data["output"] = {"directory": str(tmp_path / "out"), "dump_every": 0}
+    data["output"] = {"dump_every": 0}
     case = write_case(tmp_path, data)
-    proc = subprocess.Popen([sys.executable, "-m", "deto_engines", "run", str(case), "--quiet"],
+    proc = subprocess.Popen([sys.executable, "-m", "deto_engines", "run", str(case), "--quiet",
+                             "--out", str(tmp_path / "out")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     history, t_end = tmp_path / "out" / "history.csv", time.monotonic() + 120
     while not (history.is_file() and len(history.read_text().splitlines()) >= 4):

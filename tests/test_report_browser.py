@@ -32,7 +32,7 @@ def small_beam(tmp_path):
     data["geometry"].update(nelx=30, nely=10)
     data["supports"][1]["select"]["nearest"] = [0.030, 0.0]
     data["simulations"][0]["loads"][0]["select"]["nearest"] = [0.015, 0.0078]
-    data["output"] = {"directory": str(tmp_path / "runs"), "dump_every": 1}
+    data["output"] = {"dump_every": 1}
     path = tmp_path / "beam.yaml"
     path.write_text(yaml.safe_dump(data))
     return path

@@ -239,6 +239,8 @@ def test_a_deck_runs_no_program_and_writes_nothing(tmp_path, run_here, line):
     ("subcomm 1", "lammps", "lammps"),
     ("opt_map_chi chimap_11.dat", "opt_map_chi /etc/hostname", "opt_map_chi"),
     ("subcomm 1", "opt_constraint mat1 avgchi scale 7.5", "avgchi"),
+    ("force force_group addforce", "force ${nelx} addforce", "group ID"),
+    ("force force_group addforce", 'force "a" addforce', "group ID"),
 ])
 def test_deck_values_are_checked_at_import(tmp_path, run_here, old, new, key):
     deck = deck_folder(tmp_path, deck_lines={old: new})
@@ -266,3 +268,78 @@ def test_import_never_overwrites_its_deck(tmp_path, run_here):
     assert rc == 2 and "overwrite" in err and named.read_text() == before
     rc, err = run_here("import-deto", named.name, "-o", "case.yaml")
     assert rc == 0, err
+
+
+@pytest.mark.parametrize("output", ["/tmp/deto-victim", "../outside", "a/../../outside",
+                                    "a\nb", ""])
+def test_a_case_file_writes_only_under_the_working_directory(tmp_path, run_here, output):
+    """output.directory from a file is a relative folder without '..'; --out (the user's own
+    choice) may name any place."""
+    case = write_case(tmp_path, small_case(output={"directory": output}))
+    rc, err = run_here("run", case, "--quiet", "--max-iter", "1")
+    assert rc == 2 and "output.directory" in err and "case.yaml" in err
+    assert not (tmp_path.parent / "outside").exists()
+    rc, err = run_here("run", case, "--quiet", "--max-iter", "1", "--out", tmp_path / "mine")
+    assert rc == 0, err
+
+
+def test_a_case_name_is_no_path(tmp_path, run_here):
+    case = write_case(tmp_path, small_case(name="../../../escaped"))
+    rc, err = run_here("run", case, "--quiet", "--max-iter", "1")
+    assert rc == 0, err
+    assert (tmp_path / "runs" / "escaped" / "result.json").is_file()
+    assert not (tmp_path.parent / "escaped").exists()
+
+
+def test_a_study_writes_only_under_the_working_directory(tmp_path, run_here):
+    write_case(tmp_path, small_case(optimiser={"max_iterations": 1}))
+    for output in ("/tmp/deto-victim-study", "../up"):
+        study = write_case(tmp_path, {"case": "case.yaml", "output": output, "variants": [
+            {"label": "a", "set": {}}]}, "study.yaml")
+        rc, err = run_here("study", study, "--quiet")
+        assert rc == 2 and "study.yaml" in err and "'output'" in err
+    study = write_case(tmp_path, {"case": "case.yaml", "name": "../../up", "variants": [
+        {"label": "a", "set": {}}]}, "study.yaml")
+    assert run_here("study", study, "--quiet")[0] == 0
+    assert (tmp_path / "runs" / "studies" / "up" / "summary.csv").is_file()
+
+
+@pytest.mark.parametrize("study", [{"case": 5}, {"case": ["a"]}, {"case": None},
+                                   {"case": "case.yaml", "output": 5},
+                                   {"case": "case.yaml", "engine": ["x"]},
+                                   {"case": "case.yaml", "parameter": 5, "values": [1]},
+                                   {"case": "case.yaml", "variants": [{"label": "a",
+                                                                       "set": {1: 2}}]}])
+def test_study_values_of_the_wrong_kind_are_bad_input(tmp_path, run_here, study):
+    write_case(tmp_path, small_case())
+    rc, err = run_here("study", write_case(tmp_path, study, "study.yaml"), "--quiet")
+    assert rc == 2 and "study.yaml" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_link_in_the_output_folder_is_refused(tmp_path, run_here):
+    """A folder unpacked from an archive may hold links: a run would write through them."""
+    victim = tmp_path / "victim.npy"
+    victim.write_text("keep me\n")
+    out = tmp_path / "out"
+    (out / "dumps").mkdir(parents=True)
+    (out / "dumps" / "design.00000.lammpstrj").symlink_to(victim)
+    case = write_case(tmp_path, small_case())
+    rc, err = run_here("run", case, "--quiet", "--max-iter", "1", "--out", out)
+    assert rc == 2 and "symbolic link" in err and "design.00000.lammpstrj" in err
+    assert victim.read_text() == "keep me\n"
+
+
+def test_simulation_names_make_plain_file_and_field_names(tmp_path, run_here):
+    data = small_case()
+    data["simulations"][0]["name"] = 's/../../x"<b>&\'c'
+    case = write_case(tmp_path, data)
+    rc, err = run_here("run", case, "--quiet", "--max-iter", "1", "--out", tmp_path / "out")
+    assert rc == 0, err
+    import xml.etree.ElementTree as ET
+    ET.parse(tmp_path / "out" / "final.vtu")               # well-formed XML
+    rc, err = run_here("sensitivity-check", case, "--load-factors", "1", "--iterations", "0",
+                       "--out", tmp_path / "check")
+    assert rc == 0, err
+    assert list((tmp_path / "check").glob("eq4.2-x1-it0-*.png"))
+    for above in (tmp_path, tmp_path.parent, tmp_path.parent.parent):
+        assert not [p for p in above.iterdir() if p.suffix == ".png"], above

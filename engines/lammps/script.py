@@ -1,8 +1,10 @@
 """Run the geometry part of a LAMMPS input (a DETO_3D deck's `lammps` lines) in LAMMPS itself and
 read back what it built: positions, atom types and the members of every group."""
+import re
+
 import numpy as np
 
-from deto_engines.errors import EngineError, EngineUnavailable
+from deto_engines.errors import DetoError, EngineError, EngineUnavailable
 from deto_engines.mpi import self_communicator
 
 from .library import load_lammps
@@ -38,7 +40,14 @@ def run_script(commands, groups=()):
         types = np.array(lmp.numpy.extract_atom("type")[:n])[order]
         masks = {}
         for g in groups:
-            lmp.command(f"variable deto_in_{g} atom gmask({g})")
+            if not re.fullmatch(r"[A-Za-z0-9_]{1,64}", g):
+                raise DetoError(f"the deck names a group {g[:60]!r}: a LAMMPS group ID is "
+                                "letters, digits and underscores")
+            try:
+                lmp.command(f"variable deto_in_{g} atom gmask({g})")
+            except Exception as e:
+                raise EngineError("lammps", f"group '{g}' of the deck's loads and supports: {e}",
+                                  "define the group in the deck's lammps lines") from None
             masks[g] = np.array(lmp.numpy.extract_variable(f"deto_in_{g}", None, 1)[:n])[order] > 0
         return x, types, masks, dim, ids[order]
     finally:
