@@ -70,8 +70,15 @@ def _case(sp):
     sp.add_argument("case", help="case file (YAML)")
 
 
+def name(text):
+    """argparse type: a name (of an engine, a simulation): not empty."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("a name, got an empty one")
+    return text
+
+
 def _engine(sp, what="the engine to run on (default: the case's engine)"):
-    sp.add_argument("--engine", help=what)
+    sp.add_argument("--engine", type=name, help=what)
     sp.add_argument("--engine-option", action="append", metavar="KEY=VALUE",
                     help="engine option (repeatable; VALUE parsed as YAML, e.g. accuracy=1e-8)")
 
@@ -184,8 +191,10 @@ def _curve(sub):
     _case(c)
     _engine(c)
     _chi(c)
-    c.add_argument("--simulation", help="static simulation to follow (default: the first)")
-    c.add_argument("--steps", type=whole(1), default=20, help="load increments (default 20)")
+    c.add_argument("--simulation", type=name,
+                   help="static simulation to follow (default: the first)")
+    c.add_argument("--steps", type=whole(1, 100_000), default=20,
+                   help="load increments (default 20, at most 100000)")
     c.add_argument("--to", type=float, default=1.0,
                    help="final load as a multiple of the case's (default 1)")
     _out(c, "<output.directory>/curve")

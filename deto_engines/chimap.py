@@ -131,6 +131,8 @@ def read_materials(path):
             rows.append(line.split())
     if columns is None or columns[:3] != ["chi", "material", "type"]:
         raise ValueError(f"{path}: no 'PROPERTIES: chi material type ...' header line")
+    if len(set(columns)) != len(columns):
+        raise ValueError(f"{path}: the PROPERTIES columns {columns} name a column twice")
     if any(len(r) != len(columns) for r in rows):
         raise ValueError(f"{path}: every row needs the {len(columns)} columns {columns}")
     names = list(dict.fromkeys(r[1] for r in rows))
@@ -143,6 +145,9 @@ def read_materials(path):
         try:
             props = {c: np.array([float(r[k]) for r in mine]) for k, c in enumerate(columns)
                      if c not in ("chi", "material")}
+            bad = [c for c, v in props.items() if not np.isfinite(v).all()]
+            if bad:
+                raise ValueError(f"column {bad[0]} holds a value that is not a finite number")
             out[name] = ChiMap([float(r[0]) for r in mine], props)
         except ValueError as e:
             raise ValueError(f"{path}: material {name}: {e}") from None

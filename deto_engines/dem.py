@@ -43,6 +43,8 @@ class DemEngine(Engine):
         "warm_start": True,          # start from the previous design's equilibrium
     }
     option_choices = dict(SolverOptions.CHOICES)
+    # relative tolerances (of the load): a loose one would pass a result far from equilibrium
+    option_ranges = {"accuracy": (0.0, 1e-2), "max_error": (0.0, 1e-2), "warm_strain": (0.0, 1.0)}
 
     def __init__(self, **options):
         super().__init__(**options)

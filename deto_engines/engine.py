@@ -150,6 +150,7 @@ class Engine(ABC):
     default_options = {}
 
     option_choices = {}     # option -> the values it may take
+    option_ranges = {}      # option -> (lo, hi): a number in (lo, hi] (None allowed if default)
     program_options = frozenset()   # options that start programs or run raw engine commands
 
     def __init__(self, **options):
@@ -223,6 +224,11 @@ class Engine(ABC):
         elif isinstance(default, list):
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
                 expected = "a list of strings"
+        if not expected and key in self.option_ranges and value is not None:
+            lo, hi = self.option_ranges[key]
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not number or not lo < value <= hi:
+                expected = f"a number in ({lo:g}, {hi:g}]"
         if expected:
             raise UnsupportedCase(f"engine '{self.name}': option {key} (engine.options.{key} "
                                   f"or --engine-option {key}=...): expected {expected}, got "

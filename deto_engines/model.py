@@ -244,6 +244,9 @@ class Model:
         return model
 
 
+MAX_EXTENT = 1e7      # diameters across: beyond, bond lengths lose their digits in double
+
+
 def _particles(case):
     """(positions, diameters, dim, domain volume) of the case's lattice or particle file."""
     g = case.geometry
@@ -259,6 +262,13 @@ def _particles(case):
             raise CaseError(case.path, "geometry.file", "a CSV of x,y[,z][,diameter]", str(e))
     if diam is None:
         diam = np.full(len(pos), g.diameter)
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = np.ptp(pos, axis=0) + float(np.max(diam))
+    if not (np.isfinite(span).all() and span.max() < MAX_EXTENT * float(np.max(diam))):
+        raise CaseError(case.path, "geometry.file" if g.lattice == "file" else
+                        "geometry.diameter", f"a body within {MAX_EXTENT:.0e} particle "
+                        "diameters on every axis (finite coordinates and diameter)",
+                        f"extent {span.tolist()}")
     if g.lattice == "file":
         _check_particles(case.path, pos, diam, g.diameter)
         volume = float(np.prod(pos.max(0) - pos.min(0) + diam.max()))

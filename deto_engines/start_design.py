@@ -43,6 +43,8 @@ def read_dump_design(path):
     except (IndexError, ValueError):
         raise ValueError("'ITEM: NUMBER OF ATOMS' is not followed by a count") from None
     names = lines[head].split()[2:]
+    if len(set(names)) != len(names):
+        raise ValueError(f"its ATOMS columns {names} name a column twice")
     missing = [c for c in ("x", "y", "chi") if c not in names]
     if missing:
         raise ValueError(f"its ATOMS columns {names} lack {missing}")

@@ -130,6 +130,7 @@ def test_devices_fifos_and_symlink_loops_are_not_inputs(tmp_path, deto):
 @pytest.mark.parametrize("rows", ["x,y\n0,0\n0.001,nan\n", "x,y\n0,0\ninf,0\n",
                                   "x,y,x\n0,0,0\n0.001,0,0\n",
                                   "x,y\n0,0\n0.001,0\n0.0010001,0\n",          # a duplicate
+                                  "x,y\n0,0\n1e308,0\n-1e308,0\n",              # overflows
                                   "x,y,diameter\n0,0,0.001\n0.001,0,1.0\n"])    # 1000 D
 def test_particle_files_hold_finite_distinct_columns(tmp_path, deto, rows):
     (tmp_path / "p.csv").write_text(rows)
@@ -143,17 +144,23 @@ def test_start_designs_that_are_truncated_out_of_range_or_coincident(tmp_path, d
     (tmp_path / "nan.lammpstrj").write_text(dump)
     (tmp_path / "cut.lammpstrj.gz").write_bytes(gzip.compress(dump.encode() * 50)[:40])
     (tmp_path / "seven.lammpstrj").write_text(dump.replace("nan", "7"))
+    (tmp_path / "twice_named.lammpstrj").write_text(dump.replace("nan", "0.5").replace(
+        "id x y chi", "id x y chi chi").replace(" 0.5\n", " 0.5 0.5\n"))
     (tmp_path / "twice.lammpstrj").write_text(dump.replace("nan", "0.2").replace("2 1 0", "2 0 0"))
-    for name in ("nan.lammpstrj", "cut.lammpstrj.gz", "seven.lammpstrj", "twice.lammpstrj"):
+    for name in ("nan.lammpstrj", "cut.lammpstrj.gz", "seven.lammpstrj", "twice.lammpstrj",
+                 "twice_named.lammpstrj"):
         data = with_("design.initial", {"file": name})
         rc, err = deto("evaluate", case_file(tmp_path, data))
         refused(rc, err, "case.yaml", "design.initial.file", name)
 
 
-@pytest.mark.parametrize("levels", ["0.001 3.0", "0.001 nan"])
-def test_chi_map_levels_lie_in_0_1(tmp_path, deto, levels):
-    rows = "\n".join(f"{v} homo {k + 1}" for k, v in enumerate(levels.split()))
-    (tmp_path / "chimap.dat").write_text(f"num_mat 1\nPROPERTIES: chi material type\n{rows}\n")
+@pytest.mark.parametrize("levels, header, extra", [
+    ("0.001 3.0", "chi material type", ""), ("0.001 nan", "chi material type", ""),
+    ("0.001 1.0", "chi material type type", " 1"), ("0.001 1.0", "chi material type mass",
+                                                    " nan")])
+def test_chi_map_levels_lie_in_0_1(tmp_path, deto, levels, header, extra):
+    rows = "\n".join(f"{v} homo {k + 1}{extra}" for k, v in enumerate(levels.split()))
+    (tmp_path / "chimap.dat").write_text(f"num_mat 1\nPROPERTIES: {header}\n{rows}\n")
     rc, err = deto("evaluate", case_file(tmp_path, with_("design.chi_map",
                                                          {"file": "chimap.dat"})))
     refused(rc, err, "case.yaml", "design.chi_map")
@@ -233,3 +240,15 @@ def test_a_load_too_small_for_double_precision_is_refused(tmp_path, deto):
     rc, err = deto("evaluate", case_file(tmp_path, data), "--no-sensitivity")
     assert rc == 2 and "no strain energy that double precision holds" in err, err
     assert "internal error" not in err
+
+
+@pytest.mark.parametrize("engine, option", [
+    ("lammps", "force_tolerance=1e308"), ("lammps", "dmax=0"), ("liggghts", "timeout=1e308"),
+    ("liggghts", "dmax=0"), ("yade", "request_timeout=abc"), ("yade", "request_timeout=-5"),
+    ("reference", "accuracy=1e300"), ("reference", "max_error=0.5")])
+def test_engine_options_out_of_range_are_refused(tmp_path, deto, engine, option):
+    """A tolerance of the size of the load would pass a state far from equilibrium; a timeout
+    past what a clock holds, or a step limit of 0, would never end."""
+    rc, err = deto("evaluate", case_file(tmp_path, BASE), "--engine", engine,
+                   "--engine-option", option, "--no-sensitivity")
+    refused(rc, err, option.split("=")[0], "a number in")

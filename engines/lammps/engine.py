@@ -73,6 +73,7 @@ class LammpsEngine(DemEngine):
     }
 
     program_options = {"commands"}     # options that make a case file code (registry)
+    option_ranges = {**DemEngine.option_ranges, "force_tolerance": (0.0, 1e-2), "dmax": (0.0, 1e3)}
     option_choices = {**DemEngine.option_choices, "static_solver": {"newton", "minimize"},
                       "min_style": {"fire", "cg", "quickmin", "sd", "hftn"},
                       "line_search": {"backtrack", "quadratic", "forcezero"}}

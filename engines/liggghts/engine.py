@@ -74,6 +74,8 @@ class LiggghtsEngine(DemEngine):
 
     program_options = {"commands", "executable"}     # options that make a case file code (registry)
     option_choices = {**DemEngine.option_choices, "static_solver": {"newton", "minimize"}}
+    option_ranges = {**DemEngine.option_ranges, "force_tolerance": (0.0, 1e-2),
+                     "timeout": (0.0, 1e6), "dmax": (0.0, 1e3)}
 
     @classmethod
     def availability(cls):

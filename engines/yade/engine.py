@@ -77,6 +77,8 @@ class YadeEngine(DemEngine):
 
     program_options = {"python", "yade_path"}     # options that make a case file code (registry)
     option_choices = {**DemEngine.option_choices, "static_solver": {"newton", "relaxation"}}
+    option_ranges = {**DemEngine.option_ranges, "force_tolerance": (0.0, 1e-2),
+                     "request_timeout": (0.0, 1e6), "wall_seconds": (0.0, 1e6)}
 
     @classmethod
     def availability(cls):
