@@ -453,6 +453,11 @@ def _design_arrays(case, n, pick):
     fixed_chi = np.full(n, np.nan)
     for i, (sel, chi, _) in enumerate(case.design.fixed):
         idx = pick(sel, f"design.fixed[{i}].select")
+        clash = idx[~np.isnan(fixed_chi[idx]) & (fixed_chi[idx] != chi)]
+        if len(clash):
+            raise CaseError(case.path, f"design.fixed[{i}]", "entries that give a particle one "
+                            "chi", f"particle {clash[0] + 1}: chi {fixed_chi[clash[0]]:g} and "
+                            f"{chi:g}")
         design_mask[idx] = False
         fixed_chi[idx] = chi
     if not design_mask.any():

@@ -57,10 +57,11 @@ def read_input(path, source=None, key="(file)", expected="a readable file"):
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except OSError as e:
         raise CaseError(source, key, expected, f"{path} ({e.strerror or e})") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise CaseError(source, key, f"{expected} (a regular file, not a FIFO, device or "
+                        "folder)", str(path))
     with os.fdopen(fd, "rb") as fh:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise CaseError(source, key, f"{expected} (a regular file, not a FIFO, device or "
-                            "folder)", str(path))
         data = fh.read(MAX_INPUT_BYTES + 1)
     if len(data) > MAX_INPUT_BYTES:
         raise CaseError(source, key, f"{expected} of at most {MAX_INPUT_BYTES:,} bytes",
@@ -145,7 +146,9 @@ def unsafe_text(text, formula=False):
     none). formula=True allows && || and immediate $(...) expressions, which LAMMPS
     evaluates as formulas."""
     found = (_UNSAFE_FORMULA if formula else _UNSAFE).search(text)
-    return found.group(0) if found else None
+    if found:
+        return found.group(0)
+    return next((c for c in text if not c.isprintable()), None)   # \v, \f, U+2028, ...
 
 
 def engine_text(text, source, key, formula=False):

@@ -12,6 +12,7 @@ import yaml
 
 from conftest import beam_dict
 from deto_engines.cli import main
+from deto_engines.registry import engine_class
 
 BASE = beam_dict(nelx=8, nely=3)
 
@@ -252,3 +253,26 @@ def test_engine_options_out_of_range_are_refused(tmp_path, deto, engine, option)
     rc, err = deto("evaluate", case_file(tmp_path, BASE), "--engine", engine,
                    "--engine-option", option, "--no-sensitivity")
     refused(rc, err, option.split("=")[0], "a number in")
+
+
+def test_a_folder_is_no_case_study_or_deck(tmp_path, deto):
+    (tmp_path / "folder").mkdir()
+    for argv in (["evaluate", "folder"], ["study", "folder"], ["import-deto", "folder"]):
+        rc, err = deto(*argv)
+        refused(rc, err, "folder", "not a FIFO, device or folder")
+
+
+def test_two_fixed_entries_may_not_disagree_on_a_particle(tmp_path, deto):
+    data = with_("design.fixed", [{"select": {"ids": [1, 2]}, "chi": 0.5},
+                                  {"select": {"ids": [2]}, "chi": 0.7}])
+    rc, err = deto("evaluate", case_file(tmp_path, data), "--no-sensitivity")
+    refused(rc, err, "design.fixed[1]", "particle 2")
+
+
+@pytest.mark.skipif(not engine_class("lammps").availability()[0], reason="LAMMPS is not "
+                    "installed here")
+@pytest.mark.parametrize("char", ["\x0b", "\x0c", "\x85", "\u2028"])
+def test_invisible_line_breaks_never_reach_lammps(tmp_path, deto, char):
+    data = with_("engine", {"name": "lammps", "options": {"min_modify": f"dmax 0.1{char}x"}})
+    rc, err = deto("evaluate", case_file(tmp_path, data), "--no-sensitivity")
+    refused(rc, err, "min_modify")

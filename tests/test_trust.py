@@ -241,6 +241,8 @@ def test_a_deck_runs_no_program_and_writes_nothing(tmp_path, run_here, line):
     ("subcomm 1", "opt_constraint mat1 avgchi scale 7.5", "avgchi"),
     ("force force_group addforce", "force ${nelx} addforce", "group ID"),
     ("force force_group addforce", 'force "a" addforce', "group ID"),
+    ("read_potentials potfile_11.dat", "read_potentials lshape.dat", "potential file"),
+    ("objective_function v_c1", "objective_function e*v_c1", "objective_function"),
 ])
 def test_deck_values_are_checked_at_import(tmp_path, run_here, old, new, key):
     deck = deck_folder(tmp_path, deck_lines={old: new})
