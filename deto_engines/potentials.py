@@ -1,4 +1,4 @@
-"""Bond potentials of METHOD.md (Table 4.3) as functions of the stretch s = r - r0.
+"""Bond potentials of the thesis (Table 4.3) as functions of the stretch s = r - r0.
 
 Each potential is U(s) = k * g(s) with the penalised intensity k = k0 chi_i^p chi_j^p;
 `energy`, `force` (dU/ds, positive in tension) and `stiffness` (d2U/ds2) return g, g', g''.
