@@ -103,6 +103,7 @@ def deto2d_case(path, lines, name, stem):
             "simulations": [_simulation(deck)],
             "optimiser": _optimiser(deck),
             "output": {"directory": f"runs/{stem}", "dump_every": 10}}
+    _hold_drift(deck, data["supports"], data["simulations"][0]["loads"])
     deck.defaults += [("engine", "reference", "DETO_2D solves with its own code: any engine "
                        "runs the case"),
                       ("output", data["output"], "DETO_2D's dump and thermo files are its own")]
@@ -249,6 +250,24 @@ def _supports(deck):
     for particle, axes in sorted(_per_particle(deck, "fix").items()):
         groups.setdefault(tuple(sorted(axes)), []).append(particle + 1)
     return [{"select": {"ids": ids}, "fix": list(axes)} for axes, ids in groups.items()]
+
+
+def _hold_drift(deck, supports, loads):
+    """An axis no support or imposed displacement holds, with loads that sum to 0 along it
+    (DETO_2D's beam on rollers), leaves the body free to drift: DETO_2D's damped dynamics
+    stand still regardless, a static solve finds no unique answer. Holding that axis at one
+    supported particle removes only the drift (the reactions along it are 0)."""
+    for k, axis in enumerate(AXES):
+        held = any(axis in s["fix"] for s in supports) or \
+            any(ld.get("displacement", [None] * 2)[k] is not None for ld in loads)
+        net = sum(ld.get("force", [0.0] * 2)[k] for ld in loads)
+        if held or net != 0:
+            continue
+        particle = supports[0]["select"]["ids"][0] if supports else 1
+        supports.append({"select": {"ids": [particle]}, "fix": [axis]})
+        deck.defaults.append((f"supports[{len(supports) - 1}]", supports[-1],
+                              f"nothing holds {axis} and the loads sum to 0 along it: particle "
+                              f"{particle} holds {axis} against drift alone (reaction 0)"))
 
 
 def _simulation(deck):

@@ -648,3 +648,22 @@ def test_imported_example_decks_run(tmp_path, monkeypatch, capsys, folder, deck,
     if run:
         assert main(["run", "case.yaml", "--max-iter", "2", "--out", "run", "--quiet"]) == 0
         assert (tmp_path / "run" / "result.json").is_file()
+
+
+def test_a_deto2d_beam_on_rollers_is_held_against_drift_alone(tmp_path):
+    """DETO_2D's own test_cases/beam.dat rests on two rollers (fix y only): its damped dynamics
+    stand still, a static solve has no unique answer. One particle holds x (listed with its
+    reason), which changes nothing else: the reaction along x is 0."""
+    text = (DETO2D / "beam.dat").read_text().replace("fix x 0\n", "")
+    imp = imported(tmp_path, "beam.dat", text, data=DETO2D)
+    assert imp.data["supports"][-1] == {"select": {"ids": [1]}, "fix": ["x"]}
+    assert any(key == "supports[1]" and "drift" in why for key, _, why in imp.defaults)
+    model, chi = _model_and_start(tmp_path, "beam")
+    with deto.create_engine("reference", {}) as eng:
+        eng.setup(model)
+        ev = eng.evaluate(chi)
+    pinned = imported(tmp_path / "pinned", "beam.dat", data=DETO2D)      # x held at 1 anyway
+    assert pinned.data["supports"][0]["fix"] == ["x", "y"]
+    res = ev.results["load"]
+    assert res.reaction is None or abs(res.reaction[0, 0]) < 1e-9 * 0.01
+    assert deto.combine(model, ev, sensitivities=False)[0] > 0

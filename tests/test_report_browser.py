@@ -61,11 +61,16 @@ def links(page):
             if not h.startswith(("http", "data:", "#"))]
 
 
+ENGINES = ("reference", "lammps", "yade", "liggghts")
+
+
 def test_report_pages_load_in_a_browser_with_their_pictures(tmp_path):
-    if not engine_class("lammps").availability()[0]:
-        pytest.skip("LAMMPS is not installed: pip install '.[lammps]'")
+    missing = [e for e in ENGINES if not engine_class(e).availability()[0]]
+    if missing:
+        pytest.skip(f"engines {missing} are not installed (the README's test command installs "
+                    "them)")
     case = small_beam(tmp_path)
-    for engine in ("reference", "lammps"):
+    for engine in ENGINES:
         assert main(["run", str(case), "--engine", engine, "--out", str(tmp_path / engine),
                      "--max-iter", "3", "--quiet"]) == 0
     assert main(["compare", str(case), "--engines", "reference,lammps", "--evaluate-only",
@@ -76,7 +81,7 @@ def test_report_pages_load_in_a_browser_with_their_pictures(tmp_path):
                                      "design.volume_fraction", "values": [0.5, 0.6]}))
     assert main(["study", str(study), "--out", str(tmp_path / "study"), "--max-iter", "2",
                  "--quiet"]) == 0
-    for engine in ("reference", "lammps"):
+    for engine in ENGINES:
         dom, images = browse(tmp_path / engine / "report.html", tmp_path)
         assert f"simply-supported-beam on {engine}" in dom
         assert set(images) >= {"design", "0-1 design", "hydrostatic stress",
