@@ -7,7 +7,7 @@ RESULTS = validation/results
 STUDIES = penalty filter volume-fraction mesh geometric-nonlinearity material-nonlinearity \
           material-nonlinearity-30x15 settlement doubly-fixed-beam impact-fracture \
           impact-fracture-45x15
-RUNS = simply-supported-beam pinned-beam l-shape two-load-cantilever
+RUNS = simply-supported-beam simply-supported-beam-lammps pinned-beam l-shape two-load-cantilever
 
 .PHONY: validate validate-fast results
 validate-fast:
@@ -16,6 +16,7 @@ validate-fast:
 
 validate: validate-fast
 	$(DETO) run cases/simply_supported_beam.yaml --quiet
+	$(DETO) run cases/simply_supported_beam.yaml --engine lammps --quiet --out runs/simply-supported-beam-lammps
 	$(DETO) run cases/pinned_beam.yaml --quiet
 	$(DETO) run cases/l_shape.yaml --quiet
 	$(DETO) compare cases/l_shape_deto.yaml --engines reference,lammps,yade,liggghts

@@ -1,5 +1,6 @@
 """The docs are held to the code: the annotated case example is a case, every engine option is
 documented, and keys that do nothing are reported."""
+import json
 import logging
 import re
 from pathlib import Path
@@ -403,3 +404,17 @@ def test_the_hard_design_table_is_the_committed_result():
     sample = before["designs"]["DETO_3D sample_input.dat"]["reference"]
     assert f"{sample['objective']:.2f} J at {100 * sample['max_bond_strain']:.0f} % bond strain" \
         in text
+
+
+def test_the_main_jobs_times_are_the_committed_runs():
+    """README's and docs/validation.md's wall times of the simply supported beam are those of
+    the committed run results (make validate regenerates them)."""
+    results = DOCS.parent / "validation" / "results"
+    ref = json.loads((results / "run-simply-supported-beam.json").read_text())
+    lmp = json.loads((results / "run-simply-supported-beam-lammps.json").read_text())
+    assert ref["engine"] == "reference" and lmp["engine"] == "lammps"
+    readme = (DOCS.parent / "README.md").read_text()
+    assert f"took {lmp['wall_seconds']:.1f} s" in readme
+    assert f"| {ref['wall_seconds']:.1f} s | {lmp['wall_seconds']:.1f} s |" in \
+        (DOCS / "validation.md").read_text()
+    assert lmp["final_objective"] == pytest.approx(ref["final_objective"], rel=1e-9)
