@@ -186,6 +186,8 @@ def _logical_lines(deck, path):
         if pending.strip():
             out.append((f"{Path(path).name}:{start}", pending.strip()))
         pending, start = "", None
+    if pending.strip():           # the file ends inside a continued line: LAMMPS would run it
+        out.append((f"{Path(path).name}:{start}", pending.strip()))
     deck.lines += out
     return out
 

@@ -667,3 +667,12 @@ def test_a_deto2d_beam_on_rollers_is_held_against_drift_alone(tmp_path):
     res = ev.results["load"]
     assert res.reaction is None or abs(res.reaction[0, 0]) < 1e-9 * 0.01
     assert deto.combine(model, ev, sensitivities=False)[0] > 0
+
+
+def test_a_continued_last_line_is_not_lost(tmp_path):
+    """A deck that ends inside a continued line (a trailing &) keeps that line: translated or
+    listed, like every other."""
+    text = (DATA / "lshape.dat").read_text().rstrip("\n") + "\nopt_constraint nosuch avgchi &\n"
+    imp = imported(tmp_path, "lshape.dat", text)
+    last = len(text.splitlines())
+    assert any(no == f"lshape.dat:{last}" and "nosuch" in t for no, t, _ in imp.untranslated)
