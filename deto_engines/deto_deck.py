@@ -543,6 +543,9 @@ def _case(deck, path, out, run_script):
         except ValueError as e:          # run as given: a table, finite differences
             deck.skip(deck.potfile.name, "read_potentials", f"{e}: run as given "
                       "(interaction.table, finite-difference sensitivities)")
+            if not pot.bond_coeffs:
+                raise CaseError(deck.path, "read_potentials", "a potential file with bond_coeff "
+                                f"lines (bonded particles): {e}", deck.potfile.name) from None
             interaction["table"] = f"{stem}_potfile.dat"
             interaction["k0"] = 2.0 * max(k for k, _ in pot.bond_coeffs.values())
         if pot.cutoff:

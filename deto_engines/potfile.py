@@ -65,9 +65,9 @@ def read_potfile(path):
             pot.cutoff = (rmin, rmax)
         else:
             pot.unread.append((no, raw.strip(), "not a pair, group, bond or create_bonds line"))
-    if not pot.bond_coeffs or not pot.pairs:
-        raise ValueError(f"{path}: no bond_coeff and create_bonds lines: not a DETO potential "
-                         "file")
+    if not (pot.bond_coeffs or pot.pairs or pot.pair_style or pot.bond_style):
+        raise ValueError(f"{path}: no pair_style, bond_style, bond_coeff or create_bonds line: "
+                         "not a DETO potential file")
     missing = sorted({bt for bt in pot.pairs.values() if bt not in pot.bond_coeffs})
     if missing:
         raise ValueError(f"{path}: create_bonds uses bond types {missing} without bond_coeff")
