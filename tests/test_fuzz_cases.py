@@ -200,3 +200,59 @@ def test_command_line_values_end_cleanly(tmp_path, capsys, monkeypatch, command,
         assert rc in (0, 2) and "internal error" not in capsys.readouterr().err, (argv,)
     _no_escape(tmp_path)
 
+
+
+DECK = Path(__file__).parent / "data" / "deto3d"
+DECK_FUZZ = FAST
+
+
+@pytest.mark.skipif(not __import__("deto_engines.registry", fromlist=["x"])
+                    .engine_class("lammps").availability()[0],
+                    reason="LAMMPS is not installed here: import-deto builds decks in it")
+@DECK_FUZZ
+@given(st.integers(0, 200), st.integers(0, 12), HOSTILE_TEXT, st.booleans())
+def test_decks_with_any_word_changed_end_cleanly(tmp_path_factory, capsys, line, word, text,
+                                                 insert):
+    """The L-shape deck (deck or LAMMPS file) with one word replaced or one line inserted:
+    an import ends as a case or as exit 2, runs nothing and writes only its case."""
+    import shutil
+    _tried("deck lines")
+    tmp_path = tmp_path_factory.mktemp("deck")
+    src = tmp_path / "deck"
+    shutil.copytree(DECK, src)
+    files = [src / "lshape.dat", src / "in.lshape_lmp"]
+    target = files[line % 2]
+    lines = target.read_text().splitlines()
+    k = line % len(lines)
+    if insert:
+        lines.insert(k, text)
+    else:
+        words = lines[k].split() or [""]
+        words[word % len(words)] = text
+        lines[k] = " ".join(words)
+    target.write_text("\n".join(lines) + "\n")
+    before = {p.name for p in tmp_path.parent.iterdir()}
+    rc = main(["import-deto", str(src / "lshape.dat"), "-o", str(tmp_path / "out" / "c.yaml")])
+    err = capsys.readouterr().err
+    assert rc in (0, 2) and "internal error" not in err, (target.name, k, text, err)
+    _no_escape(tmp_path)
+    assert {p.name for p in tmp_path.parent.iterdir()} == before
+    assert {p.name for p in tmp_path.iterdir()} <= {"deck", "out"}
+
+
+@FAST
+@given(st.sampled_from(["case", "name", "engine", "output", "parameter", "values", "variants",
+                        "fit"]), ANY_VALUE)
+def test_study_files_with_any_value_end_cleanly(tmp_path_factory, key, value):
+    """A study file with one key of any value: read, or refused naming the file."""
+    from deto_engines.study import load_study
+    _tried("study values")
+    tmp_path = tmp_path_factory.mktemp("study")
+    (tmp_path / "case.yaml").write_text(yaml.safe_dump(BASE))
+    study = {"case": "case.yaml", "parameter": "design.penalty", "values": [2, 3], key: value}
+    path = tmp_path / "study.yaml"
+    path.write_text(yaml.safe_dump(study))
+    try:
+        load_study(path)
+    except CaseError as e:
+        assert "study.yaml" in str(e) or "case" in str(e), (key, value, e)
