@@ -18,7 +18,8 @@ from .case import load_case, load_yaml
 from .errors import DetoError
 from .model import Model
 from .output import output_lock, result_warnings
-from .registry import ALLOW_PROGRAMS, describe_engines, engine_class, engine_for_case, engine_names
+from .registry import ALLOW_PROGRAMS, describe_engines, engine_class, engine_for_case, \
+    engine_names, script_runner
 from .trust import input_file
 from .units import objective_dimension
 
@@ -233,7 +234,7 @@ def cmd_engines(args):
 def cmd_import_deto(args):
     from .deto_deck import case_name, flow, import_deck
     out = Path(args.out or f"{case_name(args.deck)}.yaml")
-    imported = import_deck(args.deck, out, engine_class("lammps").run_script)
+    imported = import_deck(args.deck, out, script_runner("LAMMPS input"))
     for no, text, why in imported.untranslated:
         print(f"not translated: {no}: {text}\n    ({why})")
     for key, value, why in imported.defaults:
@@ -265,13 +266,13 @@ def main(argv=None):
     except RuntimeError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    if group is not None and group.rank > 0:      # runs its leader's LAMMPS with it
-        return engine_class("lammps").follow(group)
+    if group is not None and group.rank > 0:      # runs its leader's engine with it
+        return mpi.wait_for_leader(group, engine_class)
     if comm is not None and comm.rank > 0:
         try:
             return pools.serve(comm)
         finally:
-            engine_class("lammps").stop_followers(group)
+            mpi.stop_group(group)
     try:
         return COMMANDS[args.command](args)
     except DetoError as e:
@@ -294,6 +295,5 @@ def main(argv=None):
     finally:
         if comm is not None:
             pools.stop_workers(comm)
-        if group is not None:
-            engine_class("lammps").stop_followers(group)
+        mpi.stop_group(group)
 

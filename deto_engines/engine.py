@@ -61,6 +61,8 @@ class Capabilities:
     quantities: str | None = None        # the language of engine quantities, e.g. "LAMMPS variable"
     damping: bool = False                # viscous damping in dynamic runs (simulation.damping)
     level_columns: frozenset = frozenset()   # chi-map columns applied per level in dynamic runs
+    spans_ranks: bool = False            # one instance over a --ranks-per-engine group (follow)
+    scripts: str | None = None           # the input language run_script takes, e.g. "LAMMPS input"
 
     def problems(self, model, simulations=None):
         """Human-readable list of what `model` needs and these capabilities lack, for its
@@ -153,6 +155,18 @@ class Engine(ABC):
     option_ranges = {}      # option -> (lo, hi): a number in (lo, hi] (None allowed if default)
     program_options = frozenset()   # options that start programs or run raw engine commands
 
+    def __init_subclass__(cls, **kwargs):
+        """A backend declares only its own options, choices, ranges and program options; its
+        bases' are merged in (its own win), so a DemEngine backend keeps the static solver's."""
+        super().__init_subclass__(**kwargs)
+        for attr in ("default_options", "option_choices", "option_ranges"):
+            merged = {}
+            for base in reversed(cls.__mro__):
+                merged.update(base.__dict__.get(attr, {}))
+            setattr(cls, attr, merged)
+        cls.program_options = frozenset().union(
+            *(base.__dict__.get("program_options", ()) for base in cls.__mro__))
+
     def __init__(self, **options):
         unknown = set(options) - set(self.default_options)
         if unknown:
@@ -193,8 +207,24 @@ class Engine(ABC):
                                   "not support " + "; ".join(problems))
 
     def close(self):
-        """Release processes, files and libraries. Safe to call twice."""
+        """Release processes, files and libraries. Safe to call twice. A backend releases its
+        own, then calls super().close() (which removes the engine folder)."""
         self._remove_workdir()
+
+    # --- hooks a backend may provide --------------------------------------------------------
+    @classmethod
+    def follow(cls, group):
+        """Run on the non-leading ranks of a --ranks-per-engine group whose leader announced
+        this engine (deto_engines.mpi.lead_group): take part in the leader's instances until
+        it sends stop, then return 0. Engines with Capabilities.spans_ranks provide it."""
+        raise NotImplementedError(f"engine '{cls.name}' does not span ranks")
+
+    @classmethod
+    def run_script(cls, commands, groups=()):
+        """Run an input script in the engine's own language (Capabilities.scripts) without a
+        case: what `deto import-deto` builds a deck's geometry with. Returns the engine's
+        particles and the named groups' members (engines/lammps/script.py)."""
+        raise NotImplementedError(f"engine '{cls.name}' runs no input scripts")
 
     def _check_option(self, key, value):
         """An option's value against its declared choices, or the type of its default (a

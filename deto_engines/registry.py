@@ -32,6 +32,27 @@ def engine_class(name):
                                 f"{type(e).__name__}: {e}") from e
 
 
+def script_runner(language):
+    """run_script of the first registered, available engine that runs input scripts in
+    `language` (Capabilities.scripts): DETO_3D decks are LAMMPS input."""
+    why = []
+    for name in engine_names():
+        try:
+            cls = engine_class(name)
+        except EngineUnavailable as e:
+            why.append(str(e))
+            continue
+        if cls.capabilities.scripts != language:
+            continue
+        ok, _, reason = cls.availability()
+        if ok:
+            return cls.run_script
+        why.append(f"engine '{name}': {reason}")
+    raise EngineUnavailable(f"no available engine runs {language} scripts"
+                            + (f" ({'; '.join(why)})" if why else "")
+                            + "; install one, e.g. pip install 'deto-engines[lammps]'")
+
+
 def create_engine(name, options=None):
     """Instantiate a registered, available engine (not yet set up)."""
     cls = engine_class(name)
@@ -54,7 +75,7 @@ def engine_for_case(case, name=None, overrides=None):
     Python or on the command line they are the user's own choice."""
     name = name or case.engine
     from_case = dict(case.engine_options) if name == case.engine else {}
-    risky = sorted(set(from_case) & set(getattr(engine_class(name), "program_options", ())))
+    risky = sorted(set(from_case) & engine_class(name).program_options)
     if risky and os.environ.get(ALLOW_PROGRAMS) != "1":
         raise CaseError(case.path, f"engine.options.{risky[0]}",
                         "no programs or raw engine commands in a case file unless you allow "

@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 
-from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
-from deto_engines.granular import tangential_damping_ratio
+from deto_engines.backend import Trajectory, dynamic_result, initial_state, \
+    tangential_damping_ratio
 
 from .lammps_family import id_ranges, read_frames
 

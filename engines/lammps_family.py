@@ -4,7 +4,7 @@ both engines read and drive the model the same way.
 """
 import numpy as np
 
-from deto_engines.scaling import row_groups
+from deto_engines.backend import row_groups
 
 
 def id_ranges(ids):

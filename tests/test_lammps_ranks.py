@@ -85,3 +85,12 @@ def test_a_rank_count_that_does_not_divide_is_refused(tmp_path):
                                                            "evaluate", str(case)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0 and "not a multiple of --ranks-per-engine 3" in proc.stderr
+
+
+def test_an_engine_that_spans_no_ranks_runs_on_its_leader(tmp_path):
+    """--ranks-per-engine 2 with the reference engine: the group's second rank waits for the
+    leader's stop (it follows no engine), and the result is the one-rank result."""
+    case = tmp_path / "case.yaml"
+    case.write_text(yaml.safe_dump(beam_dict(nelx=12, nely=4)))
+    one, two = evaluate(case, 1), evaluate(case, 2)
+    assert two["objective"] == pytest.approx(one["objective"], rel=1e-12)

@@ -17,19 +17,15 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from deto_engines.dynamics import Trajectory, bonds_to_break, dynamic_result, initial_state
-from deto_engines.dem import DemEngine, StaticState
-from deto_engines.engine import Capabilities
-from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
+from deto_engines.backend import POTENTIALS, Capabilities, ConvergenceError, DemEngine, \
+    EngineError, EngineUnavailable, StaticState, Trajectory, UnsupportedCase, bonds_to_break, \
+    dynamic_result, group_communicator, hertz_scale, initial_state, jacobi_masses, \
+    self_communicator
 from deto_backends.granular_family import run_granular
 from deto_backends.lammps_family import box, support_and_load_commands, write_data
-from deto_engines.mechanics import hertz_scale
-from deto_engines.mpi import group_communicator, self_communicator
-from deto_engines.potentials import POTENTIALS
-from deto_engines.scaling import jacobi_masses
 
 from . import library
-from .ranks import Instance, follow, stop_followers
+from .ranks import Instance, follow
 from .script import run_script
 
 TABLE_POINTS = 10000      # per tabulated bond law: force law to ~1e-8 (measured, a D = 400)
@@ -44,7 +40,6 @@ class LammpsEngine(DemEngine):
     name = "lammps"
     run_script = staticmethod(run_script)      # deto import-deto builds a deck's geometry here
     follow = staticmethod(follow)              # the other ranks of a --ranks-per-engine group
-    stop_followers = staticmethod(stop_followers)
     capabilities = Capabilities(simulation_types=frozenset({"static", "dynamic"}),
                                 potentials=frozenset(POTENTIALS),
                                 load_kinds=frozenset({"force", "displacement", "velocity",
@@ -52,10 +47,11 @@ class LammpsEngine(DemEngine):
                                 chi_maps=frozenset({"continuous", "levels"}),
                                 breakable_bonds=True, contacts=True, granular=True,
                                 quantities="LAMMPS equal-style variable formula", damping=True,
-                                level_columns=frozenset({"mass"}))
-    default_options = {
-        **DemEngine.default_options,  # static_solver newton: LAMMPS's forces (run 0) driven
-                                      # to zero by the core; minimize: LAMMPS's minimiser
+                                level_columns=frozenset({"mass"}), spans_ranks=True,
+                                scripts="LAMMPS input")
+    default_options = {              # and DemEngine's (static_solver newton: LAMMPS's
+                                     # forces, run 0, driven to zero by the core; minimize:
+                                     # LAMMPS's minimiser)
         "min_style": "fire",         # damped dynamics with Jacobi masses (see _apply_design)
         "fire_timestep": 0.07,       # internal units; measured best of 0.03..0.14 (docs)
         "line_search": "forcezero",  # for min_style cg: energy-based searches stall (measured)
@@ -73,8 +69,8 @@ class LammpsEngine(DemEngine):
     }
 
     program_options = {"commands"}     # options that make a case file code (registry)
-    option_ranges = {**DemEngine.option_ranges, "force_tolerance": (0.0, 1e-2), "dmax": (0.0, 1e3)}
-    option_choices = {**DemEngine.option_choices, "static_solver": {"newton", "minimize"},
+    option_ranges = {"force_tolerance": (0.0, 1e-2), "dmax": (0.0, 1e3)}
+    option_choices = {"static_solver": {"newton", "minimize"},
                       "min_style": {"fire", "cg", "quickmin", "sd", "hftn"},
                       "line_search": {"backtrack", "quadratic", "forcezero"}}
 
@@ -486,4 +482,4 @@ class LammpsEngine(DemEngine):
         if lammps is not None:
             lammps.close()
             self.lammps = self.lmp = None
-        self._remove_workdir()
+        super().close()

@@ -9,7 +9,7 @@ import glob
 import os
 import sys
 
-from deto_engines.mpi import self_communicator
+from deto_engines.backend import self_communicator
 
 REQUIRED_PACKAGES = ("MOLECULE",)   # bond styles harmonic and table
 _MPI_NAMES = ("libmpi.so.12", "libmpi.so.40", "libmpi.so")

@@ -11,19 +11,16 @@ and run the operations it sends. Several instances may be open at once (an engin
 finite-difference pool's engine on the same group).
 """
 import itertools
-import time
 
 import numpy as np
 
-from deto_engines.mpi import self_communicator
+from deto_engines.backend import lead_group, receive_from_leader, self_communicator, \
+    send_to_group
 
 from .library import load_lammps
 
 OPS = {}
 _ids = itertools.count(1)
-_TAG = 7102
-_SPIN_SECONDS = 1e-3        # a waiting rank probes this long for the next operation, then
-_POLL_SECONDS = 1e-3        # sleeps between probes: it must not hold a core the leader needs
 
 
 def op(f):
@@ -140,14 +137,15 @@ class Instance:
         self.comm = comm if comm is not None and comm.size > 1 else None
         self.id = next(_ids)
         if self.comm is not None:
-            _send(self.comm, ("open", self.id, cmdargs))
+            lead_group(self.comm, "lammps")
+            send_to_group(self.comm, ("open", self.id, cmdargs))
         self.lmp = load_lammps()(cmdargs=cmdargs, comm=comm or self_communicator())
         self.ranks = 1 if self.comm is None else self.comm.size
 
     def call(self, name, *args):
         if self.comm is None:
             return _combine(name, [OPS[name](self.lmp, *args)])
-        _send(self.comm, (name, self.id, args))
+        send_to_group(self.comm, (name, self.id, args))
         try:
             local, error = OPS[name](self.lmp, *args), None
         except Exception as e:
@@ -164,7 +162,7 @@ class Instance:
         if self.lmp is None:
             return
         if self.comm is not None:
-            _send(self.comm, ("close", self.id, ()))
+            send_to_group(self.comm, ("close", self.id, ()))
         self.lmp.close()
         self.lmp = None
 
@@ -174,7 +172,7 @@ def follow(comm):
     lammps = load_lammps()
     open_ = {}
     while True:
-        name, ident, args = _receive(comm)
+        name, ident, args = receive_from_leader(comm)
         if name == "stop":
             return 0
         if name == "open":
@@ -188,24 +186,3 @@ def follow(comm):
         except Exception as e:
             local, error = None, str(e)
         comm.gather((local, error), root=0)
-
-
-def stop_followers(comm):
-    if comm is not None and comm.size > 1:
-        _send(comm, ("stop", 0, ()))
-
-
-def _send(comm, message):
-    for rank in range(1, comm.size):
-        comm.send(message, dest=rank, tag=_TAG)
-
-
-def _receive(comm):
-    """The leader's next message: probed for a moment (operations come in bursts during a
-    solve), then with sleeps (a blocking receive would spin a core while the leader works
-    alone on tangent solves or output)."""
-    start = time.perf_counter()
-    while not comm.iprobe(source=0, tag=_TAG):
-        if time.perf_counter() - start > _SPIN_SECONDS:
-            time.sleep(_POLL_SECONDS)
-    return comm.recv(source=0, tag=_TAG)

@@ -4,8 +4,7 @@ import re
 
 import numpy as np
 
-from deto_engines.errors import DetoError, EngineError, EngineUnavailable
-from deto_engines.mpi import self_communicator
+from deto_engines.backend import DetoError, EngineError, EngineUnavailable, self_communicator
 
 from .library import load_lammps
 

@@ -26,13 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
-from deto_engines.dem import DemEngine, StaticState
-from deto_engines.engine import Capabilities
-from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable, UnsupportedCase
+from deto_engines.backend import Capabilities, CommandWorker, ConvergenceError, DemEngine, \
+    EngineError, EngineUnavailable, StaticState, Trajectory, UnsupportedCase, dynamic_result, \
+    initial_state, run_process, tail
 from deto_backends.granular_family import run_granular
 from deto_backends.lammps_family import box, read_frames, support_and_load_commands, write_data
-from deto_engines.processes import CommandWorker, run_process, tail
 
 TEMPLATES = Path(__file__).with_name("templates")
 
@@ -57,9 +55,9 @@ class LiggghtsEngine(DemEngine):
                                                       "motion"}),
                                 chi_maps=frozenset({"continuous", "levels"}), damping=True,
                                 granular=True)
-    default_options = {
-        **DemEngine.default_options,  # static_solver newton: LIGGGHTS's forces (run 0) driven
-                                      # to zero by the core; minimize: LIGGGHTS's CG
+    default_options = {               # and DemEngine's (static_solver newton: LIGGGHTS's
+                                      # forces, run 0, driven to zero by the core; minimize:
+                                      # LIGGGHTS's CG)
         "executable": "liggghts",     # on PATH, or a full path
         "force_tolerance": 2e-5,      # minimize: |residual|_2 on free DOFs relative to the
                                       # load; CG stalls ("linesearch alpha is zero") near 1e-5
@@ -73,8 +71,8 @@ class LiggghtsEngine(DemEngine):
     }
 
     program_options = {"commands", "executable"}     # options that make a case file code (registry)
-    option_choices = {**DemEngine.option_choices, "static_solver": {"newton", "minimize"}}
-    option_ranges = {**DemEngine.option_ranges, "force_tolerance": (0.0, 1e-2),
+    option_choices = {"static_solver": {"newton", "minimize"}}
+    option_ranges = {"force_tolerance": (0.0, 1e-2),
                      "timeout": (0.0, 1e6), "dmax": (0.0, 1e3)}
 
     @classmethod
@@ -295,4 +293,4 @@ class LiggghtsEngine(DemEngine):
         if interpreter is not None:
             interpreter.close()
             self._interpreter = None
-        self._remove_workdir()
+        super().close()

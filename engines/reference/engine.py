@@ -6,10 +6,7 @@ oracle the DEM engines are checked against.
 """
 from contextlib import contextmanager
 
-from deto_engines.dem import DemEngine, StaticState
-from deto_engines.engine import Capabilities
-from deto_engines.mechanics import internal_force
-from deto_engines.potentials import POTENTIALS
+from deto_engines.backend import POTENTIALS, Capabilities, DemEngine, StaticState, internal_force
 
 
 class ReferenceEngine(DemEngine):
@@ -18,7 +15,7 @@ class ReferenceEngine(DemEngine):
                                 potentials=frozenset(POTENTIALS),
                                 load_kinds=frozenset({"force", "displacement"}),
                                 chi_maps=frozenset({"continuous", "levels"}))
-    option_choices = {**DemEngine.option_choices, "static_solver": {"newton"}}
+    option_choices = {"static_solver": {"newton"}}
 
     @classmethod
     def availability(cls):

@@ -17,12 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from deto_engines.dynamics import Trajectory, dynamic_result, initial_state
-from deto_engines.dem import DemEngine, StaticState
-from deto_engines.engine import Capabilities
-from deto_engines.errors import ConvergenceError, EngineUnavailable
-from deto_engines.processes import JsonLineWorker
-from deto_engines.scaling import jacobi_masses, row_groups
+from deto_engines.backend import Capabilities, ConvergenceError, DemEngine, EngineUnavailable, \
+    JsonLineWorker, StaticState, Trajectory, dynamic_result, initial_state, jacobi_masses, \
+    row_groups
 
 SESSION = Path(__file__).with_name("session.py")
 HINT = "check the case's supports and loads, or the yade engine options (max_steps, " \
@@ -59,9 +56,9 @@ class YadeEngine(DemEngine):
                                 potentials=frozenset({"harmonic"}),
                                 load_kinds=frozenset({"force", "displacement", "velocity"}),
                                 chi_maps=frozenset({"continuous", "levels"}))
-    default_options = {
-        **DemEngine.default_options,      # static_solver newton: YADE's forces driven to zero
-                                          # by the core; relaxation: damped dynamics
+    default_options = {                   # and DemEngine's (static_solver newton: YADE's
+                                          # forces driven to zero by the core; relaxation:
+                                          # damped dynamics)
         "python": "/usr/bin/python3",     # the interpreter YADE was built for
         "yade_path": None,                # YADE's py folder (default: Debian's yade-double)
         "force_tolerance": 1e-6,          # relaxation: |residual|_2 on free DOFs / the load
@@ -76,8 +73,8 @@ class YadeEngine(DemEngine):
     }
 
     program_options = {"python", "yade_path"}     # options that make a case file code (registry)
-    option_choices = {**DemEngine.option_choices, "static_solver": {"newton", "relaxation"}}
-    option_ranges = {**DemEngine.option_ranges, "force_tolerance": (0.0, 1e-2),
+    option_choices = {"static_solver": {"newton", "relaxation"}}
+    option_ranges = {"force_tolerance": (0.0, 1e-2),
                      "request_timeout": (0.0, 1e6), "wall_seconds": (0.0, 1e6)}
 
     @classmethod
@@ -172,4 +169,4 @@ class YadeEngine(DemEngine):
         if worker is not None:
             worker.close()
             self.worker = None
-        self._remove_workdir()
+        super().close()

@@ -7,7 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
-from deto_engines import Capabilities, Engine, SimulationResult
+from deto_engines.backend import Capabilities, Engine, SimulationResult
 
 
 class LinearEngine(Engine):
