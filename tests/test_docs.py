@@ -418,3 +418,24 @@ def test_the_main_jobs_times_are_the_committed_runs():
     assert f"| {ref['wall_seconds']:.1f} s | {lmp['wall_seconds']:.1f} s |" in \
         (DOCS / "validation.md").read_text()
     assert lmp["final_objective"] == pytest.approx(ref["final_objective"], rel=1e-9)
+
+
+def test_the_method_page_quotes_the_defaults():
+    """docs/method.md's defaults are the case reader's and the solvers' own."""
+    from deto_engines.equilibrium import SolverOptions
+    from deto_engines.finite_difference import DEFAULT_STEP, RELATIVE_STEP
+    text = (DOCS / "method.md").read_text()
+    data = beam_dict(nelx=6, nely=3)
+    for key in ("penalty", "chi_min"):
+        data["design"].pop(key, None)
+    data.pop("optimiser", None)
+    case = parse_case(data)
+    quoted = [f"`design.chi_min`, default {case.design.chi_min:g}",
+              f"(p: design.penalty, default {case.design.penalty:g})",
+              f"(`optimiser.move_limit`, default {case.optimiser.move_limit:g})",
+              f"`optimiser.tolerance` (default {case.optimiser.tolerance:g})",
+              f"a step of {RELATIVE_STEP:g} chi_i", f"forward with {DEFAULT_STEP:g}",
+              f"error of {SolverOptions().accuracy:g}"]
+    flat = " ".join(text.split())
+    missing = [q for q in quoted if " ".join(q.split()) not in flat]
+    assert not missing, missing
