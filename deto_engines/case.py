@@ -922,6 +922,25 @@ def _granular_box(r, value, key, dim, axes):
     return box
 
 
+def _granular_bed(r, bed, key, base, dim, axes, out):
+    """granular.bed: a CSV of grains, or a box filled with grains of diameters in a range."""
+    bed = r.section(bed, key, ("file", "box", "diameter", "seed"))
+    columns = "x, y, diameter" if dim == 2 else "x, y, z, diameter"
+    if "file" in bed:
+        out.file = r.file(bed["file"], f"{key}.file", base,
+                          f"an existing CSV of the grains ({columns})")
+    elif "box" in bed:
+        out.box = _granular_box(r, bed["box"], f"{key}.box", dim, axes)
+        d = r.vector(bed.get("diameter"), f"{key}.diameter", 2)
+        if not 0 < d[0] <= d[1]:
+            r.fail(f"{key}.diameter", "[d_min, d_max] with 0 < d_min <= d_max", d)
+        out.diameter = tuple(d)
+        out.seed = int(r.number(bed, "seed", key, 0, integer=True, lo=0))
+    else:
+        r.fail(key, f"file: grains.csv, or box: {axes} with diameter: [d_min, d_max]",
+               sorted(bed))
+
+
 def _granular_section(r, data, base, dim, interaction, design, simulations):
     """granular: the bed, its container, contact law and gravity; motion loads and the
     flow_energy objective need it, and it needs a level chi map (one particle type per level
@@ -956,21 +975,7 @@ def _granular_section(r, data, base, dim, interaction, design, simulations):
                    restitution=r.number(g, "restitution", key, 0.5, lo=1e-3, hi=1.0),
                    friction=r.number(g, "friction", key, 0.5, lo=0.0),
                    gravity=r.vector(g["gravity"], f"{key}.gravity", dim), container=container)
-    bed = r.section(g["bed"], f"{key}.bed", ("file", "box", "diameter", "seed"))
-    columns = "x, y, diameter" if dim == 2 else "x, y, z, diameter"
-    if "file" in bed:
-        out.file = r.file(bed["file"], f"{key}.bed.file", base,
-                          f"an existing CSV of the grains ({columns})")
-    elif "box" in bed:
-        out.box = _granular_box(r, bed["box"], f"{key}.bed.box", dim, axes)
-        d = r.vector(bed.get("diameter"), f"{key}.bed.diameter", 2)
-        if not 0 < d[0] <= d[1]:
-            r.fail(f"{key}.bed.diameter", "[d_min, d_max] with 0 < d_min <= d_max", d)
-        out.diameter = tuple(d)
-        out.seed = int(r.number(bed, "seed", f"{key}.bed", 0, integer=True, lo=0))
-    else:
-        r.fail(f"{key}.bed", f"file: grains.csv, or box: {axes} with diameter: "
-               "[d_min, d_max]", sorted(bed))
+    _granular_bed(r, g["bed"], f"{key}.bed", base, dim, axes, out)
     for i, s in enumerate(simulations):
         key_s = f"simulations[{i}]"
         motion = any(ld.kind == "motion" for ld in s.loads)

@@ -277,16 +277,8 @@ class StaticSolver:
                 lu, previous = None, np.inf
                 continue
             fresh = lu is None
-            try:
-                if fresh:
-                    lu = self._solver(problem.sim).factor(
-                        self.tangent.matrix(problem.k, u, self._free_map))
-                du = lu.solve(r, eta)
-            except (MechanismError, LinearSolveFailed) as e:
-                state["why"] = e.message
-                return False, state
-            if not np.all(np.isfinite(du)):
-                state["why"] = "the tangent solve gave non-finite corrections"
+            lu, du = self._direction(problem, u, r, lu, eta, state)
+            if du is None:
                 return False, state
             self._estimate(problem, u, du, state)
             verdict = self._verdict(state["error"], previous, fresh, state["floor"],
@@ -310,25 +302,50 @@ class StaticSolver:
                 self._report(problem, u, r, du, state)
                 return state["error"] <= opt.max_error, state
             trial, r_trial, norm, alpha, halvings = found
-            contraction = norm / max(best, TINY)
             u[...], r = trial, r_trial
-            used, eta = eta or AMG_TOLERANCE, None
-            if damped and halvings >= DAMPING_AFTER_HALVINGS:
+            damp_next = damped and halvings >= DAMPING_AFTER_HALVINGS
+            if damp_next:
                 mu = DAMPING_START     # this step is kept, the next ones are damped
-            elif alpha == 1.0 and contraction <= 10 * used:
-                # the linear solve limited the step: the error left is about the step times
-                # the contraction (taken 10 times); the next solve brings it below accuracy
-                left = alpha * np.abs(du).max() * 10 * contraction / max(np.abs(u).max(), TINY)
-                eta = forcing(opt.accuracy, left)
-            if hasattr(lu, "with_matrix") and contraction > 10 * AMG_TOLERANCE:
-                # an iterative solver takes the current tangent, preconditioned by the
-                # hierarchy it has: full Newton steps without building a hierarchy
-                lu = lu.with_matrix(self.tangent.matrix(problem.k, u, self._free_map))
-            elif alpha < 1.0 or contraction > 0.1:
-                lu = None          # the tangent no longer contracts fast: refactor
+            lu, eta = self._next_solve(problem, u, du, lu, eta, alpha, norm / max(best, TINY),
+                                       damp_next)
         self._report(problem, u, r, None, state)
         state["why"] = f"{opt.newton_iterations} corrections"
         return False, state
+
+    def _direction(self, problem, u, r, lu, eta, state):
+        """(solver, Newton correction K^-1 r) with the tangent at u (factored anew when lu is
+        None), the linear solve to relative tolerance eta (None: the solver's own); (lu, None)
+        with state['why'] set where the tangent is singular or the solve fails."""
+        try:
+            if lu is None:
+                lu = self._solver(problem.sim).factor(
+                    self.tangent.matrix(problem.k, u, self._free_map))
+            du = lu.solve(r, eta)
+        except (MechanismError, LinearSolveFailed) as e:
+            state["why"] = e.message
+            return lu, None
+        if not np.all(np.isfinite(du)):
+            state["why"] = "the tangent solve gave non-finite corrections"
+            return lu, None
+        return lu, du
+
+    def _next_solve(self, problem, u, du, lu, eta, alpha, contraction, damping_next):
+        """(solver, tolerance) for the next correction after a step alpha du that contracted
+        the residual by `contraction`: the tangent kept, updated or dropped for a fresh
+        factorisation, and the linear tolerance the error left needs."""
+        used, eta = eta or AMG_TOLERANCE, None
+        if not damping_next and alpha == 1.0 and contraction <= 10 * used:
+            # the linear solve limited the step: the error left is about the step times
+            # the contraction (taken 10 times); the next solve brings it below accuracy
+            left = alpha * np.abs(du).max() * 10 * contraction / max(np.abs(u).max(), TINY)
+            eta = forcing(self.options.accuracy, left)
+        if hasattr(lu, "with_matrix") and contraction > 10 * AMG_TOLERANCE:
+            # an iterative solver takes the current tangent, preconditioned by the
+            # hierarchy it has: full Newton steps without building a hierarchy
+            lu = lu.with_matrix(self.tangent.matrix(problem.k, u, self._free_map))
+        elif alpha < 1.0 or contraction > 0.1:
+            lu = None          # the tangent no longer contracts fast: refactor
+        return lu, eta
 
     def _evaluate(self, problem, u):
         self._evaluations += 1
