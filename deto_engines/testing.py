@@ -34,27 +34,115 @@ SENSITIVITY_REL = 1e-3
 TRAJECTORY_ITERATIONS = 6
 
 
+def beam_dict(nelx=20, nely=6, force=-1.0, D=1.0e-3, k0=1.0e8, **over):
+    """A small simply supported hex beam as a case mapping (SI units): a pin at the bottom
+    left, a roller at the bottom right, a point load at the top middle. `over` replaces
+    whole sections."""
+    w, h = nelx * D, float((nely - 1) * np.sqrt(3) / 2 * D)
+    data = {
+        "name": "test-beam",
+        "geometry": {"lattice": "hex2d", "nelx": nelx, "nely": nely, "diameter": D},
+        "interaction": {"potential": "harmonic", "k0": k0},
+        "design": {"volume_fraction": 0.5, "penalty": 2, "chi_min": 1e-3},
+        "filter": {"radius": 1.5 * D},
+        "supports": [{"select": {"nearest": [0.0, 0.0]}, "fix": ["x", "y"]},
+                     {"select": {"nearest": [w, 0.0]}, "fix": ["y"]}],
+        "simulations": [{"name": "load", "loads": [
+            {"select": {"nearest": [w / 2, h]}, "force": [0.0, force]}]}],
+        "optimiser": {"max_iterations": 10},
+    }
+    data.update(over)
+    return data
+
+
+def block_dict(nelx=5, nely=4, nelz=3, force=-1.0, D=1.0e-3, k0=1.0e8):
+    """A small 3D HCP cantilever block: one face fully fixed, a load at the far top edge."""
+    return {
+        "name": "test-block",
+        "geometry": {"lattice": "hcp3d", "nelx": nelx, "nely": nely, "nelz": nelz, "diameter": D},
+        "interaction": {"potential": "harmonic", "k0": k0},
+        "design": {"volume_fraction": 0.5},
+        "filter": {"radius": 1.5 * D},
+        "supports": [{"select": {"box": [[None, 0.6 * D], [None, None], [None, None]]},
+                      "fix": ["x", "y", "z"]}],
+        "simulations": [{"name": "load", "loads": [
+            {"select": {"box": [[(nelx - 1) * D, None], [None, None], [None, None]]},
+             "force": [0.0, force, 0.0]}]}],
+    }
+
+
 def small_case(dim=2, potential="harmonic", chi_map="continuous", force=-1.0):
-    """A small static case (2D hex beam or 3D HCP block) at a load in the linear range."""
-    D = 1e-3
-    if dim == 2:
-        nelx, nely = 16, 6
-        w, h = nelx * D, float((nely - 1) * np.sqrt(3) / 2 * D)
-        geometry = {"lattice": "hex2d", "nelx": nelx, "nely": nely, "diameter": D}
-        supports = [{"select": {"nearest": [0.0, 0.0]}, "fix": ["x", "y"]},
-                    {"select": {"nearest": [w, 0.0]}, "fix": ["y"]}]
-        loads = [{"select": {"nearest": [w / 2, h]}, "force": [0.0, force]}]
-    else:
-        geometry = {"lattice": "hcp3d", "nelx": 5, "nely": 4, "nelz": 3, "diameter": D}
-        supports = [{"select": {"box": [[None, 0.6 * D], [None, None], [None, None]]},
-                     "fix": ["x", "y", "z"]}]
-        loads = [{"select": {"box": [[4 * D, None], [None, None], [None, None]]},
-                  "force": [0.0, force, 0.0]}]
-    return {"name": f"conformance-{dim}d", "geometry": geometry,
-            "interaction": {"potential": potential, "k0": 1e8, "a": 4e5},
-            "design": {"volume_fraction": 0.5, "chi_map": chi_map},
-            "filter": {"radius": 1.5 * D}, "supports": supports,
-            "simulations": [{"name": "load", "loads": loads}]}
+    """A small static case (the 16 x 6 beam or the 5 x 4 x 3 block) at a load in the linear
+    range, under `potential` (a = 4e5 /m for the saturating laws) and `chi_map`."""
+    data = beam_dict(16, 6, force) if dim == 2 else block_dict(force=force)
+    data.pop("optimiser", None)
+    data["name"] = f"conformance-{dim}d"
+    data["interaction"].update(potential=potential, a=4e5)
+    data["design"]["chi_map"] = chi_map
+    return data
+
+
+def engine_params(*names):
+    """pytest parameters, one per engine, each marked engine(name): this project's
+    tests/conftest.py skips a test where its engine is missing (fails it under CI=true)."""
+    return [pytest.param(n, marks=pytest.mark.engine(n), id=n) for n in names]
+
+
+def model_of(data):
+    """The Model of a case mapping (the mapping is left as it was)."""
+    return Model.from_case(parse_case(copy.deepcopy(data)))
+
+
+def random_design(model, seed=0, lo=0.05, hi=1.0):
+    return np.random.default_rng(seed).uniform(lo, hi, model.n)
+
+
+def rel(a, b):
+    """Relative difference |a - b| / |b| (2-norm)."""
+    return np.linalg.norm(np.subtract(a, b)) / np.linalg.norm(b)
+
+
+def evaluate(engine, model, chi):
+    """(evaluation, (J, dJ, values)) of one design on `engine`, which is closed after."""
+    with engine:
+        engine.setup(model)
+        ev = engine.evaluate(chi)
+        return ev, combine(model, ev)
+
+
+def agree(engine, data, chi_seed=0):
+    """(objective error, sensitivity error, u_max) of `engine` against the reference engine
+    on a random design of the case `data`."""
+    m = model_of(data)
+    chi = random_design(m, chi_seed)
+    ev_r, (Jr, dr, _) = evaluate(create_engine("reference"), m, chi)
+    _, (J, d, _) = evaluate(engine, m, chi)
+    u_r = next(iter(ev_r.results.values())).displacement
+    return abs(J - Jr) / abs(Jr), rel(d, dr), np.abs(u_r).max()
+
+
+def same_topology(a, b, volume_fraction):
+    """Fraction of particles classified alike (solid = the top volume_fraction of chi)."""
+    solid_a = a >= np.quantile(a, 1 - volume_fraction)
+    solid_b = b >= np.quantile(b, 1 - volume_fraction)
+    return float((solid_a == solid_b).mean())
+
+
+def optimisation_agreement(engine_name, nelx, nely, force=-1000.0, max_iterations=60):
+    """(fraction classified alike, relative final-J difference) of whole optimisations of a
+    simply supported beam (f = 0.5) on `engine_name` and on the reference engine."""
+    data = beam_dict(nelx=nelx, nely=nely, force=force)
+    data["optimiser"] = {"max_iterations": max_iterations, "stop": ["change", "objective"]}
+    results = []
+    for name in ("reference", engine_name):
+        case = parse_case(copy.deepcopy(data))
+        model = Model.from_case(case)
+        with create_engine(name) as eng:
+            eng.setup(model)
+            results.append(Optimiser(model, eng, case.optimiser).run())
+    a, b = results
+    return (same_topology(a.chi, b.chi, 0.5),
+            abs(a.final_objective - b.final_objective) / a.final_objective)
 
 
 def scale_case(data, length, force):

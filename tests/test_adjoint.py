@@ -13,7 +13,7 @@ from deto_engines.objectives import combine, objective_of
 from deto_engines.pools import PerturbationPool
 from deto_engines.registry import engine_class
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict, engine_params
 
 
 def lever(force, objective="displacement", **sim):
@@ -29,12 +29,10 @@ def lever(force, objective="displacement", **sim):
     return data
 
 
-@pytest.mark.parametrize("engine", ["reference", "lammps"])
+@pytest.mark.parametrize("engine", engine_params("reference", "lammps"))
 @pytest.mark.parametrize("objective", ["displacement", "work"])
 @pytest.mark.parametrize("force", [-1e-3, -2.0], ids=["linear", "nonlinear"])
 def test_adjoint_matches_central_differences(engine, objective, force):
-    if not engine_class(engine).availability()[0]:
-        pytest.skip(f"{engine} is not installed here")
     data = lever(force, objective)
     model = Model.from_case(parse_case(data))
     sim = model.simulations[0]

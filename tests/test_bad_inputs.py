@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 from deto_engines.cli import main
 from deto_engines.registry import engine_class
 
@@ -269,8 +269,7 @@ def test_two_fixed_entries_may_not_disagree_on_a_particle(tmp_path, deto):
     refused(rc, err, "design.fixed[1]", "particle 2")
 
 
-@pytest.mark.skipif(not engine_class("lammps").availability()[0], reason="LAMMPS is not "
-                    "installed here")
+@pytest.mark.engine("lammps")
 @pytest.mark.parametrize("char", ["\x0b", "\x0c", "\x85", "\u2028"])
 def test_invisible_line_breaks_never_reach_lammps(tmp_path, deto, char):
     data = with_("engine", {"name": "lammps", "options": {"min_modify": f"dmax 0.1{char}x"}})

@@ -2,7 +2,6 @@
 branches, the window and objective stop rules, simulations of weight 0, the dumps' stress
 columns, `deto sensitivity-check`, a broken plugin and the DEM engines' stiffness floor."""
 import json
-from importlib.metadata import EntryPoint
 
 import numpy as np
 import pytest
@@ -21,7 +20,7 @@ from deto_engines.output import write_dump
 from deto_engines.registry import engine_class
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 
 
 def model_of(data):
@@ -166,10 +165,16 @@ def test_sensitivity_check_command_agrees_with_the_direct_sensitivity(tmp_path, 
     assert (out / "check.md").is_file() and (out / "eq4.2-x10-it2-load.png").is_file()
 
 
-def test_a_broken_plugin_is_reported_and_does_not_hide_the_others(monkeypatch):
-    good = registry._entry_points()
-    broken = EntryPoint("broken", "no_such_module_xyz:Engine", registry.GROUP)
-    monkeypatch.setattr(registry, "_entry_points", lambda: {**good, "broken": broken})
+def test_a_broken_plugin_is_reported_and_does_not_hide_the_others(monkeypatch, tmp_path):
+    """An installed package whose entry point names a module that does not import."""
+    info = tmp_path / "broken_plugin-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-plugin\n"
+                                   "Version: 1.0\n")
+    (info / "entry_points.txt").write_text(f"[{registry.GROUP}]\n"
+                                           "broken = no_such_module_xyz:Engine\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert "broken" in registry.engine_names()
     with pytest.raises(EngineUnavailable, match=r"engine 'broken' failed to load "
                                                  r"\(no_such_module_xyz:Engine\).*ModuleNotFound"):
         engine_class("broken")
@@ -180,8 +185,7 @@ def test_a_broken_plugin_is_reported_and_does_not_hide_the_others(monkeypatch):
 
 # --- the stiffness floor of the DEM engines -------------------------------------------------
 
-@pytest.mark.skipif(not engine_class("lammps").availability()[0],
-                    reason="LAMMPS is not installed")
+@pytest.mark.engine("lammps")
 def test_lammps_stiffness_floor_solves_with_floored_voids_but_reports_true_energies():
     """p = 3 voids at chi_min 1e-3 have k / k0 = 1e-18, below the floor 1e-12: the solve uses
     the floor, the bond energies the true stiffness, so J matches the reference engine (whose
@@ -208,7 +212,7 @@ def test_lammps_stiffness_floor_solves_with_floored_voids_but_reports_true_energ
 
 
 def test_3d_design_pictures_project_the_mean_chi(tmp_path):
-    from conftest import block_dict
+    from deto_engines.testing import block_dict
     from deto_engines.output import plot_design, projection
     model = model_of(block_dict(nelx=12, nely=6, nelz=4))
     chi = np.full(model.n, 0.3)

@@ -10,7 +10,7 @@ from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 
 
 def write(tmp_path, data, name="case.yaml"):

@@ -37,7 +37,7 @@ def test_sparse_levels_start_from_the_level_above_and_say_so(tmp_path, caplog):
     import logging
     from deto_engines.case import parse_case
     from deto_engines.model import Model
-    from conftest import beam_dict
+    from deto_engines.testing import beam_dict
     data = beam_dict()
     (tmp_path / "chimap_sparse.dat").write_text(     # DETO_3D's test map: void and solid
         "num_mat 1\nPROPERTIES: chi material type\n0.001 homo 1\n1.0 homo 2\n")
@@ -62,7 +62,7 @@ def test_per_level_property_columns_are_reported_or_refused(tmp_path):
     from deto_engines import CaseError
     from deto_engines.case import parse_case
     from deto_engines.model import Model
-    from conftest import beam_dict
+    from deto_engines.testing import beam_dict
     text = "num_mat 1\nPROPERTIES: chi material type mass\n" + "".join(
         f"{c:g} homo {t} {c * 1e-7:g}\n" for t, c in enumerate([0.001, 0.5, 1.0], start=1))
     (tmp_path / "chimap.dat").write_text(text)
@@ -82,7 +82,7 @@ def test_per_level_masses_are_applied_by_lammps_and_refused_elsewhere(tmp_path):
     from deto_engines.case import parse_case
     from deto_engines.errors import UnsupportedCase
     from deto_engines.model import Model
-    from conftest import beam_dict
+    from deto_engines.testing import beam_dict
     D, rho = 1.0e-3, 2500.0
     m = rho * np.pi / 6 * D ** 3                   # the density's sphere
     levels = [0.001, 0.5, 1.0]

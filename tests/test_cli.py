@@ -1,15 +1,17 @@
 """The command line's conventions (global options anywhere, -o/-q/--engine-option wherever they
 apply, readable output, progress in logs) and the one-call Python API it is built on."""
+import contextlib
 import io
 import json
+import re
 
 import pytest
 import yaml
 
 import deto_engines as deto
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 from deto_engines.arguments import build_parser
-from deto_engines.cli import main
+from deto_engines.cli import COMMANDS, main
 from deto_engines.case import parse_case
 from deto_engines.progress import Progress, likely_last_iteration
 
@@ -42,16 +44,27 @@ def test_global_options_keep_their_defaults_when_not_given():
 def test_every_subcommand_uses_the_same_option_names():
     """-o/--out where a command writes, -q/--quiet where it shows progress, --engine-option
     where it runs an engine; every argument has a description."""
-    sub = build_parser()._subparsers._group_actions[0].choices
     writes = {"run", "compare", "study", "sensitivity-check", "curve", "settle", "import-deto"}
     shows = {"run", "compare", "study", "curve"}
     runs = {"run", "evaluate", "compare", "study", "sensitivity-check", "curve", "settle"}
-    for name, parser in sub.items():
-        flags = {f for a in parser._actions for f in a.option_strings}
+    for name in COMMANDS:
+        text = command_help(name)
+        flags = set(re.findall(r"(?<![\w-])(-[\w-]+)", text.split("options:")[-1]))
         assert (name in writes) == ({"-o", "--out"} <= flags), name
         assert (name in shows) == ({"-q", "--quiet"} <= flags), name
         assert (name in runs) == ("--engine-option" in flags), name
-        assert all(a.help for a in parser._actions), name
+        lines = text.split("positional arguments:")[-1].splitlines() + [""]
+        bare = [ln.strip() for i, ln in enumerate(lines[:-1]) if re.match(r"  \S", ln) and not
+                re.match(r"  \S.*?\s{2,}\S", ln) and not re.match(r" {6,}\S", lines[i + 1])]
+        assert not bare, (name, bare)           # every argument has a description
+
+
+def command_help(name):
+    """`deto NAME --help` as a user sees it."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
+        build_parser().parse_args([name, "--help"])
+    return out.getvalue()
 
 
 def test_evaluate_prints_numbers_with_units_not_reprs(case, capsys):

@@ -11,7 +11,7 @@ from deto_engines.comparison import compare
 from deto_engines.model import Model
 from deto_engines.registry import describe_engines, engine_class
 
-from conftest import beam_dict, block_dict
+from deto_engines.testing import beam_dict, block_dict
 
 AVAILABLE = [r["name"] for r in describe_engines() if r["available"] and r["name"] != "reference"]
 

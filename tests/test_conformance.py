@@ -13,8 +13,7 @@ class TestLammpsConformance(EngineConformance):
     engine_name = "lammps"
 
 
-@pytest.mark.skipif("linear" not in engine_names(),
-                    reason="example plugin not installed: pip install -e examples/engine-plugin")
+@pytest.mark.engine("linear")
 class TestExamplePluginConformance(EngineConformance):
     engine_name = "linear"
     load = -1e-3     # a linear solver: compare where geometric nonlinearity is negligible

@@ -13,7 +13,7 @@ from deto_engines.curve import load_path
 from deto_engines.model import Model
 from deto_engines.registry import engine_class
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict, engine_params
 
 
 def chain(tmp_path, a=50.0, k0=1.0e3, u_max=0.16):
@@ -28,10 +28,8 @@ def chain(tmp_path, a=50.0, k0=1.0e3, u_max=0.16):
                 {"select": {"ids": [3]}, "displacement": [u_max, 0.0]}]}]}
 
 
-@pytest.mark.parametrize("engine", ["reference", "lammps"])
+@pytest.mark.parametrize("engine", engine_params("reference", "lammps"))
 def test_two_weak_bonds_in_series_follow_the_closed_form_through_saturation(tmp_path, engine):
-    if not engine_class(engine).availability()[0]:
-        pytest.skip(f"{engine} is not installed here")
     a, k0 = 50.0, 1.0e3                             # saturation from ~5 % strain
     data = chain(tmp_path, a, k0)
     options = {}
@@ -53,9 +51,8 @@ def test_two_weak_bonds_in_series_follow_the_closed_form_through_saturation(tmp_
         curve["rows"][1]["response"] / curve["rows"][1]["drive"])
 
 
+@pytest.mark.engine("lammps")
 def test_engines_give_the_same_geometrically_nonlinear_curve():
-    if not engine_class("lammps").availability()[0]:
-        pytest.skip("LAMMPS is not installed here")
     data = beam_dict(nelx=16, nely=5)
     data["supports"][1]["fix"] = ["x", "y"]                   # pins: catenary stiffening
     data["simulations"][0]["loads"][0]["force"] = [0.0, -2.0e3]

@@ -12,7 +12,7 @@ from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 
 
 def test_pullback_is_the_chain_rule_of_filter_projection_and_continuation():

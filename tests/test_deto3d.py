@@ -16,7 +16,7 @@ from deto_engines.deto_deck import import_deck
 from deto_engines.potfile import match_law, read_potfile
 from deto_engines.registry import engine_class
 from deto_engines.trust import cores
-from conftest import beam_dict, evaluate
+from deto_engines.testing import beam_dict, evaluate
 
 DATA = Path(__file__).parent / "data" / "deto3d"
 ENGINES = ["reference", "lammps", "yade", "liggghts"]

@@ -9,20 +9,21 @@ import pytest
 import yaml
 
 from deto_engines import CaseError
-from deto_engines.case import _Loader, parse_case
+from deto_engines.case import load_case, parse_case, read_yaml
 from deto_engines.model import Model
 from deto_engines.registry import engine_class
 from deto_engines.study import load_study
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
 def test_annotated_case_example_is_a_valid_case(tmp_path):
     text = (DOCS / "case-format.md").read_text()
-    example = re.search(r"```yaml\n(name: .*?)```", text, re.S).group(1)
-    case = parse_case(yaml.load(example, Loader=_Loader), tmp_path / "example.yaml")
+    (tmp_path / "example.yaml").write_text(re.search(r"```yaml\n(name: .*?)```", text,
+                                                    re.S).group(1))
+    case = load_case(tmp_path / "example.yaml")
     assert case.warnings == []
     assert [s.type for s in case.simulations] == ["static", "dynamic"]
     model = Model.from_case(case)
@@ -35,7 +36,9 @@ def test_annotated_case_example_runs_on_its_own_engine(tmp_path, monkeypatch):
     from deto_engines import api
     from deto_engines.errors import UnsupportedCase
     text = (DOCS / "case-format.md").read_text()
-    data = yaml.load(re.search(r"```yaml\n(name: .*?)```", text, re.S).group(1), Loader=_Loader)
+    (tmp_path / "example.yaml").write_text(re.search(r"```yaml\n(name: .*?)```", text,
+                                                    re.S).group(1))
+    data = read_yaml(tmp_path / "example.yaml", "the annotated example")
     monkeypatch.chdir(tmp_path)
     result = api.run(data, out=tmp_path / "run", max_iterations=1)
     assert result.iterations == 1 and (tmp_path / "run" / "result.json").is_file()

@@ -14,7 +14,7 @@ from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_engines.registry import describe_engines, engine_class
 
-from conftest import beam_dict, model_of
+from deto_engines.testing import beam_dict, model_of
 
 DYNAMIC = [r["name"] for r in describe_engines()
            if r["available"] and "dynamic" in r["capabilities"].get("simulation_types", [])]

@@ -19,8 +19,7 @@ ORIGIN = np.array([1.0e3, -2.0e3]) * D
 
 
 def available(name):
-    ok, _, reason = engine_class(name).availability()
-    return pytest.param(name, marks=pytest.mark.skipif(not ok, reason=f"{name}: {reason}"))
+    return pytest.param(name, marks=pytest.mark.engine(name), id=name)
 
 
 def cantilever(tmp_path, tip_force, nelx=12, nely=5, chi_map="continuous"):
@@ -129,15 +128,24 @@ def test_a_pin_and_a_roller_hold_a_beam():
     assert unheld_clusters(model, model.supported) == []
 
 
-def test_dynamic_runs_are_not_checked():
+@pytest.mark.parametrize("kind", ["static", "dynamic"])
+def test_only_static_runs_are_checked_for_mechanisms(kind):
+    """One pin leaves a rotation: refused for a static solve, allowed for a dynamic run (a
+    pendulum may swing)."""
+    from deto_engines.supports import check_supported
+    sim = {"name": "swing", "loads": [{"select": {"nearest": [6 * D, 3 * D]},
+                                       "force": [0.0, -1.0]}]}
+    if kind == "dynamic":
+        sim.update(type="dynamic", timestep=0.01, steps=10)
     model = Model.from_case(parse_case({
         **mechanism_case([{"select": {"nearest": [0.5 * D, 0.0]}, "fix": ["x", "y"]}]),
         "interaction": {"potential": "harmonic", "k0": K0, "density": 1.0},
-        "simulations": [{"name": "swing", "type": "dynamic", "timestep": 0.01, "steps": 10,
-                         "loads": [{"select": {"nearest": [6 * D, 3 * D]},
-                                    "force": [0.0, -1.0]}]}]}))
-    from deto_engines.supports import check_supported
-    check_supported(model, "any")          # a pendulum may swing
+        "simulations": [sim]}))
+    if kind == "static":
+        with pytest.raises(MechanismError, match="rotation"):
+            check_supported(model, "any")
+    else:
+        assert check_supported(model, "any") is None
 
 
 @pytest.mark.parametrize("engine", [available(e) for e in ("reference", "lammps")])

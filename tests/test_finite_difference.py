@@ -13,7 +13,7 @@ from deto_engines.objectives import combine, energy_sensitivity
 from deto_engines.optimiser import Optimiser
 from deto_engines.registry import engine_class
 
-from conftest import beam_dict, model_of, random_design, rel
+from deto_engines.testing import beam_dict, model_of, random_design, rel, engine_params
 
 
 def fd_beam(scheme="central", step=1e-3, **over):
@@ -30,10 +30,8 @@ def direct_gradient(model, chi):
     return -energy_sensitivity(model, chi, res.bond_energy)      # dU*/dchi
 
 
-@pytest.mark.parametrize("engine", ["reference", "lammps"])
+@pytest.mark.parametrize("engine", engine_params("reference", "lammps"))
 def test_central_differences_match_direct_sensitivity(engine):
-    if not engine_class(engine).availability()[0]:
-        pytest.skip(f"engine '{engine}' is not available here")
     m = model_of(fd_beam())
     chi = random_design(m, 0, 0.2, 0.9)
     with PerturbationPool(engine, {}, m) as pool:
@@ -123,15 +121,13 @@ def _mpirun():
     return exe
 
 
-@pytest.mark.parametrize("engine", ["reference", "lammps"])
+@pytest.mark.parametrize("engine", engine_params("reference", "lammps"))
 def test_mpirun_ranks_give_the_serial_optimisation(engine, tmp_path):
     """`mpirun -n 2 deto run` (rank 0 optimises, both ranks run perturbed designs) writes the
     same history and design bits as the serial run."""
     import subprocess
     import sys
     import yaml
-    if not engine_class(engine).availability()[0]:
-        pytest.skip(f"engine '{engine}' is not available here")
     mpirun = _mpirun()
     data = fd_beam()
     data.update(engine=engine, optimiser={"max_iterations": 2})

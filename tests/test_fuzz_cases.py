@@ -9,7 +9,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 from deto_engines.cli import main
 from deto_engines.errors import CaseError
 
@@ -206,9 +206,7 @@ DECK = Path(__file__).parent / "data" / "deto3d"
 DECK_FUZZ = FAST
 
 
-@pytest.mark.skipif(not __import__("deto_engines.registry", fromlist=["x"])
-                    .engine_class("lammps").availability()[0],
-                    reason="LAMMPS is not installed here: import-deto builds decks in it")
+@pytest.mark.engine("lammps")
 @DECK_FUZZ
 @given(st.integers(0, 200), st.integers(0, 12), HOSTILE_TEXT, st.booleans())
 def test_decks_with_any_word_changed_end_cleanly(tmp_path_factory, capsys, line, word, text,

@@ -16,12 +16,8 @@ from deto_backends.lammps import LammpsEngine
 from deto_backends.liggghts import LiggghtsEngine
 from deto_backends.reference import ReferenceEngine
 
-liggghts_ok, _, liggghts_why = LiggghtsEngine.availability()
-lammps_ok, _, lammps_why = LammpsEngine.availability()
-needs_liggghts = pytest.mark.skipif(not liggghts_ok, reason=f"LIGGGHTS is not installed here: "
-                                    f"{liggghts_why}")
-needs_both = pytest.mark.skipif(not (liggghts_ok and lammps_ok), reason="LIGGGHTS and LAMMPS "
-                                f"are both needed: {liggghts_why or lammps_why}")
+needs_liggghts = pytest.mark.engine("liggghts")
+needs_both = pytest.mark.engine("liggghts", "lammps")
 D = 2.0e-3
 
 

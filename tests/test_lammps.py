@@ -9,10 +9,9 @@ from deto_engines.objectives import combine
 from deto_backends.lammps import LammpsEngine
 from deto_backends.reference import ReferenceEngine
 
-from conftest import optimisation_agreement, agree, beam_dict, block_dict, evaluate, model_of, random_design, rel
+from deto_engines.testing import optimisation_agreement, agree, beam_dict, block_dict, evaluate, model_of, random_design, rel
 
-ok, version, reason = LammpsEngine.availability()
-pytestmark = pytest.mark.skipif(not ok, reason=f"LAMMPS is not installed here: {reason}")
+pytestmark = pytest.mark.engine("lammps")
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -157,7 +156,7 @@ def test_lammps_errors_become_exceptions():
 
 
 def test_full_optimisation_matches_reference():
-    same, dJ = optimisation_agreement(LammpsEngine, 60, 20)
+    same, dJ = optimisation_agreement("lammps", 60, 20)
     assert same >= 0.95 and dJ < 0.02
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 from test_finite_difference import _mpirun, fd_beam
 
 DETO = [sys.executable, "-m", "deto_engines"]

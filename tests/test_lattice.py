@@ -2,7 +2,7 @@ import numpy as np
 
 from deto_engines.geometry import find_bonds, hcp3d, hex2d, select
 
-from conftest import beam_dict, model_of
+from deto_engines.testing import beam_dict, model_of
 
 
 def test_hex2d_counts_match_method():

@@ -10,10 +10,9 @@ from deto_engines.optimiser import Optimiser
 from deto_backends.liggghts import LiggghtsEngine
 from deto_backends.reference import ReferenceEngine
 
-from conftest import optimisation_agreement, agree, beam_dict, evaluate, model_of, random_design, rel
+from deto_engines.testing import optimisation_agreement, agree, beam_dict, evaluate, model_of, random_design, rel
 
-ok, version, reason = LiggghtsEngine.availability()
-pytestmark = pytest.mark.skipif(not ok, reason=f"LIGGGHTS is not installed here: {reason}")
+pytestmark = pytest.mark.engine("liggghts")
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -101,5 +100,5 @@ def test_runs_keep_their_own_mpi_session_directory(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_full_optimisation_matches_reference():
     # chi_min = 1e-3: voids handled by the engine's chi floor
-    same, dJ = optimisation_agreement(LiggghtsEngine, 60, 20)
+    same, dJ = optimisation_agreement("liggghts", 60, 20)
     assert same >= 0.95 and dJ < 0.02

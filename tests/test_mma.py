@@ -13,7 +13,7 @@ from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 
 
 def iterate(c, bounds_fn, x0, iterations=80, move=0.2):

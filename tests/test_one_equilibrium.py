@@ -15,27 +15,17 @@ from deto_engines.geometry import hex2d
 from deto_engines.objectives import combine
 from deto_engines.optimiser import Optimiser
 from deto_engines.registry import engine_class
-from conftest import block_dict
+from deto_engines.testing import block_dict, engine_params
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"
 ENGINES = ["reference", "lammps", "yade", "liggghts"]
 
 
-def installed(names):
-    out = []
-    for name in names:
-        ok, _, reason = engine_class(name).availability()
-        if not ok:
-            pytest.skip(f"{name} is not installed here: {reason}")
-        out.append(name)
-    return out
-
-
 def verdicts(model, chi, engines=ENGINES):
     """{engine: (J, warnings, stability) or ('refused', message)} of one design."""
     out = {}
-    for name in installed(engines):
+    for name in engines:
         with deto.create_engine(name, {}) as eng:
             eng.setup(model)
             try:
@@ -92,6 +82,7 @@ def optimised_binary(model, iterations=15):
         return Optimiser(model, eng, settings).run(iterations).thresholded["chi"]
 
 
+@pytest.mark.engine(*ENGINES)
 @pytest.mark.parametrize("chi_map, chi_min, force", [
     ("continuous", 1e-3, 1e-3), ({"levels": 11}, 1e-2, 1e-3), ("continuous", 1e-3, 0.1)],
     ids=["continuous-1e-3", "levels-1e-2", "continuous-strained-past-20-percent"])
@@ -106,6 +97,7 @@ def test_thresholded_designs_of_a_far_cantilever_have_one_verdict(tmp_path, chi_
     assert J != "refused" and bool(warnings) == (force > 0.01)
 
 
+@pytest.mark.engine(*ENGINES)
 def test_loads_that_strain_bonds_past_twenty_percent_get_one_warning(tmp_path):
     """The same solid cantilever pulled until its bonds strain past 20 %: every engine finds
     the same equilibrium and gives the same warning (interaction.max_strain)."""
@@ -115,6 +107,7 @@ def test_loads_that_strain_bonds_past_twenty_percent_get_one_warning(tmp_path):
     assert stability == ["positive definite"]
 
 
+@pytest.mark.engine(*ENGINES)
 def test_a_thresholded_3d_design_has_one_verdict():
     data = block_dict(nelx=8, nely=4, nelz=4, force=-0.3)
     data["design"]["chi_min"] = 1e-3
@@ -123,6 +116,7 @@ def test_a_thresholded_3d_design_has_one_verdict():
     assert J != "refused"
 
 
+@pytest.mark.engine(*ENGINES)
 def test_the_l_shape_0_1_design_agrees_on_every_engine():
     """DETO's L-shape tutorial (cases/l_shape_deto.yaml) after 20 LAMMPS iterations,
     thresholded (tests/data/l_shape_deto_01.npy): once 6.4 % apart between the reference
@@ -141,26 +135,26 @@ def imported(tmp_path, deck):
     return case, deto.Model.from_case(case)
 
 
+@pytest.mark.engine(*ENGINES)
 def test_detos_sample_input_deck_has_one_verdict(tmp_path):
     """DETO_3D's test/sample_input.dat as it is (1 N per atom on chi 0.3, K = 100 N/m): the
     beam deflects by metres; every engine reaches the same stable equilibrium (once: 36.61 J
     of compliance on the reference engine, refused by the DEM engines) and warns of the same
     strains. Its objective pe is U - F.u (the load's energy counted), minus the compliance."""
-    installed(["lammps"])
     _, model = imported(tmp_path, "sample_input.dat")
     J, warnings, stability = assert_one_verdict(verdicts(model, model.initial_design()))
     assert J == pytest.approx(-32.44439098, rel=1e-8)
     assert "bond strains up to 72%" in warnings[0] and stability == ["positive definite"]
 
 
-@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.engine("lammps")           # the deck is imported by LAMMPS
+@pytest.mark.parametrize("engine", engine_params(*ENGINES))
 def test_detos_sparse_input_deck_runs_to_the_same_refusal(tmp_path, engine):
     """DETO_3D's test/sparse_input.dat: its objective -(y[138]+y[137]+y[259]) (the deflection
     of three particles, maximised) evaluates alike everywhere on its initial design
     (5.687530773e-3 m); optimised, its two-level chi map drops the particles around the load
     to void at iteration 3, where no equilibrium holds the load (void bonds 2e-4 N/m under
     0.05 N): every engine refuses that iteration, and says which it is."""
-    installed(["lammps", engine])
     case, model = imported(tmp_path, "sparse_input.dat")
     with deto.create_engine(engine, {}) as eng:
         eng.setup(model)
@@ -171,6 +165,7 @@ def test_detos_sparse_input_deck_runs_to_the_same_refusal(tmp_path, engine):
             Optimiser(model, eng, case.optimiser).run(max_iterations=10)
 
 
+@pytest.mark.engine("lammps")
 def test_a_saturated_weak_design_agrees_on_the_reference_engine_and_lammps():
     """The three-support beam's Weak law pressed 0.2 mm, on a thresholded design: bonds
     saturate, plain Newton fails, and the damped rungs of the one ladder reach the same stable

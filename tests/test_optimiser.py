@@ -14,7 +14,7 @@ from deto_engines.optimiser import Optimiser
 from deto_engines.output import read_history
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict, block_dict
+from deto_engines.testing import beam_dict, block_dict
 
 
 class Interrupt:

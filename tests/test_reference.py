@@ -6,7 +6,7 @@ from deto_engines.errors import MechanismError
 from deto_engines.objectives import combine
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict, model_of, random_design
+from deto_engines.testing import beam_dict, model_of, random_design, engine_params
 
 
 def chain(n_bonds, potential="harmonic", load=None, k0=1.0e8, a=None):
@@ -161,7 +161,7 @@ def test_weighted_simulations_match_central_differences():
     assert np.linalg.norm(fd - dJ) / np.linalg.norm(fd) < 1e-4
 
 
-@pytest.mark.parametrize("engine", ["reference", "lammps"])
+@pytest.mark.parametrize("engine", engine_params("reference", "lammps"))
 def test_a_warm_start_that_reaches_a_saddle_is_solved_again_from_rest(engine):
     """The pinned beam of Fig. 4.10 (10 kN, geometric nonlinearity): after the rollers'
     optimised design and the pins' OC design, Newton warm-started on the pins' MMA design lands
@@ -173,8 +173,6 @@ def test_a_warm_start_that_reaches_a_saddle_is_solved_again_from_rest(engine):
     from deto_engines.case import load_case, parse_case
     from deto_engines.model import Model
     from deto_engines.registry import engine_class
-    if not engine_class(engine).availability()[0]:
-        pytest.skip(f"{engine} is not installed here")
     root = Path(__file__).resolve().parent
     raw = copy.deepcopy(load_case(root.parent / "cases/geometric_nonlinearity.yaml").raw)
     raw["supports"][0]["fix"] = raw["supports"][1]["fix"] = ["x", "y"]

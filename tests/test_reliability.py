@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from conftest import beam_dict, model_of
+from deto_engines.testing import beam_dict, model_of
 from deto_engines.case import parse_case
 from deto_engines.cli import main
 from deto_engines.errors import CaseError, ConvergenceError, EngineError, UnsupportedCase
@@ -228,8 +228,6 @@ def test_a_killed_run_leaves_no_engine_process_or_folder(tmp_path, sig):
     import sys
     import tempfile
     import time
-    if not engine_class("liggghts").availability()[0]:
-        pytest.skip("liggghts is not installed: apt-get install -y liggghts")
     proc = subprocess.Popen([sys.executable, "-m", "deto_engines", "run",
                              "cases/simply_supported_beam.yaml", "--engine", "liggghts",
                              "--out", str(tmp_path / "run"), "--quiet"],

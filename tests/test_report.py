@@ -18,7 +18,7 @@ from deto_engines.optimiser import Optimiser
 from deto_engines.output import (RunWriter, boundary_marks, read_history, stress_scale)
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 
 
 def write_case(tmp_path, data, name="beam.yaml"):

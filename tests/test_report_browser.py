@@ -64,11 +64,8 @@ def links(page):
 ENGINES = ("reference", "lammps", "yade", "liggghts")
 
 
+@pytest.mark.engine(*ENGINES)
 def test_report_pages_load_in_a_browser_with_their_pictures(tmp_path):
-    missing = [e for e in ENGINES if not engine_class(e).availability()[0]]
-    if missing:
-        pytest.skip(f"engines {missing} are not installed (the README's test command installs "
-                    "them)")
     case = small_beam(tmp_path)
     for engine in ENGINES:
         assert main(["run", str(case), "--engine", engine, "--out", str(tmp_path / engine),

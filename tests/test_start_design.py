@@ -15,7 +15,7 @@ from deto_engines.output import write_dump
 from deto_engines.start_design import read_dump_design
 from deto_backends.reference import ReferenceEngine
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 
 
 def optimise(data, max_iterations=200):

@@ -7,13 +7,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import beam_dict
+from deto_engines.testing import beam_dict
 from deto_engines.cli import main
 from deto_engines.registry import ALLOW_PROGRAMS, engine_class
 
 HOSTILE = '"d$(id>pwned).gz" #/../d$(id>pwned).gz'
-lammps_ok = engine_class("lammps").availability()[0]
-needs_lammps = pytest.mark.skipif(not lammps_ok, reason="LAMMPS is not installed here")
+needs_lammps = pytest.mark.engine("lammps")
 
 
 def write_case(folder, data, name="case.yaml"):
@@ -68,8 +67,7 @@ def test_lammps_never_opens_a_file_named_by_the_case(tmp_path, run_here):
     assert (kept / "log.lammps").is_file() and (kept / "model.data").is_file()
 
 
-@pytest.mark.skipif(not engine_class("liggghts").availability()[0],
-                    reason="LIGGGHTS is not installed here")
+@pytest.mark.engine("liggghts")
 @pytest.mark.parametrize("keep", [HOSTILE, "k`touch pwned`", "k;touch pwned|x.bz2"])
 def test_liggghts_never_opens_a_file_named_by_the_case(tmp_path, run_here, keep):
     data = small_case(engine={"name": "liggghts", "options": {"keep_directory": keep}},

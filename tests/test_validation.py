@@ -1,6 +1,7 @@
 """The shipped validation cases and studies: they load, and the fast ones reproduce the
 thesis's qualitative findings."""
 import copy
+import re
 import json
 from pathlib import Path
 
@@ -8,33 +9,41 @@ import numpy as np
 import pytest
 import yaml
 
-from deto_engines.case import _Loader, load_case, parse_case, read_yaml
+from deto_engines.case import load_case, parse_case, read_yaml
 from deto_engines.mechanics import internal_force
 from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
 from deto_engines.registry import engine_class, engine_names
 from deto_engines.study import load_study, run_study, set_key
 
-from conftest import same_topology
+from deto_engines.testing import same_topology, engine_params
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "studies").glob("*.yaml")), ids=lambda p: p.stem)
 def test_studies_load(path):
+    """Every shipped study's variants are cases whose set keys took effect."""
     data, base_path, base, variants = load_study(path)
+    assert variants and len({v["label"] for v in variants}) == len(variants)
     for v in variants:
         d = copy.deepcopy(base)
         for k, val in v["set"].items():
             set_key(d, k, val, path)
-        Model.from_case(parse_case(d, base_path))
+        case = parse_case(d, base_path)
+        assert Model.from_case(case).n > 0
+        for k, val in v["set"].items():
+            node = case.raw
+            for part in re.findall(r"[^.\[\]]+", k):
+                node = node[int(part)] if isinstance(node, list) else node[part]
+            assert node == val, (v["label"], k)
 
 
 def central_axis_beam(nelx=41, nely=17, force=-3000.0):
     """The geometric-nonlinearity case (Fig. 4.10) on a smaller lattice. As in the shipped case,
     the middle row is a full row (odd nelx, nely = 4k + 1): the supports and the load sit on it
     and the lattice is mirror-symmetric about it and about the centre line."""
-    data = yaml.load((ROOT / "cases/geometric_nonlinearity.yaml").read_text(), Loader=_Loader)
+    data = read_yaml(ROOT / "cases/geometric_nonlinearity.yaml", "a case")
     D = 1e-3
     w, h = nelx * D, (nely - 1) * np.sqrt(3) / 2 * D
     data["geometry"].update(nelx=nelx, nely=nely)
@@ -55,8 +64,7 @@ def optimise(data, engine):
         return Optimiser(model, eng, case.optimiser).run().chi
 
 
-@pytest.mark.skipif("linear" not in engine_names(),
-                    reason="example plugin not installed: pip install -e examples/engine-plugin")
+@pytest.mark.engine("linear")
 def test_geometric_nonlinearity_rollers_vs_pins():
     """Fig. 4.10: with a linear solve rollers and pins give the same design; the geometrically
     exact engine gives visibly different ones (catenary action of the pins)."""
@@ -72,7 +80,7 @@ def test_geometric_nonlinearity_rollers_vs_pins():
 def test_penalty_study_orders_the_objective(tmp_path):
     """Table 4.2: final c grows with the penalty (here on a 40 x 14 version of the 75 x 25 case)."""
     study = tmp_path / "penalty.yaml"
-    case = yaml.load((ROOT / "cases/penalty_75x25.yaml").read_text(), Loader=_Loader)
+    case = read_yaml(ROOT / "cases/penalty_75x25.yaml", "a case")
     case["geometry"].update(nelx=40, nely=14)
     case["supports"][1]["select"]["nearest"] = [0.04, 0.0]
     case["simulations"][0]["loads"][0]["select"]["nearest"] = [0.02, 0.0113]
@@ -95,7 +103,7 @@ def test_penalty_study_orders_the_objective(tmp_path):
 def test_an_interrupted_study_resumes_where_its_variants_stopped(tmp_path):
     """A study stopped after 3 iterations and resumed to 6 gives each variant the history of
     a study run straight to 6 (the checkpoints carry chi, history and the optimiser state)."""
-    case = yaml.load((ROOT / "cases/penalty_75x25.yaml").read_text(), Loader=_Loader)
+    case = read_yaml(ROOT / "cases/penalty_75x25.yaml", "a case")
     case["geometry"].update(nelx=30, nely=10)
     case["supports"][1]["select"]["nearest"] = [0.03, 0.0]
     case["simulations"][0]["loads"][0]["select"]["nearest"] = [0.015, 0.0078]
@@ -126,7 +134,7 @@ def test_a_failed_variant_is_reported_and_the_others_run(tmp_path):
     still runs and the study ends normally."""
     import subprocess
     import sys
-    case = yaml.load((ROOT / "cases/penalty_75x25.yaml").read_text(), Loader=_Loader)
+    case = read_yaml(ROOT / "cases/penalty_75x25.yaml", "a case")
     case["geometry"].update(nelx=20, nely=8)
     case["supports"][1]["select"]["nearest"] = [0.02, 0.0]
     case["simulations"][0]["loads"][0]["select"]["nearest"] = [0.01, 0.006]
@@ -188,7 +196,7 @@ def test_two_load_cantilever_is_symmetric():
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not engine_class("lammps").availability()[0], reason="LAMMPS is not installed")
+@pytest.mark.engine("lammps")
 def test_impact_fracture_case_runs_end_to_end():
     """Ch. 5.5 on LAMMPS: breakable bonds, Hertz contact, finite differences for the impact and
     direct sensitivities for the static load, two OC iterations."""
@@ -207,7 +215,7 @@ def test_impact_fracture_case_runs_end_to_end():
     assert np.ptp(res.chi) > 0.1
 
 
-@pytest.mark.skipif(not engine_class("lammps").availability()[0], reason="LAMMPS is not installed")
+@pytest.mark.engine("lammps")
 def test_impact_fracture_45x15_weights_normalise_the_uniform_design():
     """The thesis-scale impact case (too long for a test to optimise: ~670 impact runs per
     iteration) runs both simulations, breaks bonds, and its weights are 0.5 / C_s of the
@@ -296,13 +304,10 @@ def test_a_stalled_damped_load_step_is_relaxed_to_equilibrium():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("engine", ["lammps", "yade", "liggghts"])
+@pytest.mark.parametrize("engine", engine_params("lammps", "yade", "liggghts"))
 def test_deto_l_shape_runs_to_the_end_on_every_engine(engine):
     """DETO_3D's documented L-shape (1892 particles from a file, DETO's chi map): the DEM
     engines follow the reference engine's whole optimisation, iteration for iteration."""
-    ok, _, reason = engine_class(engine).availability()
-    if not ok:
-        pytest.skip(f"{engine}: {reason}")
     case = load_case(ROOT / "cases/l_shape_deto.yaml")
     model = Model.from_case(case)
     assert model.n == 1892

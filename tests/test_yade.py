@@ -8,10 +8,9 @@ import pytest
 from deto_engines.errors import ConvergenceError, EngineError
 from deto_backends.yade import YadeEngine
 
-from conftest import optimisation_agreement, agree, beam_dict, block_dict, model_of, random_design
+from deto_engines.testing import optimisation_agreement, agree, beam_dict, block_dict, model_of, random_design
 
-ok, version, reason = YadeEngine.availability()
-pytestmark = pytest.mark.skipif(not ok, reason=f"YADE is not usable here: {reason}")
+pytestmark = pytest.mark.engine("yade")
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -82,5 +81,5 @@ def test_request_timeout_kills_the_session():
 
 @pytest.mark.slow
 def test_full_optimisation_matches_reference():
-    same, dJ = optimisation_agreement(YadeEngine, 40, 12)
+    same, dJ = optimisation_agreement("yade", 40, 12)
     assert same >= 0.95 and dJ < 0.02
