@@ -151,6 +151,20 @@ class Simulation:
     damping: float = 0.0                # dynamic: viscous damping F = -damping m v (1/time)
 
 
+@dataclass(frozen=True)
+class Schedule:
+    """A value stepped every `every` iterations (projection's beta, the penalty's
+    continuation); stop rules wait for its last step."""
+    values: tuple
+    every: int
+
+    def at(self, iteration):
+        return self.values[min(iteration // self.every, len(self.values) - 1)]
+
+    def settled(self, iteration):
+        return iteration >= self.every * (len(self.values) - 1)
+
+
 @dataclass
 class Optimiser:
     method: str = "oc"
@@ -163,9 +177,9 @@ class Optimiser:
     workers: int = 1                    # processes for finite-difference evaluations
     constraints: list = field(default_factory=list)   # [Constraint]: mma only
     threshold: bool = True              # evaluate the 0-1 design at the end of a run
-    projection: object = None           # design_map.Schedule of beta, or None
+    projection: Schedule | None = None  # of beta
     eta: float = 0.5                    # projection threshold
-    continuation: object = None         # design_map.Schedule of the pair penalty, or None
+    continuation: Schedule | None = None    # of the pair penalty
 
 
 @dataclass
@@ -814,7 +828,6 @@ def _optimiser_section(r, data, sims, design):
 def _schedule(r, o, key, values_key, lo=None, hi=None):
     """optimiser.<key>: {<values_key>: [v1, v2, ...], every: N}: a value stepped every N
     iterations (continuation), or None."""
-    from .design_map import Schedule
     if o.get(key) is None:
         return None
     prefix = f"optimiser.{key}"

@@ -213,8 +213,25 @@ def cmd_sensitivity_check(args):
 
 
 def cmd_report(args):
-    from .report import write_report
-    print(f"-> {write_report(args.folder)}")
+    """The page of a run folder, a comparison (compare.json) or a study (summary.json), not
+    while a run still writes there (its lock)."""
+    from .comparison import write_compare_page
+    from .report import read_json, write_run_report
+    from .study import write_study_page
+    d = Path(args.folder)
+    if not d.is_dir():
+        raise DetoError(f"{d}: no such folder (expected a run, compare or study folder)")
+    with output_lock(d):
+        if (d / "compare.json").is_file():
+            page = write_compare_page(d, read_json(d / "compare.json") or {})
+        elif (d / "summary.json").is_file():
+            page = write_study_page(d, read_json(d / "summary.json") or {})
+        elif any((d / f).is_file() for f in ("history.csv", "run.json", "result.json")):
+            page = write_run_report(d)
+        else:
+            raise DetoError(f"{d}: not a run folder (no history.csv, run.json or "
+                            "result.json), nor a compare or study folder")
+    print(f"-> {page}")
     return 0
 
 

@@ -19,18 +19,6 @@ import numpy as np
 import scipy.sparse as sp
 
 
-@dataclass(frozen=True)
-class Schedule:
-    values: tuple
-    every: int
-
-    def at(self, iteration):
-        return self.values[min(iteration // self.every, len(self.values) - 1)]
-
-    def settled(self, iteration):
-        return iteration >= self.every * (len(self.values) - 1)
-
-
 class DesignMap:
     """x -> chi for one model and optimiser settings (identity when nothing is asked for)."""
 

@@ -104,7 +104,7 @@ def bullets(items, cls=""):
 
 # ---- what a run folder holds ---------------------------------------------------------------
 
-def _json(path):
+def read_json(path):
     """A JSON file's content, or None when missing or unreadable (a page still gets made)."""
     try:
         return json.loads(Path(path).read_text())
@@ -393,7 +393,7 @@ def write_run_report(directory, model=None, series=True):
     the run's, when at hand (else rebuilt from run.json; without it the page has what is on
     disk). series=False keeps an interrupted run's exit quick (`deto report` adds them)."""
     d = Path(directory)
-    run, result = _json(d / "run.json"), _json(d / "result.json")
+    run, result = read_json(d / "run.json"), read_json(d / "result.json")
     history = read_history(d / "history.csv") if (d / "history.csv").is_file() else []
     finished = result is not None and bool(history) and \
         int(history[-1]["iteration"]) == result.get("iterations")
@@ -455,22 +455,3 @@ def run_link(folder, base, text=None):
     text = folder.name if text is None else text
     return link(text, (folder / "report.html").relative_to(base)) \
         if (folder / "report.html").is_file() else text
-
-
-def write_report(directory):
-    """`deto report DIR`: the page of a run folder, a comparison (compare.json) or a study
-    (summary.json), not while a run still writes there (its lock); its path."""
-    d = Path(directory)
-    if not d.is_dir():
-        raise DetoError(f"{d}: no such folder (expected a run, compare or study folder)")
-    with output_lock(d):
-        if (d / "compare.json").is_file():
-            from .compare import write_compare_page
-            return write_compare_page(d, _json(d / "compare.json") or {})
-        if (d / "summary.json").is_file():
-            from .study import write_study_page
-            return write_study_page(d, _json(d / "summary.json") or {})
-        if not any((d / f).is_file() for f in ("history.csv", "run.json", "result.json")):
-            raise DetoError(f"{d}: not a run folder (no history.csv, run.json or "
-                            "result.json), nor a compare or study folder")
-        return write_run_report(d)

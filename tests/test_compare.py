@@ -92,3 +92,7 @@ def test_compare_full_run_writes_pictures(tmp_path):
         assert np.load(tmp_path / f"chi_{name}.npy").shape == (Model.from_case(case).n,)
     if len(engines) > 1:
         assert report["all_agree"]
+    (tmp_path / "compare.html").unlink()              # `deto report` draws the page again
+    assert main(["report", str(tmp_path)]) == 0
+    page = (tmp_path / "compare.html").read_text()
+    assert all(name in page for name in engines)

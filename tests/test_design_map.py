@@ -6,7 +6,8 @@ import pytest
 from deto_engines import CaseError
 from deto_engines.binary import grey_level
 from deto_engines.case import parse_case
-from deto_engines.design_map import DesignMap, Schedule
+from deto_engines.case import Schedule
+from deto_engines.design_map import DesignMap
 from deto_engines.filter import SensitivityFilter
 from deto_engines.model import Model
 from deto_engines.optimiser import Optimiser
