@@ -13,11 +13,11 @@ import time
 
 import numpy as np
 
-from deto_engines import mpi
-from deto_engines.case import parse_case
-from deto_engines.finite_difference import fd_gradient
-from deto_engines.pools import PerturbationPool, serve, stop_workers
-from deto_engines.model import Model
+from deto_engines.parallel import mpi
+from deto_engines.inputs.case import parse_case
+from deto_engines.optimisation.finite_difference import fd_gradient
+from deto_engines.optimisation.pools import PerturbationPool, serve, stop_workers
+from deto_engines.inputs.model import Model
 
 SIZES = {"reference": (40, 12), "lammps": (20, 8), "yade": (12, 4), "liggghts": (20, 8)}
 

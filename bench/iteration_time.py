@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from deto_engines.case import load_case, parse_case
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
-from deto_engines.registry import create_engine
+from deto_engines.inputs.case import load_case, parse_case
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.protocol.registry import create_engine
 
 SIZES = {"40x12": (40, 12, None), "60x20": (60, 20, None), "75x25": (75, 25, None),
          "135x45": (135, 45, None), "hcp-20k": (34, 24, 26), "hcp-84k": (75, 45, 25),

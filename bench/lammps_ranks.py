@@ -22,7 +22,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).parent))
 from iteration_time import SIZES, case_dict  # noqa: E402
-from deto_engines.output import read_history  # noqa: E402
+from deto_engines.outputs.output import read_history  # noqa: E402
 
 DETO = [sys.executable, "-m", "deto_engines"]
 PEAK = ("import resource, subprocess, sys; rc = subprocess.run(sys.argv[1:]).returncode; "

@@ -12,11 +12,11 @@ import csv
 import time
 from pathlib import Path
 
-from deto_engines.case import load_case
-from deto_engines.errors import DetoError
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
-from deto_engines.registry import engine_for_case
+from deto_engines.inputs.case import load_case
+from deto_engines.common.errors import DetoError
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.protocol.registry import engine_for_case
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ("beam_60x20", "simply_supported_beam", "penalty_75x25", "l_shape_deto",

@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from deto_engines.case import load_case, parse_case
-from deto_engines.errors import DetoError
-from deto_engines.model import Model
-from deto_engines.objectives import combine
-from deto_engines.optimiser import Optimiser
-from deto_engines.registry import create_engine
+from deto_engines.inputs.case import load_case, parse_case
+from deto_engines.common.errors import DetoError
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.objectives import combine
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.protocol.registry import create_engine
 from deto_engines.testing import trajectory_case
 
 ROOT = Path(__file__).resolve().parents[1]

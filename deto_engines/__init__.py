@@ -2,6 +2,9 @@
 
 The Python API (docs/python-api.md): one call per task (`run`, `evaluate`, `compare`), or the
 pieces they are made of: load a case, open an engine, evaluate designs, optimise.
+The package's layers, each a subpackage importing only those before it: common, parallel,
+physics, inputs, protocol, optimisation, outputs, apps (docs/architecture.md). Backends import
+deto_engines.backend; engine packages test themselves with deto_engines.testing.
 The names below are imported on first use, so that `import deto_engines` (and the `deto`
 command's start) stays cheap.
 """
@@ -14,16 +17,18 @@ except PackageNotFoundError:                     # a source tree that is not ins
     __version__ = "unknown"
 
 _HOME = {
-    "run": "api", "evaluate": "api", "compare": "api",
-    "Case": "case", "load_case": "case", "parse_case": "case",
-    "Capabilities": "engine", "Engine": "engine", "Evaluation": "engine",
-    "SimulationResult": "engine",
-    "CaseError": "errors", "ConvergenceError": "errors", "DetoError": "errors",
-    "EngineError": "errors", "EngineUnavailable": "errors", "MechanismError": "errors",
-    "UnsupportedCase": "errors",
-    "Model": "model", "combine": "objectives",
-    "OptimisationResult": "optimiser", "Optimiser": "optimiser",
-    "create_engine": "registry", "engine_for_case": "registry", "engine_names": "registry",
+    "run": "apps.api", "evaluate": "apps.api", "compare": "apps.api",
+    "Case": "inputs.case", "load_case": "inputs.case", "parse_case": "inputs.case",
+    "Capabilities": "protocol.engine", "Engine": "protocol.engine",
+    "Evaluation": "protocol.engine", "SimulationResult": "protocol.engine",
+    "CaseError": "common.errors", "ConvergenceError": "common.errors",
+    "DetoError": "common.errors", "EngineError": "common.errors",
+    "EngineUnavailable": "common.errors", "MechanismError": "common.errors",
+    "UnsupportedCase": "common.errors",
+    "Model": "inputs.model", "combine": "optimisation.objectives",
+    "OptimisationResult": "optimisation.optimiser", "Optimiser": "optimisation.optimiser",
+    "create_engine": "protocol.registry", "engine_for_case": "protocol.registry",
+    "engine_names": "protocol.registry",
 }
 __all__ = list(_HOME)
 

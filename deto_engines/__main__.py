@@ -16,7 +16,7 @@ def _terminate(signum, frame):
 def main(argv=None):
     signal.signal(signal.SIGTERM, _terminate)
     try:
-        from .cli import main as run_command
+        from .apps.cli import main as run_command
         return run_command(argv)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -18,18 +18,18 @@ stable, the modules behind it may move. docs/adding-an-engine.md states how the 
 - errors: `DetoError`, `EngineError`, `ConvergenceError`, `EngineUnavailable`,
   `UnsupportedCase`, `MechanismError`.
 """
-from .dem import DemEngine, StaticState
-from .dynamics import Trajectory, bonds_to_break, dynamic_result, initial_state
-from .engine import Capabilities, Engine, SimulationResult, static_result
-from .errors import ConvergenceError, DetoError, EngineError, EngineUnavailable, \
+from .protocol.dem import DemEngine, StaticState
+from .protocol.dynamics import Trajectory, bonds_to_break, dynamic_result, initial_state
+from .protocol.engine import Capabilities, Engine, SimulationResult, static_result
+from .common.errors import ConvergenceError, DetoError, EngineError, EngineUnavailable, \
     MechanismError, UnsupportedCase
-from .granular import tangential_damping_ratio
-from .mechanics import hertz_scale, internal_force
-from .mpi import group_communicator, lead_group, receive_from_leader, \
+from .physics.granular import tangential_damping_ratio
+from .physics.mechanics import hertz_scale, internal_force
+from .parallel.mpi import group_communicator, lead_group, receive_from_leader, \
     self_communicator, send_to_group
-from .potentials import POTENTIALS
-from .processes import CommandWorker, JsonLineWorker, run_process, tail
-from .scaling import InternalUnits, jacobi_masses, row_groups
+from .physics.potentials import POTENTIALS
+from .parallel.processes import CommandWorker, JsonLineWorker, run_process, tail
+from .physics.scaling import InternalUnits, jacobi_masses, row_groups
 
 __all__ = ["Capabilities", "CommandWorker", "ConvergenceError", "DemEngine", "DetoError",
            "Engine", "EngineError", "EngineUnavailable", "InternalUnits", "JsonLineWorker",

@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from .case import parse_case
-from .engine import Capabilities, Engine, Evaluation, static_result
-from .errors import UnsupportedCase
-from .geometry import hcp3d, hex2d
-from .model import Model
-from .objectives import combine
-from .optimiser import Optimiser
-from .registry import create_engine, engine_class
+from .inputs.case import parse_case
+from .protocol.engine import Capabilities, Engine, Evaluation, static_result
+from .common.errors import UnsupportedCase
+from .common.geometry import hcp3d, hex2d
+from .inputs.model import Model
+from .optimisation.objectives import combine
+from .optimisation.optimiser import Optimiser
+from .protocol.registry import create_engine, engine_class
 
 OBJECTIVE_REL = 1e-4
 SENSITIVITY_REL = 1e-3

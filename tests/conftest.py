@@ -22,8 +22,8 @@ def pytest_configure(config):
 @functools.cache
 def missing_engine(name):
     """Why engine `name` cannot run here, or '' when it can."""
-    from deto_engines.registry import engine_class
-    from deto_engines.errors import EngineUnavailable
+    from deto_engines.protocol.registry import engine_class
+    from deto_engines.common.errors import EngineUnavailable
     try:
         ok, _, reason = engine_class(name).availability()
     except EngineUnavailable as e:

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from deto_engines import CaseError
-from deto_engines.case import parse_case
-from deto_engines.finite_difference import fd_gradient
-from deto_engines.model import Model
-from deto_engines.objectives import combine, objective_of
-from deto_engines.pools import PerturbationPool
-from deto_engines.registry import engine_class
+from deto_engines.inputs.case import parse_case
+from deto_engines.optimisation.finite_difference import fd_gradient
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.objectives import combine, objective_of
+from deto_engines.optimisation.pools import PerturbationPool
+from deto_engines.protocol.registry import engine_class
 
 from deto_engines.testing import beam_dict, engine_params
 
@@ -88,8 +88,8 @@ def test_work_needs_a_force():
 def test_the_shipped_force_inverter_inverts():
     """cases/force_inverter.yaml (MMA, adjoint): 40 iterations already give a mechanism whose
     output moves against the input, with the solid ports and springs untouched."""
-    from deto_engines.case import load_case
-    from deto_engines.optimiser import Optimiser
+    from deto_engines.inputs.case import load_case
+    from deto_engines.optimisation.optimiser import Optimiser
     from pathlib import Path
     case = load_case(Path(__file__).resolve().parents[1] / "cases/force_inverter.yaml")
     case.optimiser.max_iterations = 40

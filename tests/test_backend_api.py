@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from deto_engines import backend
-from deto_engines.engine import Engine
+from deto_engines.protocol.engine import Engine
 
 ROOT = Path(__file__).resolve().parents[1]
 BACKENDS = sorted((ROOT / "engines").rglob("*.py")) + \
@@ -78,7 +78,7 @@ def test_options_are_merged_from_the_bases():
 def test_close_runs_the_whole_teardown_chain(tmp_path):
     """Every built-in backend's close() ends in the base class's (engine folder copied to
     keep_directory, then removed), also when its own part has nothing to release."""
-    from deto_engines.registry import engine_class
+    from deto_engines.protocol.registry import engine_class
     for name in BUILT_IN:
         cls = engine_class(name)
         if "keep_directory" not in cls.default_options:

@@ -11,8 +11,8 @@ import pytest
 import yaml
 
 from deto_engines.testing import beam_dict
-from deto_engines.cli import main
-from deto_engines.registry import engine_class
+from deto_engines.apps.cli import main
+from deto_engines.protocol.registry import engine_class
 
 BASE = beam_dict(nelx=8, nely=3)
 

@@ -7,17 +7,17 @@ import numpy as np
 import pytest
 import yaml
 
-from deto_engines import registry
-from deto_engines.binary import grey_level
-from deto_engines.case import parse_case
-from deto_engines.cli import main
-from deto_engines.engine import Evaluation, SimulationResult
-from deto_engines.errors import EngineUnavailable
-from deto_engines.model import Model
-from deto_engines.oc import oc_update
-from deto_engines.optimiser import Optimiser
-from deto_engines.output import write_dump
-from deto_engines.registry import engine_class
+from deto_engines.protocol import registry
+from deto_engines.optimisation.binary import grey_level
+from deto_engines.inputs.case import parse_case
+from deto_engines.apps.cli import main
+from deto_engines.protocol.engine import Evaluation, SimulationResult
+from deto_engines.common.errors import EngineUnavailable
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.oc import oc_update
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.outputs.output import write_dump
+from deto_engines.protocol.registry import engine_class
 from deto_backends.reference import ReferenceEngine
 
 from deto_engines.testing import beam_dict
@@ -213,7 +213,7 @@ def test_lammps_stiffness_floor_solves_with_floored_voids_but_reports_true_energ
 
 def test_3d_design_pictures_project_the_mean_chi(tmp_path):
     from deto_engines.testing import block_dict
-    from deto_engines.output import plot_design, projection
+    from deto_engines.outputs.output import plot_design, projection
     model = model_of(block_dict(nelx=12, nely=6, nelz=4))
     chi = np.full(model.n, 0.3)
     image, extent = projection(model, chi, 2)

@@ -6,8 +6,8 @@ import pytest
 import yaml
 
 from deto_engines import CaseError, load_case, parse_case
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
 from deto_backends.reference import ReferenceEngine
 
 from deto_engines.testing import beam_dict
@@ -118,7 +118,7 @@ def test_unit_systems_give_the_same_design(length, force):
     base = beam_dict(nelx=20, nely=6, force=-1000.0)
     runs = []
     for data in (base, scaled(base, length, force)):
-        from deto_engines.case import parse_case
+        from deto_engines.inputs.case import parse_case
         case = parse_case(data)
         model = Model.from_case(case)
         with ReferenceEngine() as eng:

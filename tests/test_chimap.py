@@ -1,6 +1,6 @@
 import numpy as np
 
-from deto_engines.chimap import ChiMap
+from deto_engines.inputs.chimap import ChiMap
 
 
 def test_uniform_levels_and_nearest_level():
@@ -35,8 +35,8 @@ def test_deto_chimap_file_round_trip(tmp_path):
 
 def test_sparse_levels_start_from_the_level_above_and_say_so(tmp_path, caplog):
     import logging
-    from deto_engines.case import parse_case
-    from deto_engines.model import Model
+    from deto_engines.inputs.case import parse_case
+    from deto_engines.inputs.model import Model
     from deto_engines.testing import beam_dict
     data = beam_dict()
     (tmp_path / "chimap_sparse.dat").write_text(     # DETO_3D's test map: void and solid
@@ -60,8 +60,8 @@ def test_per_level_property_columns_are_reported_or_refused(tmp_path):
     refused for dynamic ones (where it would matter and is not applied)."""
     import pytest
     from deto_engines import CaseError
-    from deto_engines.case import parse_case
-    from deto_engines.model import Model
+    from deto_engines.inputs.case import parse_case
+    from deto_engines.inputs.model import Model
     from deto_engines.testing import beam_dict
     text = "num_mat 1\nPROPERTIES: chi material type mass\n" + "".join(
         f"{c:g} homo {t} {c * 1e-7:g}\n" for t, c in enumerate([0.001, 0.5, 1.0], start=1))
@@ -79,9 +79,9 @@ def test_per_level_masses_are_applied_by_lammps_and_refused_elsewhere(tmp_path):
     at dt / sqrt 2, record by record); an engine without per-level columns refuses the case."""
     import pytest
     from deto_engines import create_engine
-    from deto_engines.case import parse_case
-    from deto_engines.errors import UnsupportedCase
-    from deto_engines.model import Model
+    from deto_engines.inputs.case import parse_case
+    from deto_engines.common.errors import UnsupportedCase
+    from deto_engines.inputs.model import Model
     from deto_engines.testing import beam_dict
     D, rho = 1.0e-3, 2500.0
     m = rho * np.pi / 6 * D ** 3                   # the density's sphere

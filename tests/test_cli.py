@@ -10,10 +10,10 @@ import yaml
 
 import deto_engines as deto
 from deto_engines.testing import beam_dict
-from deto_engines.arguments import build_parser
-from deto_engines.cli import COMMANDS, main
-from deto_engines.case import parse_case
-from deto_engines.progress import Progress, likely_last_iteration
+from deto_engines.apps.arguments import build_parser
+from deto_engines.apps.cli import COMMANDS, main
+from deto_engines.inputs.case import parse_case
+from deto_engines.outputs.progress import Progress, likely_last_iteration
 
 
 @pytest.fixture

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import yaml
 
-from deto_engines.case import parse_case
-from deto_engines.cli import main
-from deto_engines.comparison import compare
-from deto_engines.model import Model
-from deto_engines.registry import describe_engines, engine_class
+from deto_engines.inputs.case import parse_case
+from deto_engines.apps.cli import main
+from deto_engines.apps.comparison import compare
+from deto_engines.inputs.model import Model
+from deto_engines.protocol.registry import describe_engines, engine_class
 
 from deto_engines.testing import beam_dict, block_dict
 

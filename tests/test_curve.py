@@ -7,11 +7,11 @@ import pytest
 import yaml
 from scipy.optimize import brentq
 
-from deto_engines.case import parse_case
-from deto_engines.cli import main
-from deto_engines.curve import load_path
-from deto_engines.model import Model
-from deto_engines.registry import engine_class
+from deto_engines.inputs.case import parse_case
+from deto_engines.apps.cli import main
+from deto_engines.apps.curve import load_path
+from deto_engines.inputs.model import Model
+from deto_engines.protocol.registry import engine_class
 
 from deto_engines.testing import beam_dict, engine_params
 

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from deto_engines import CaseError
-from deto_engines.binary import grey_level
-from deto_engines.case import parse_case
-from deto_engines.case import Schedule
-from deto_engines.design_map import DesignMap
-from deto_engines.filter import SensitivityFilter
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
+from deto_engines.optimisation.binary import grey_level
+from deto_engines.inputs.case import parse_case
+from deto_engines.inputs.case import Schedule
+from deto_engines.optimisation.design_map import DesignMap
+from deto_engines.optimisation.filter import SensitivityFilter
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
 from deto_backends.reference import ReferenceEngine
 
 from deto_engines.testing import beam_dict

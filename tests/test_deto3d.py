@@ -11,11 +11,11 @@ import yaml
 
 import deto_engines as deto
 from deto_engines import CaseError
-from deto_engines.cli import main
-from deto_engines.deto_deck import import_deck
-from deto_engines.potfile import match_law, read_potfile
-from deto_engines.registry import engine_class
-from deto_engines.trust import cores
+from deto_engines.apps.cli import main
+from deto_engines.inputs.deto_deck import import_deck
+from deto_engines.inputs.potfile import match_law, read_potfile
+from deto_engines.protocol.registry import engine_class
+from deto_engines.common.trust import cores
 from deto_engines.testing import beam_dict, evaluate
 
 DATA = Path(__file__).parent / "data" / "deto3d"
@@ -94,7 +94,7 @@ def test_two_materials_optimise_to_the_same_design_on_reference_and_lammps(metho
 
 
 def test_a_local_volume_limit_spreads_a_material():
-    from deto_engines.local_volume import LocalVolume
+    from deto_engines.optimisation.local_volume import LocalVolume
     local = {"radius": 2.6e-3, "max": 0.45}
     model, free = optimise(two_material_beam("mma"), "reference")
     _, held = optimise(two_material_beam("mma", local), "reference")
@@ -244,7 +244,7 @@ def test_a_two_material_deck_imports_with_its_constraints_and_optimises_alike(tm
     assert b.final_objective == pytest.approx(a.final_objective, rel=1e-9)
     assert a.final_objective < 0.6 * a.history[0]["objective"]
     g = model.groups[1]
-    from deto_engines.local_volume import LocalVolume
+    from deto_engines.optimisation.local_volume import LocalVolume
     assert LocalVolume(model.positions, g.mask, 2.6, 0.45).largest(a.chi) < 1.01
 
 
@@ -500,7 +500,7 @@ def test_a_simulation_whose_objectives_do_not_translate_gets_no_stand_in(tmp_pat
 
 
 def test_subcomm_is_capped_by_the_cores_and_said_so(tmp_path, monkeypatch):
-    import deto_engines.deto_deck as deck_module
+    import deto_engines.inputs.deto_deck as deck_module
     monkeypatch.setattr(deck_module, "cores", lambda: 2)
     imp = imported(tmp_path, "sample_beam.dat")             # subcomm 4
     assert imp.data["optimiser"]["workers"] == 2

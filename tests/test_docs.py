@@ -9,10 +9,10 @@ import pytest
 import yaml
 
 from deto_engines import CaseError
-from deto_engines.case import load_case, parse_case, read_yaml
-from deto_engines.model import Model
-from deto_engines.registry import engine_class
-from deto_engines.study import load_study
+from deto_engines.inputs.case import load_case, parse_case, read_yaml
+from deto_engines.inputs.model import Model
+from deto_engines.protocol.registry import engine_class
+from deto_engines.apps.study import load_study
 
 from deto_engines.testing import beam_dict
 
@@ -33,8 +33,8 @@ def test_annotated_case_example_is_a_valid_case(tmp_path):
 def test_annotated_case_example_runs_on_its_own_engine(tmp_path, monkeypatch):
     """Its weight-0 dynamic simulation is not run by the optimisation, so the reference
     engine (static only) optimises it; asked for that simulation, it says why not."""
-    from deto_engines import api
-    from deto_engines.errors import UnsupportedCase
+    from deto_engines.apps import api
+    from deto_engines.common.errors import UnsupportedCase
     text = (DOCS / "case-format.md").read_text()
     (tmp_path / "example.yaml").write_text(re.search(r"```yaml\n(name: .*?)```", text,
                                                     re.S).group(1))
@@ -425,8 +425,8 @@ def test_the_main_jobs_times_are_the_committed_runs():
 
 def test_the_method_page_quotes_the_defaults():
     """docs/method.md's defaults are the case reader's and the solvers' own."""
-    from deto_engines.equilibrium import SolverOptions
-    from deto_engines.finite_difference import DEFAULT_STEP, RELATIVE_STEP
+    from deto_engines.physics.equilibrium import SolverOptions
+    from deto_engines.optimisation.finite_difference import DEFAULT_STEP, RELATIVE_STEP
     text = (DOCS / "method.md").read_text()
     data = beam_dict(nelx=6, nely=3)
     for key in ("penalty", "chi_min"):

@@ -5,14 +5,14 @@ import copy
 import numpy as np
 import pytest
 
-from deto_engines.case import parse_case
-from deto_engines.errors import CaseError, UnsupportedCase
-from deto_engines.finite_difference import fd_gradient
-from deto_engines.objectives import objective_of
-from deto_engines.pools import PerturbationPool
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
-from deto_engines.registry import describe_engines, engine_class
+from deto_engines.inputs.case import parse_case
+from deto_engines.common.errors import CaseError, UnsupportedCase
+from deto_engines.optimisation.finite_difference import fd_gradient
+from deto_engines.optimisation.objectives import objective_of
+from deto_engines.optimisation.pools import PerturbationPool
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.protocol.registry import describe_engines, engine_class
 
 from deto_engines.testing import beam_dict, model_of
 
@@ -288,7 +288,7 @@ def test_damped_oscillator(tmp_path, engine):
 
 
 def test_engines_without_damping_refuse_it(tmp_path):
-    from deto_engines.errors import UnsupportedCase
+    from deto_engines.common.errors import UnsupportedCase
     undamped = [e for e in DYNAMIC if e not in DAMPED]
     if not undamped:
         pytest.skip("every installed dynamic engine has viscous damping")

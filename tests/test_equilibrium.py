@@ -4,13 +4,13 @@ the same mechanism refusals everywhere."""
 import numpy as np
 import pytest
 
-from deto_engines.case import parse_case
-from deto_engines.engine import static_result
-from deto_engines.errors import MechanismError
-from deto_engines.geometry import hex2d
-from deto_engines.model import Model
-from deto_engines.objectives import combine
-from deto_engines.registry import create_engine, engine_class
+from deto_engines.inputs.case import parse_case
+from deto_engines.protocol.engine import static_result
+from deto_engines.common.errors import MechanismError
+from deto_engines.common.geometry import hex2d
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.objectives import combine
+from deto_engines.protocol.registry import create_engine, engine_class
 from deto_engines.testing import independent_equilibrium
 
 ENGINES = ["reference", "lammps", "yade", "liggghts"]
@@ -53,7 +53,7 @@ def test_matches_independent_equilibrium(tmp_path, engine, tip_over_d, chi_map):
     sim = model.simulations[0]
     u = independent_equilibrium(model, chi, sim)
     assert 0.3 * tip_over_d < np.abs(u).max() / D < 3 * tip_over_d
-    from deto_engines.engine import Evaluation
+    from deto_engines.protocol.engine import Evaluation
     J_ref, dJ_ref, _ = combine(model, Evaluation(chi, {"tip": static_result(model, sim, chi, u,
                                                                                {})}))
     with create_engine(engine) as eng:
@@ -124,7 +124,7 @@ def test_a_pin_and_a_roller_hold_a_beam():
     supports = [{"select": {"nearest": [0.5 * D, 0.0]}, "fix": ["x", "y"]},
                 {"select": {"nearest": [11.5 * D, 0.0]}, "fix": ["y"]}]
     model = Model.from_case(parse_case(mechanism_case(supports)))
-    from deto_engines.supports import unheld_clusters
+    from deto_engines.physics.supports import unheld_clusters
     assert unheld_clusters(model, model.supported) == []
 
 
@@ -132,7 +132,7 @@ def test_a_pin_and_a_roller_hold_a_beam():
 def test_only_static_runs_are_checked_for_mechanisms(kind):
     """One pin leaves a rotation: refused for a static solve, allowed for a dynamic run (a
     pendulum may swing)."""
-    from deto_engines.supports import check_supported
+    from deto_engines.physics.supports import check_supported
     sim = {"name": "swing", "loads": [{"select": {"nearest": [6 * D, 3 * D]},
                                        "force": [0.0, -1.0]}]}
     if kind == "dynamic":

@@ -1,8 +1,8 @@
 import numpy as np
 
-from deto_engines.filter import SensitivityFilter
-from deto_engines.geometry import hex2d
-from deto_engines.oc import oc_update
+from deto_engines.optimisation.filter import SensitivityFilter
+from deto_engines.common.geometry import hex2d
+from deto_engines.optimisation.oc import oc_update
 
 
 def test_filter_weights():

@@ -4,14 +4,14 @@ import copy
 import numpy as np
 import pytest
 
-from deto_engines.case import parse_case
-from deto_engines.errors import UnsupportedCase
-from deto_engines.finite_difference import fd_gradient, step_bounds
-from deto_engines.pools import PerturbationPool
-from deto_engines.model import Model
-from deto_engines.objectives import combine, energy_sensitivity
-from deto_engines.optimiser import Optimiser
-from deto_engines.registry import engine_class
+from deto_engines.inputs.case import parse_case
+from deto_engines.common.errors import UnsupportedCase
+from deto_engines.optimisation.finite_difference import fd_gradient, step_bounds
+from deto_engines.optimisation.pools import PerturbationPool
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.objectives import combine, energy_sensitivity
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.protocol.registry import engine_class
 
 from deto_engines.testing import beam_dict, model_of, random_design, rel, engine_params
 
@@ -185,11 +185,12 @@ def test_mpirun_reports_an_engine_failure_on_any_rank(tmp_path):
 
 MPI_POOL_SCRIPT = """
 import sys, numpy as np, yaml
-from deto_engines import mpi, pools
-from deto_engines.case import parse_case
-from deto_engines.errors import EngineError
-from deto_engines.pools import PerturbationPool
-from deto_engines.model import Model
+from deto_engines.parallel import mpi
+from deto_engines.optimisation import pools
+from deto_engines.inputs.case import parse_case
+from deto_engines.common.errors import EngineError
+from deto_engines.optimisation.pools import PerturbationPool
+from deto_engines.inputs.model import Model
 comm = mpi.world()
 if comm.rank > 0:
     sys.exit(pools.serve(comm))
@@ -226,7 +227,7 @@ def test_mpi_pool_raises_a_failure_of_another_rank_and_goes_on(tmp_path):
 
 def test_process_pool_raises_the_engine_error_of_a_worker():
     """Engine errors cross process boundaries whole (they pickle by their parts)."""
-    from deto_engines.errors import EngineError
+    from deto_engines.common.errors import EngineError
     m = model_of(fd_beam())
     bad = m.initial_design()
     bad[3] = np.nan

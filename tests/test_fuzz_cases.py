@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from deto_engines.testing import beam_dict
-from deto_engines.cli import main
-from deto_engines.errors import CaseError
+from deto_engines.apps.cli import main
+from deto_engines.common.errors import CaseError
 
 BASE = beam_dict(nelx=8, nely=3)
 NOT_A_NUMBER = [math.nan, math.inf, -math.inf, "text", True, [1.0], {"a": 1}]
@@ -152,8 +152,8 @@ def test_engine_options_of_any_value_end_cleanly(tmp_path, capsys, key, value):
 @given(st.lists(HOSTILE_TEXT, min_size=1, max_size=3))
 def test_study_labels_of_any_text_stay_in_the_study(tmp_path, capsys, labels):
     _tried("study labels")
-    from deto_engines.study import load_study
-    from deto_engines.trust import folder_name, inside
+    from deto_engines.apps.study import load_study
+    from deto_engines.common.trust import folder_name, inside
     (tmp_path / "case.yaml").write_text(yaml.safe_dump(BASE))
     study = tmp_path / "study.yaml"
     study.write_text(yaml.safe_dump({"case": "case.yaml", "variants": [
@@ -181,7 +181,7 @@ def test_command_line_values_end_cleanly(tmp_path, capsys, monkeypatch, command,
     """A wrong value is an argparse error or exit status 2, never a defect; commands whose
     values pass are not run here (only parsed and checked)."""
     _tried("command-line values")
-    from deto_engines import cli
+    from deto_engines.apps import cli
     monkeypatch.chdir(tmp_path)
     case = tmp_path / "case.yaml"
     case.write_text(yaml.safe_dump(BASE))
@@ -243,7 +243,7 @@ def test_decks_with_any_word_changed_end_cleanly(tmp_path_factory, capsys, line,
                         "fit"]), ANY_VALUE)
 def test_study_files_with_any_value_end_cleanly(tmp_path_factory, key, value):
     """A study file with one key of any value: read, or refused naming the file."""
-    from deto_engines.study import load_study
+    from deto_engines.apps.study import load_study
     _tried("study values")
     tmp_path = tmp_path_factory.mktemp("study")
     (tmp_path / "case.yaml").write_text(yaml.safe_dump(BASE))

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from deto_engines.case import parse_case
-from deto_engines.errors import CaseError, UnsupportedCase
-from deto_engines.granular import settle
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
+from deto_engines.inputs.case import parse_case
+from deto_engines.common.errors import CaseError, UnsupportedCase
+from deto_engines.physics.granular import settle
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
 from deto_backends.lammps import LammpsEngine
 from deto_backends.liggghts import LiggghtsEngine
 from deto_backends.reference import ReferenceEngine

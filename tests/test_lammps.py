@@ -4,8 +4,8 @@ import copy
 import numpy as np
 import pytest
 
-from deto_engines.errors import ConvergenceError, EngineError, UnsupportedCase
-from deto_engines.objectives import combine
+from deto_engines.common.errors import ConvergenceError, EngineError, UnsupportedCase
+from deto_engines.optimisation.objectives import combine
 from deto_backends.lammps import LammpsEngine
 from deto_backends.reference import ReferenceEngine
 

@@ -1,6 +1,6 @@
 import numpy as np
 
-from deto_engines.geometry import find_bonds, hcp3d, hex2d, select
+from deto_engines.common.geometry import find_bonds, hcp3d, hex2d, select
 
 from deto_engines.testing import beam_dict, model_of
 

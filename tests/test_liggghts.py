@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from deto_engines.case import parse_case
-from deto_engines.errors import ConvergenceError, EngineError, EngineUnavailable
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
+from deto_engines.inputs.case import parse_case
+from deto_engines.common.errors import ConvergenceError, EngineError, EngineUnavailable
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
 from deto_backends.liggghts import LiggghtsEngine
 from deto_backends.reference import ReferenceEngine
 

@@ -7,10 +7,10 @@ import pytest
 from scipy.optimize import brentq, minimize
 
 from deto_engines import CaseError
-from deto_engines.case import parse_case
-from deto_engines.mma import MmaState, mma_update
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
+from deto_engines.inputs.case import parse_case
+from deto_engines.optimisation.mma import MmaState, mma_update
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
 from deto_backends.reference import ReferenceEngine
 
 from deto_engines.testing import beam_dict

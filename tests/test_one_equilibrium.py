@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import deto_engines as deto
-from deto_engines.deto_deck import import_deck
-from deto_engines.errors import ConvergenceError
-from deto_engines.geometry import hex2d
-from deto_engines.objectives import combine
-from deto_engines.optimiser import Optimiser
-from deto_engines.registry import engine_class
+from deto_engines.inputs.deto_deck import import_deck
+from deto_engines.common.errors import ConvergenceError
+from deto_engines.common.geometry import hex2d
+from deto_engines.optimisation.objectives import combine
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.protocol.registry import engine_class
 from deto_engines.testing import block_dict, engine_params
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -186,8 +186,8 @@ def test_the_large_3d_stability_check_agrees_with_the_inertia_count(monkeypatch)
     eigenpairs: on a block squeezed uniformly (2 % and 5 %: soft members buckle) it finds
     what the inertia of a symmetric factorisation counts; unsqueezed there is nothing to
     check."""
-    import deto_engines.tangent as tangent
-    from deto_engines.tangent import Tangent, stability
+    import deto_engines.physics.tangent as tangent
+    from deto_engines.physics.tangent import Tangent, stability
     model = deto.Model.from_case(deto.parse_case(block_dict(nelx=14, nely=7, nelz=5)))
     sim, k = model.simulations[0], model.bond_stiffness(
         np.random.default_rng(1).uniform(0.05, 1.0, model.n))

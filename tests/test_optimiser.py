@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import yaml
 
-from deto_engines.case import parse_case
-from deto_engines.cli import main
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
-from deto_engines.output import read_history
+from deto_engines.inputs.case import parse_case
+from deto_engines.apps.cli import main
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.outputs.output import read_history
 from deto_backends.reference import ReferenceEngine
 
 from deto_engines.testing import beam_dict, block_dict
@@ -132,7 +132,7 @@ class ReplaceHistory:
 
 
 def test_history_csv_keeps_every_row_when_the_file_is_replaced_during_a_run(tmp_path):
-    from deto_engines.output import RunWriter
+    from deto_engines.outputs.output import RunWriter
     data = beam_dict(nelx=20, nely=6)
     data["optimiser"] = {"max_iterations": 4, "stop": ["change"], "tolerance": 0.0}
     case = parse_case(data)

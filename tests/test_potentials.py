@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from deto_engines.potentials import POTENTIALS, LinearWhere, make_potential
+from deto_engines.physics.potentials import POTENTIALS, LinearWhere, make_potential
 
 A = 4.0e5   # 1/m, Table 4.3's 400 mm^-1
 

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from deto_engines.errors import MechanismError
-from deto_engines.objectives import combine
+from deto_engines.common.errors import MechanismError
+from deto_engines.optimisation.objectives import combine
 from deto_backends.reference import ReferenceEngine
 
 from deto_engines.testing import beam_dict, model_of, random_design, engine_params
@@ -113,7 +113,7 @@ def test_void_contrast_is_solved_accurately():
     sits on a solid particle in a void band at the top, carried by void-solid bonds of
     stiffness k0 chi_void^p, so the compliance follows 1 / chi_void^2 from 1e-2 to 1e-3 (the
     solid below adds a part that does not scale), at a residual of 1e-10 or better."""
-    from deto_engines.objectives import combine
+    from deto_engines.optimisation.objectives import combine
     m = model_of(beam_dict(nelx=20, nely=6))
     J = {}
     for void in (1e-2, 1e-3):
@@ -170,9 +170,9 @@ def test_a_warm_start_that_reaches_a_saddle_is_solved_again_from_rest(engine):
     it is held to the same answer.)"""
     import copy
     from pathlib import Path
-    from deto_engines.case import load_case, parse_case
-    from deto_engines.model import Model
-    from deto_engines.registry import engine_class
+    from deto_engines.inputs.case import load_case, parse_case
+    from deto_engines.inputs.model import Model
+    from deto_engines.protocol.registry import engine_class
     root = Path(__file__).resolve().parent
     raw = copy.deepcopy(load_case(root.parent / "cases/geometric_nonlinearity.yaml").raw)
     raw["supports"][0]["fix"] = raw["supports"][1]["fix"] = ["x", "y"]
@@ -202,8 +202,8 @@ def test_saturated_weak_design_reaches_a_stable_equilibrium(damped_first):
     the plate pushes no harder than the bonds under it can."""
     from scipy.sparse.linalg import eigsh
 
-    from deto_engines.mechanics import internal_force
-    from deto_engines.tangent import Tangent
+    from deto_engines.physics.mechanics import internal_force
+    from deto_engines.physics.tangent import Tangent
 
     supports = [[None, 6.33e-3], [15.0e-3, 24.33e-3], [33.0e-3, None]]
     plate = [[13.0e-3, 26.33e-3], [16.1e-3, None]]
@@ -244,7 +244,7 @@ def test_the_descent_direction_of_a_compressed_straight_chain_is_its_buckling_mo
     inwards: the straight state is an equilibrium and a saddle (the middle particle's
     sideways stiffness is the compressed bonds' geometric stiffness, negative). The descent
     direction is that particle moving sideways, of negative curvature and unit size."""
-    from deto_engines.tangent import Tangent, descent_direction, stability
+    from deto_engines.physics.tangent import Tangent, descent_direction, stability
     pts, data = chain(2, load={"select": {"ids": [3]}, "displacement": [-2e-5, None]})
     (tmp_path / "chain.csv").write_text("x,y\n" + pts + "\n")
     data["geometry"]["file"] = str(tmp_path / "chain.csv")
@@ -271,8 +271,8 @@ def test_tangent_applied_without_assembly_is_the_assembled_tangent(potential):
     """Tangent.apply (the predictor's K v over all DOFs) equals the assembled tangent with
     every DOF free, at a deformed, partly compressed state; and both are the derivative of
     the internal force (central differences)."""
-    from deto_engines.mechanics import internal_force
-    from deto_engines.tangent import Tangent
+    from deto_engines.physics.mechanics import internal_force
+    from deto_engines.physics.tangent import Tangent
     model = model_of(beam_dict(nelx=8, nely=4, interaction={"potential": potential,
                                                             "k0": 1e8, "a": 4e5}))
     rng = np.random.default_rng(3)

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from deto_engines.testing import beam_dict, model_of
-from deto_engines.case import parse_case
-from deto_engines.cli import main
-from deto_engines.errors import CaseError, ConvergenceError, EngineError, UnsupportedCase
-from deto_engines.registry import create_engine, engine_class
+from deto_engines.inputs.case import parse_case
+from deto_engines.apps.cli import main
+from deto_engines.common.errors import CaseError, ConvergenceError, EngineError, UnsupportedCase
+from deto_engines.protocol.registry import create_engine, engine_class
 
 
 def mutate(path, value):
@@ -137,8 +137,8 @@ def test_absurd_loads_are_flagged(engine):
 
 
 def test_resume_refuses_a_changed_case_and_says_what_changed(tmp_path):
-    from deto_engines.errors import DetoError
-    from deto_engines.optimiser import Optimiser
+    from deto_engines.common.errors import DetoError
+    from deto_engines.optimisation.optimiser import Optimiser
 
     def run(data, resume):
         case = parse_case(data)
@@ -299,8 +299,8 @@ def test_formulas_that_would_hang_are_refused_when_read(formula, expected):
     ("displacement", "gives an array"), ("log(compliance - compliance)", "cannot be evaluated"),
 ])
 def test_formula_failures_at_run_time_are_clear(formula, expected):
-    from deto_engines.errors import DetoError
-    from deto_engines.objectives import combine
+    from deto_engines.common.errors import DetoError
+    from deto_engines.optimisation.objectives import combine
     data = beam_dict(nelx=10, nely=4)
     data["simulations"][0].update(objective="expression", expression=formula)
     model = model_of(data)
@@ -335,7 +335,7 @@ def test_command_line_faults_are_one_line_errors(tmp_path, capsys):
 def test_a_defect_is_one_line_with_the_traceback_in_a_file(tmp_path, capsys, monkeypatch):
     import os
 
-    import deto_engines.cli as cli
+    import deto_engines.apps.cli as cli
     import yaml
     case = tmp_path / "beam.yaml"
     case.write_text(yaml.safe_dump(beam_dict(nelx=10, nely=4)))
@@ -353,7 +353,7 @@ def test_a_defect_is_one_line_with_the_traceback_in_a_file(tmp_path, capsys, mon
 
 def test_engine_programs_in_a_case_file_need_consent(tmp_path, capsys, monkeypatch):
     import yaml
-    from deto_engines.registry import ALLOW_PROGRAMS
+    from deto_engines.protocol.registry import ALLOW_PROGRAMS
     monkeypatch.delenv(ALLOW_PROGRAMS, raising=False)
     data = beam_dict(nelx=10, nely=4)
     data["engine"] = {"name": "lammps", "options": {"commands": ["shell touch pwned"]}}

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import yaml
 
-from deto_engines.case import parse_case
-from deto_engines.cli import main
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
-from deto_engines.output import (RunWriter, boundary_marks, read_history, stress_scale)
+from deto_engines.inputs.case import parse_case
+from deto_engines.apps.cli import main
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.outputs.output import (RunWriter, boundary_marks, read_history, stress_scale)
 from deto_backends.reference import ReferenceEngine
 
 from deto_engines.testing import beam_dict

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from deto_engines.cli import main
-from deto_engines.registry import engine_class
+from deto_engines.apps.cli import main
+from deto_engines.protocol.registry import engine_class
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium")

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import yaml
 
-from deto_engines.case import load_case, parse_case
-from deto_engines.errors import CaseError
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
-from deto_engines.output import write_dump
-from deto_engines.start_design import read_dump_design
+from deto_engines.inputs.case import load_case, parse_case
+from deto_engines.common.errors import CaseError
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.outputs.output import write_dump
+from deto_engines.inputs.start_design import read_dump_design
 from deto_backends.reference import ReferenceEngine
 
 from deto_engines.testing import beam_dict
@@ -110,7 +110,7 @@ def test_a_fine_optimisation_started_from_the_coarse_optimum_converges_sooner(tm
 def test_a_checkpoint_resumes_in_another_checkout_and_knows_its_files_by_content(tmp_path):
     """The files a case reads are part of its problem by content, not by path: the case and
     its start design copied elsewhere resume; a changed start design does not."""
-    from deto_engines.errors import DetoError
+    from deto_engines.common.errors import DetoError
     first = tmp_path / "a"
     first.mkdir()
     model = Model.from_case(parse_case(beam_dict(nelx=12, nely=5)))

@@ -8,8 +8,8 @@ import pytest
 import yaml
 
 from deto_engines.testing import beam_dict
-from deto_engines.cli import main
-from deto_engines.registry import ALLOW_PROGRAMS, engine_class
+from deto_engines.apps.cli import main
+from deto_engines.protocol.registry import ALLOW_PROGRAMS, engine_class
 
 HOSTILE = '"d$(id>pwned).gz" #/../d$(id>pwned).gz'
 needs_lammps = pytest.mark.engine("lammps")
@@ -92,7 +92,7 @@ def test_a_study_variant_cannot_reach_a_shell_through_keep_directory(tmp_path, r
 
 
 def test_the_orphan_sweep_removes_only_folders_the_project_marked(tmp_path):
-    from deto_engines.engine import WORKDIR_MARK, _remove_orphaned_workdirs
+    from deto_engines.protocol.engine import WORKDIR_MARK, _remove_orphaned_workdirs
     dead = 2 ** 22 + 12345              # above pid_max: no such process
     tmp = Path(tempfile.gettempdir())
     user = tmp / f"deto-beam-{dead}-results"
@@ -115,7 +115,7 @@ def test_the_orphan_sweep_removes_only_folders_the_project_marked(tmp_path):
 
 
 def test_engine_folders_are_temporary_and_marked(tmp_path):
-    from deto_engines.engine import WORKDIR_MARK
+    from deto_engines.protocol.engine import WORKDIR_MARK
     from deto_backends.reference import ReferenceEngine
     eng = ReferenceEngine()
     path = eng._make_workdir("deto-test-")
@@ -156,7 +156,7 @@ def test_one_run_per_output_folder(tmp_path, run_here):
     import socket
     import subprocess
     import sys
-    from deto_engines.output import LOCK
+    from deto_engines.outputs.output import LOCK
     case = write_case(tmp_path, small_case(optimiser={"max_iterations": 1}))
     study = tmp_path / "study.yaml"
     study.write_text(yaml.safe_dump({"case": "case.yaml", "variants": [

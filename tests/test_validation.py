@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import yaml
 
-from deto_engines.case import load_case, parse_case, read_yaml
-from deto_engines.mechanics import internal_force
-from deto_engines.model import Model
-from deto_engines.optimiser import Optimiser
-from deto_engines.registry import engine_class, engine_names
-from deto_engines.study import load_study, run_study, set_key
+from deto_engines.inputs.case import load_case, parse_case, read_yaml
+from deto_engines.physics.mechanics import internal_force
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.optimiser import Optimiser
+from deto_engines.protocol.registry import engine_class, engine_names
+from deto_engines.apps.study import load_study, run_study, set_key
 
 from deto_engines.testing import same_topology, engine_params
 
@@ -170,7 +170,7 @@ def test_shipped_cases_run_on_the_reference_engine(path):
 
 
 def test_cases_for_other_engines_are_refused_by_the_reference_engine_clearly():
-    from deto_engines.errors import UnsupportedCase
+    from deto_engines.common.errors import UnsupportedCase
     case = load_case(ROOT / "cases/impact_fracture.yaml")
     with engine_class("reference")() as eng, pytest.raises(UnsupportedCase,
                                                            match="breakable bonds.*dynamic"):
@@ -225,7 +225,7 @@ def test_impact_fracture_45x15_weights_normalise_the_uniform_design():
     with engine_class("lammps")(**case.engine_options) as eng:
         eng.setup(model)
         ev = eng.evaluate(model.initial_design())
-    from deto_engines.objectives import combine
+    from deto_engines.optimisation.objectives import combine
     J, _, values = combine(model, ev, sensitivities=False)
     assert ev.results["impact"].info["broken"] > 0
     for sim in model.simulations:
@@ -335,8 +335,8 @@ def test_a_bifurcation_on_the_loading_path_is_left_along_its_unstable_direction(
     1e-15)."""
     from scipy.spatial import cKDTree
 
-    from deto_engines.curve import load_path
-    from deto_engines.tangent import Tangent
+    from deto_engines.apps.curve import load_path
+    from deto_engines.physics.tangent import Tangent
     d = read_yaml(ROOT / "cases/settlement.yaml", "a case")
     d["interaction"]["potential"] = "weak"
     d["simulations"][0]["loads"][0]["displacement"] = [None, -2e-4]

@@ -5,7 +5,7 @@ import signal
 import numpy as np
 import pytest
 
-from deto_engines.errors import ConvergenceError, EngineError
+from deto_engines.common.errors import ConvergenceError, EngineError
 from deto_backends.yade import YadeEngine
 
 from deto_engines.testing import optimisation_agreement, agree, beam_dict, block_dict, model_of, random_design

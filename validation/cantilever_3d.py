@@ -24,12 +24,12 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from deto_engines.binary import solid
-from deto_engines.case import load_case
-from deto_engines.model import Model
-from deto_engines.objectives import combine
-from deto_engines.output import plot_stress, pyplot, read_history
-from deto_engines.registry import create_engine
+from deto_engines.optimisation.binary import solid
+from deto_engines.inputs.case import load_case
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.objectives import combine
+from deto_engines.outputs.output import plot_stress, pyplot, read_history
+from deto_engines.protocol.registry import create_engine
 
 CASE = "cases/cantilever_3d.yaml"
 ROOT = Path(__file__).resolve().parent.parent

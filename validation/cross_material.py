@@ -10,7 +10,7 @@ material, the stiffness 2U/u^2. "Lin from Weak" = the Weak design under the line
 
 With --curve-to F each pair is also followed along its loading path, in N equal steps
 (default 20) up to F times the case's displacement, each step warm-started from the one
-before (deto_engines.curve.load_path): the thesis compares designs by such curves' initial
+before (deto_engines.apps.curve.load_path): the thesis compares designs by such curves' initial
 slope, maximum actuator force and U at the final displacement. Written beside the study:
 cross_material.json / .md, and with curves cross_material_curves.csv / .png.
 """
@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from deto_engines.case import parse_case
-from deto_engines.curve import load_path
-from deto_engines.errors import DetoError
-from deto_engines.model import Model
-from deto_engines.output import pyplot, write_rows
-from deto_engines.registry import engine_for_case
-from deto_engines.study import _slug, load_study, set_key
+from deto_engines.inputs.case import parse_case
+from deto_engines.apps.curve import load_path
+from deto_engines.common.errors import DetoError
+from deto_engines.inputs.model import Model
+from deto_engines.outputs.output import pyplot, write_rows
+from deto_engines.protocol.registry import engine_for_case
+from deto_engines.apps.study import _slug, load_study, set_key
 
 MATERIALS = {"harmonic": "Lin", "weak": "Weak", "weak-t": "Weak-T", "weak-c": "Weak-C"}
 

@@ -17,9 +17,9 @@ import numpy as np
 
 from granular_paddle import trajectory   # this folder's script
 
-from deto_engines.case import load_case
-from deto_engines.model import Model
-from deto_engines.output import pyplot
+from deto_engines.inputs.case import load_case
+from deto_engines.inputs.model import Model
+from deto_engines.outputs.output import pyplot
 
 ROOT = Path(__file__).resolve().parents[1]
 ENGINES = ("liggghts", "lammps")

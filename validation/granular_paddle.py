@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from deto_engines.case import load_case
-from deto_engines.filter import SensitivityFilter
-from deto_engines.finite_difference import fd_gradient
-from deto_engines.model import Model
-from deto_engines.output import draw_design, pyplot, read_history
-from deto_engines.pools import PerturbationPool
-from deto_engines.registry import create_engine
+from deto_engines.inputs.case import load_case
+from deto_engines.optimisation.filter import SensitivityFilter
+from deto_engines.optimisation.finite_difference import fd_gradient
+from deto_engines.inputs.model import Model
+from deto_engines.outputs.output import draw_design, pyplot, read_history
+from deto_engines.optimisation.pools import PerturbationPool
+from deto_engines.protocol.registry import create_engine
 from deto_backends.lammps_family import read_frames
 
 ROOT = Path(__file__).resolve().parents[1]

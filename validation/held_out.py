@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from deto_engines.case import parse_case
-from deto_engines.comparison import compare
-from deto_engines.geometry import hcp3d, hex2d
-from deto_engines.model import Model
-from deto_engines.registry import create_engine
+from deto_engines.inputs.case import parse_case
+from deto_engines.apps.comparison import compare
+from deto_engines.common.geometry import hcp3d, hex2d
+from deto_engines.inputs.model import Model
+from deto_engines.protocol.registry import create_engine
 
 ENGINES = ["reference", "lammps", "yade", "liggghts"]
 

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from deto_engines.case import load_case
-from deto_engines.model import Model
-from deto_engines.objectives import objective_of
-from deto_engines.registry import create_engine
+from deto_engines.inputs.case import load_case
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.objectives import objective_of
+from deto_engines.protocol.registry import create_engine
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from deto_engines import __version__
-from deto_engines.case import parse_case
-from deto_engines.errors import DetoError
-from deto_engines.model import Model
-from deto_engines.output import draw_design, pyplot
-from deto_engines.registry import engine_for_case
-from deto_engines.study import _slug, load_study
+from deto_engines.inputs.case import parse_case
+from deto_engines.common.errors import DetoError
+from deto_engines.inputs.model import Model
+from deto_engines.outputs.output import draw_design, pyplot
+from deto_engines.protocol.registry import engine_for_case
+from deto_engines.apps.study import _slug, load_study
 
 
 def evaluate_designs(study):

@@ -28,8 +28,8 @@ def designs(work):
     """[(label, model, chi, the design solved just before or None)] of the hard designs."""
     import numpy as np
     import deto_engines as deto
-    from deto_engines.deto_deck import import_deck
-    from deto_engines.registry import engine_class
+    from deto_engines.inputs.deto_deck import import_deck
+    from deto_engines.protocol.registry import engine_class
     out = []
     model = deto.Model.from_case(deto.load_case(ROOT / "cases" / "l_shape_deto.yaml"))
     out.append(("0-1 L-shape (DETO tutorial)", model,
@@ -46,7 +46,7 @@ def designs(work):
 
 def verdict(name, model, chi, before):
     import deto_engines as deto
-    from deto_engines.objectives import combine
+    from deto_engines.optimisation.objectives import combine
     try:
         with deto.create_engine(name, {}) as eng:
             eng.setup(model)

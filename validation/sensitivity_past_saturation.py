@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from deto_engines.case import _Loader, parse_case
-from deto_engines.model import Model
-from deto_engines.objectives import combine
-from deto_engines.registry import engine_for_case
+from deto_engines.inputs.case import _Loader, parse_case
+from deto_engines.inputs.model import Model
+from deto_engines.optimisation.objectives import combine
+from deto_engines.protocol.registry import engine_for_case
 
 CASE = Path("cases/three_supports_30x15.yaml")
 RUNS = Path("validation/material-nonlinearity-30x15")
