@@ -91,3 +91,24 @@ def test_close_runs_the_whole_teardown_chain(tmp_path):
         assert not work.exists(), name
         assert (keep / "log.txt").read_text() == "kept\n", name
         engine.close()                                   # twice is safe
+
+
+def test_programs_come_from_the_machine_environment(monkeypatch, tmp_path):
+    """DETO_<ENGINE>_<OPTION> sets a program option on this machine: availability and new
+    engines use it; a case's or the command line's own value still wins."""
+    from deto_engines.protocol.registry import engine_class
+    cls = engine_class("liggghts")
+    fake = tmp_path / "my-liggghts"
+    fake.write_text("#!/bin/sh\nexit 0\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("DETO_LIGGGHTS_EXECUTABLE", str(fake))
+    ok, version, _ = cls.availability()
+    assert ok and str(fake) in version
+    assert cls().options["executable"] == str(fake)
+    assert cls(executable="liggghts").options["executable"] == "liggghts"
+    monkeypatch.setenv("DETO_LIGGGHTS_EXECUTABLE", str(tmp_path / "missing"))
+    ok, _, reason = cls.availability()
+    assert not ok and "DETO_LIGGGHTS_EXECUTABLE" in reason
+    monkeypatch.setenv("DETO_YADE_PYTHON", str(tmp_path / "no-python"))
+    ok, _, reason = engine_class("yade").availability()
+    assert not ok and "DETO_YADE_PYTHON" in reason

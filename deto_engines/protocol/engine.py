@@ -24,6 +24,11 @@ from ..common.trust import unsafe_text
 WORKDIR_MARK = ".deto-engine-folder"   # written in every engine folder: its maker's pid
 
 
+def machine_variable(engine, option):
+    """The environment variable that sets an engine's program option on this machine."""
+    return "DETO_" + "".join(c if c.isalnum() else "_" for c in f"{engine}_{option}").upper()
+
+
 def _remove_orphaned_workdirs():
     """Temporary engine folders (deto-<engine>-<pid>-*) whose process is gone: left by a run
     that was killed before it could clean up. Only folders this project made are touched: a
@@ -176,12 +181,27 @@ class Engine(ABC):
             self._check_option(key, value)
         whole = {k for k, v in self.default_options.items()       # 1e4 given for an integer
                  if isinstance(v, int) and not isinstance(v, bool) and k not in self.option_choices}
-        self.options = {**self.default_options,
+        self.options = {**self.machine_defaults(),
                         **{k: int(v) if k in whole else v for k, v in options.items()}}
         self.model = None
         self._cache = None
 
     # --- discovery ------------------------------------------------------------------------
+    @classmethod
+    def machine_defaults(cls):
+        """The default options with this machine's programs: a program option whose default
+        is a path or a name (an executable, an interpreter, a library folder) is taken from
+        the environment variable DETO_<ENGINE>_<OPTION> where set, e.g. DETO_LIGGGHTS_EXECUTABLE
+        or DETO_YADE_PYTHON, as ASE's calculators take their commands from the environment.
+        A case file cannot set them without the user's consent (registry.engine_for_case)."""
+        out = dict(cls.default_options)
+        for key in cls.program_options:
+            if isinstance(out.get(key), (str, type(None))):
+                value = os.environ.get(machine_variable(cls.name, key))
+                if value:
+                    out[key] = value
+        return out
+
     @classmethod
     def availability(cls):
         """(available, version, reason): whether this engine can run on this machine."""

@@ -77,9 +77,10 @@ class LiggghtsEngine(DemEngine):
 
     @classmethod
     def availability(cls):
-        exe = shutil.which(cls.default_options["executable"])
+        exe = shutil.which(cls.machine_defaults()["executable"])
         if exe is None:
-            return False, None, "liggghts is not on PATH: apt-get install -y liggghts"
+            return False, None, ("liggghts is not on PATH: apt-get install -y liggghts, or set "
+                                 "DETO_LIGGGHTS_EXECUTABLE")
         return True, f"LIGGGHTS ({exe})", ""
 
     def _build_engine(self, model):
@@ -87,7 +88,7 @@ class LiggghtsEngine(DemEngine):
         if exe is None:
             raise EngineUnavailable(f"engine 'liggghts': executable "
                                     f"'{self.options['executable']}' not found; install it with "
-                                    "apt-get install -y liggghts or set engine option executable")
+                                    "apt-get install -y liggghts or set DETO_LIGGGHTS_EXECUTABLE")
         self.argv = ([shutil.which("stdbuf"), "-oL"] if shutil.which("stdbuf") else []) + [exe]
         self.workdir = self._make_workdir("deto-liggghts-")
         self.env = {**os.environ, **MPI_ENV, SESSION_DIRECTORY: str(self.workdir)}

@@ -34,9 +34,11 @@ def _default_yade_path():
 @functools.lru_cache(maxsize=None)
 def _probe(python, yade_path):
     if not Path(python).is_file():
-        return False, None, f"{python} not found (YADE needs Debian's python3)"
+        return False, None, (f"{python} not found (YADE needs Debian's python3; set "
+                             "DETO_YADE_PYTHON to another)")
     if not yade_path or not Path(yade_path).is_dir():
-        return False, None, "YADE is not installed: apt-get install -y yade"
+        return False, None, ("YADE is not installed: apt-get install -y yade (or set "
+                             "DETO_YADE_YADE_PATH to its py folder)")
     code = f"import sys; sys.path.insert(0, {yade_path!r}); import yade.config; " \
            "print(yade.config.version)"
     try:
@@ -79,7 +81,7 @@ class YadeEngine(DemEngine):
 
     @classmethod
     def availability(cls):
-        opts = cls.default_options
+        opts = cls.machine_defaults()
         return _probe(opts["python"], opts["yade_path"] or _default_yade_path())
 
     def _build_engine(self, model):
