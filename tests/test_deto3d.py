@@ -522,7 +522,8 @@ def test_a_sum_of_positions_is_a_displacement_objective_on_the_right_particles(t
     """-(y[i] + y[j]): the mean y displacement of atoms i, j maximised, weight 2. The atoms are
     read from a data file with ids out of order and with gaps: each id names its own atom."""
     rng = np.random.default_rng(3)
-    x = deto.geometry.hex2d(10, 4, 1.0)
+    from deto_engines.common.geometry import hex2d
+    x = hex2d(10, 4, 1.0)
     ids = rng.permutation(np.arange(1, 400, 7))[:len(x)]           # gaps, shuffled
     atoms = "\n".join(f"{i} {12 if p[0] < 1 else 6} {p[0]:.6f} {p[1]:.6f} 0.0"
                       for i, p in zip(ids, x))
