@@ -49,6 +49,7 @@ def supported_pairs():
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine, name", supported_pairs())
 def test_same_topology_as_reference(tmp_path, engine, name):
     data = CASES[name](LOAD_SCALE.get(engine, 1.0))
@@ -81,6 +82,7 @@ def test_compare_cli_reports_missing_engines(tmp_path, capsys):
     assert rc == 3            # a single engine is no agreement
 
 
+@pytest.mark.slow
 def test_compare_full_run_writes_pictures(tmp_path):
     data = beam_dict(nelx=16, nely=6)
     data["optimiser"] = {"max_iterations": 5}

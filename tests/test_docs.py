@@ -39,6 +39,9 @@ def test_annotated_case_example_runs_on_its_own_engine(tmp_path, monkeypatch):
     (tmp_path / "example.yaml").write_text(re.search(r"```yaml\n(name: .*?)```", text,
                                                     re.S).group(1))
     data = read_yaml(tmp_path / "example.yaml", "the annotated example")
+    # its 1000 N strain a 0-1 design thresholded after one iteration past the bond model:
+    # the 0-1 evaluation would take minutes to refuse it (a run's own concern, not the docs')
+    data["optimiser"]["threshold"] = False
     monkeypatch.chdir(tmp_path)
     result = api.run(data, out=tmp_path / "run", max_iterations=1)
     assert result.iterations == 1 and (tmp_path / "run" / "result.json").is_file()

@@ -121,6 +121,7 @@ def _mpirun():
     return exe
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine", engine_params("reference", "lammps"))
 def test_mpirun_ranks_give_the_serial_optimisation(engine, tmp_path):
     """`mpirun -n 2 deto run` (rank 0 optimises, both ranks run perturbed designs) writes the

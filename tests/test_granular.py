@@ -313,6 +313,7 @@ def test_a_settled_bed_is_at_rest_and_keeps_its_grains(tmp_path):
     assert x[:, 1].min() > -0.008 - 0.5 * D and x[:, 1].mean() < m.positions[g, 1].mean()
 
 
+@pytest.mark.slow
 @needs_liggghts
 def test_a_paddle_optimisation_raises_the_flow_energy():
     """Three OC iterations with finite differences over the 18 design particles: the flow
@@ -380,6 +381,7 @@ def test_grains_rest_at_the_hertz_overlap_of_their_mixed_modulus(engine, tmp_pat
     assert overlap.max() / overlap.min() > 3                   # the levels really differ
 
 
+@pytest.mark.slow
 @needs_both
 @pytest.mark.parametrize("engine", ["liggghts", "lammps"])
 def test_finite_differences_over_processes_and_mpi_ranks_have_the_serial_bits(engine, tmp_path):

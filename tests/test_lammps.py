@@ -155,6 +155,7 @@ def test_lammps_errors_become_exceptions():
         evaluate(LammpsEngine(commands=["fix bad all nosuchfix"]), m, np.ones(m.n))
 
 
+@pytest.mark.slow
 def test_full_optimisation_matches_reference():
     same, dJ = optimisation_agreement("lammps", 60, 20)
     assert same >= 0.95 and dJ < 0.02

@@ -61,6 +61,7 @@ def test_two_ranks_per_instance_give_the_one_rank_fracture_run(tmp_path):
     assert broken[0] > 0 and broken[0] == broken[1]
 
 
+@pytest.mark.slow
 def test_groups_of_two_ranks_share_finite_differences(tmp_path):
     """mpirun -n 4 --ranks-per-engine 2: two LAMMPS instances of two ranks each, the groups'
     leaders splitting the perturbed runs, give the serial optimisation."""

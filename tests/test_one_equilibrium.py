@@ -135,6 +135,7 @@ def imported(tmp_path, deck):
     return case, deto.Model.from_case(case)
 
 
+@pytest.mark.slow
 @pytest.mark.engine(*ENGINES)
 def test_detos_sample_input_deck_has_one_verdict(tmp_path):
     """DETO_3D's test/sample_input.dat as it is (1 N per atom on chi 0.3, K = 100 N/m): the
@@ -165,9 +166,11 @@ def test_detos_sparse_input_deck_runs_to_the_same_refusal(tmp_path, engine):
             Optimiser(model, eng, case.optimiser).run(max_iterations=10)
 
 
+@pytest.mark.slow
 @pytest.mark.engine("lammps")
 def test_a_saturated_weak_design_agrees_on_the_reference_engine_and_lammps():
-    """The three-support beam's Weak law pressed 0.2 mm, on a thresholded design: bonds
+    """The three-support beam's Weak law pressed 0.2 mm, on a thresholded design (10 OC
+    iterations on the reference engine, tests/data/three_supports_weak_01.npy): bonds
     saturate, plain Newton fails, and the damped rungs of the one ladder reach the same stable
     equilibrium on both engines that carry the Weak law."""
     case = deto.load_case(ROOT / "cases" / "three_supports_30x15.yaml")
@@ -175,7 +178,8 @@ def test_a_saturated_weak_design_agrees_on_the_reference_engine_and_lammps():
     raw["interaction"]["potential"] = "weak"
     raw["design"]["chi_map"] = {"levels": 20}      # LAMMPS tabulates the law per level
     model = deto.Model.from_case(deto.parse_case(raw, ROOT / "cases" / "three_supports_30x15.yaml"))
-    chi = optimised_binary(model, 10)
+    chi = np.load(DATA / "three_supports_weak_01.npy")
+    assert chi.shape == (model.n,) and set(np.unique(chi)) == {model.chi_min, 1.0}
     found = verdicts(model, chi, ["reference", "lammps"])
     J, _, stability = assert_one_verdict(found)
     assert stability == ["positive definite"]

@@ -64,6 +64,7 @@ def links(page):
 ENGINES = ("reference", "lammps", "yade", "liggghts")
 
 
+@pytest.mark.slow
 @pytest.mark.engine(*ENGINES)
 def test_report_pages_load_in_a_browser_with_their_pictures(tmp_path):
     case = small_beam(tmp_path)

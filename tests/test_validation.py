@@ -77,6 +77,7 @@ def test_geometric_nonlinearity_rollers_vs_pins():
     assert same_topology(ref_r, ref_p, 0.6) < 0.9
 
 
+@pytest.mark.slow
 def test_penalty_study_orders_the_objective(tmp_path):
     """Table 4.2: final c grows with the penalty (here on a 40 x 14 version of the 75 x 25 case)."""
     study = tmp_path / "penalty.yaml"
@@ -100,6 +101,7 @@ def test_penalty_study_orders_the_objective(tmp_path):
     assert all(r["engine_version"].startswith("scipy") for r in summary["rows"])
 
 
+@pytest.mark.slow
 def test_an_interrupted_study_resumes_where_its_variants_stopped(tmp_path):
     """A study stopped after 3 iterations and resumed to 6 gives each variant the history of
     a study run straight to 6 (the checkpoints carry chi, history and the optimiser state)."""
@@ -157,6 +159,7 @@ STATIC_CASES = sorted(p for p in (ROOT / "cases").glob("*.yaml")
                       if load_case(p).engine == "reference")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", STATIC_CASES, ids=lambda p: p.stem)
 def test_shipped_cases_run_on_the_reference_engine(path):
     """Every case written for the reference engine runs an iteration on it (the impact case
@@ -233,6 +236,7 @@ def test_impact_fracture_45x15_weights_normalise_the_uniform_design():
     assert J == pytest.approx(1.0, rel=1e-2)
 
 
+@pytest.mark.slow
 def test_doubly_fixed_beam_follows_its_loading_path():
     """The case solves each design in 8 load steps from rest: the equilibrium it reaches is
     the one of a finer path (32 steps). A single step from rest reaches it too, because
@@ -251,6 +255,7 @@ def test_doubly_fixed_beam_follows_its_loading_path():
     assert energies[2] < 0.1                 # J; the spurious single-step state held 8.56 J
 
 
+@pytest.mark.slow
 def test_doubly_fixed_beams_weak_design_with_near_void_bonds_solves():
     """The study's Weak variant on its run's 8th design (tests/data), where near-void
     particles sit in compressed regions. With the Weak law on every bond (linear_below 0) the
@@ -280,6 +285,7 @@ def test_doubly_fixed_beams_weak_design_with_near_void_bonds_solves():
     assert energies[1e-7] == pytest.approx(energies[None], rel=1e-4)
 
 
+@pytest.mark.slow
 def test_a_stalled_damped_load_step_is_relaxed_to_equilibrium():
     """The study's Weak variant on its run's 9th design (tests/data): grey particles (chi
     0.05) along the compressed top edge saturate (a s = -52) and damped Newton stalls at
