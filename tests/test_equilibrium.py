@@ -1,6 +1,8 @@
 """Static equilibrium on every engine against an independent solution, at loads from 1e-6 D to
 1e-2 D tip displacement, in a non-SI unit system, on a particle file far from the origin; and
 the same mechanism refusals everywhere."""
+import os
+
 import numpy as np
 import pytest
 
@@ -230,3 +232,27 @@ def test_an_indefinite_warm_start_falls_back_to_rest_with_amg_cg():
         ev = eng.evaluate(chi)
     assert not ev.results["load"].info["warm_start"]
     assert abs(combine(model, ev, sensitivities=False)[0] - J0) <= 1e-9 * abs(J0)
+
+
+def test_pardiso_factors_do_not_pile_up_in_memory():
+    """Each PARDISO factor lives in MKL's memory: a static solver that factors the tangent
+    again and again (Newton iterations, the load-step ladder, every design of a run) must
+    release each one (20 factors of a 40k-DOF tangent kept 660 MB when they were not)."""
+    pytest.importorskip("pypardiso", reason="pypardiso (the `fast` extra) is not installed")
+    import scipy.sparse as sp
+    from deto_engines.physics.tangent import _Pardiso
+
+    def rss_mb():
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+
+    n = 200
+    A = sp.diags([-1.0, 2.0, -1.0], [-1, 0, 1], shape=(n, n))
+    K = (sp.kron(sp.eye(n), A) + sp.kron(A, sp.eye(n))).tocsr()
+    b = np.ones(K.shape[0])
+    _Pardiso(K).solve(b)
+    before = rss_mb()
+    for _ in range(20):
+        x = _Pardiso(K).solve(b)
+    assert np.allclose(K @ x, b)
+    assert rss_mb() - before < 150
