@@ -6,6 +6,11 @@ runs it on its own part of the instance, and the leader combines the parts. Oper
 the atoms a rank owns, found by atom id, so the adapter sees whole arrays in id order on any
 number of ranks (atom i + 1 is model particle i); with one rank nothing is sent.
 
+Why not LAMMPS's own gather_atoms / scatter_atoms: they assemble every atom's values on every
+rank (an all-reduce of the whole array), where here only the leader receives them, each rank
+sending its own atoms; and bond retyping, which the adapter needs per design, has no
+counterpart there. With one rank the operations are numpy views of LAMMPS's arrays.
+
 The other ranks of a group wait in `follow`: they open and close instances when the leader does
 and run the operations it sends. Several instances may be open at once (an engine and the
 finite-difference pool's engine on the same group).
