@@ -41,12 +41,20 @@ def test_the_core_names_no_backend():
     """No module of the core calls a DEM backend by name: rank groups follow the engine their
     leader announces, decks run on whichever engine runs LAMMPS input. (The reference engine,
     the case format's default and the conformance kit's oracle, is the one the core knows.)"""
-    for path in sorted((ROOT / "deto_engines").glob("*.py")):
+    for path in sorted((ROOT / "deto_engines").rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Call) and getattr(node.func, "id", None) in \
                     ("engine_class", "create_engine") and node.args and \
                     isinstance(node.args[0], ast.Constant):
                 assert node.args[0].value not in BUILT_IN[1:], f"{path.name}:{node.lineno}"
+
+
+def test_the_core_never_imports_a_backend_package():
+    for path in sorted((ROOT / "deto_engines").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [node.module or ""] if isinstance(node, ast.ImportFrom) else \
+                [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            assert not any(n.split(".")[0] == "deto_backends" for n in names), path
 
 
 def test_options_are_merged_from_the_bases():
