@@ -445,3 +445,22 @@ def test_the_method_page_quotes_the_defaults():
     flat = " ".join(text.split())
     missing = [q for q in quoted if " ".join(q.split()) not in flat]
     assert not missing, missing
+
+
+def test_run_tail_figures_are_the_committed_bench_results():
+    """docs/validation.md's figures of a 4-iteration 3D run's tail quote
+    validation/results/run_tail.json (bench/run_tail.py)."""
+    text = (DOCS / "validation.md").read_text()
+    rows = json.loads((DOCS.parent / "validation/results/run_tail.json").read_text())
+    assert rows
+    for row in rows:
+        line = _row(text, f"{row['engine']} | {row['particles']:,}")
+        its = row["iteration_seconds"]
+        assert f"| {row['seconds']:.1f} |" in line
+        assert f"| {min(its):.1f}-{max(its):.1f} |" in line
+        assert f"| {row['phases_after_last_iteration']['writing results']:.1f} |" in line
+        assert f"| {row['after_last_iteration_seconds']:.1f} " \
+            f"({100 * row['after_last_iteration_fraction']:.0f} %) |" in line
+        assert "cannot reach a support" in row["zero_one_design"]
+        assert row["phases_after_last_iteration"][
+            "0-1 evaluation (the design thresholded at its volume)"] < 1.0

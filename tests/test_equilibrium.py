@@ -13,7 +13,7 @@ from deto_engines.common.geometry import hex2d
 from deto_engines.inputs.model import Model
 from deto_engines.optimisation.objectives import combine
 from deto_engines.protocol.registry import create_engine, engine_class
-from deto_engines.testing import independent_equilibrium
+from deto_engines.testing import beam_dict, independent_equilibrium
 
 ENGINES = ["reference", "lammps", "yade", "liggghts"]
 D, K0 = 2.0, 50.0                # plain numbers: a unit system that is not SI
@@ -256,3 +256,52 @@ def test_pardiso_factors_do_not_pile_up_in_memory():
         x = _Pardiso(K).solve(b)
     assert np.allclose(K @ x, b)
     assert rss_mb() - before < 150
+
+
+def island_beam(force):
+    """The small beam solid everywhere but for a ring of void around its loaded particle: the
+    load reaches the supports only through the ring's void bonds (k0 chi_min^p each)."""
+    model = Model.from_case(parse_case(beam_dict(force=force)))
+    loaded = np.flatnonzero(np.abs(model.simulations[0].force).sum(axis=1))
+    ring = np.setdiff1d(model.bonds[np.isin(model.bonds, loaded).any(axis=1)], loaded)
+    chi = np.ones(model.n)
+    chi[ring] = model.chi_min
+    return model, chi, loaded
+
+
+def test_a_design_that_cuts_its_load_path_is_refused_at_once():
+    """The ring's four bonds carry at most k0 chi_min^p r0 each within 100 % strain (0.1 N
+    here): under 10 N no equilibrium stretches them less, and every static solve says so at once,
+    where the ladder once spent its every rung; the same check passes the solid beam."""
+    model, chi, loaded = island_beam(-10.0)
+    for engine in ("reference", "lammps"):
+        if not engine_class(engine).availability()[0]:
+            continue
+        with create_engine(engine) as eng:
+            eng.setup(model)
+            with pytest.raises(MechanismError, match=r"the load cannot reach a support: the "
+                               rf"bonds joining 1 particle \(ids \[{loaded[0] + 1}\]\) to the "
+                               r"rest carry at most 0\.4 within 100% strain, and their load "
+                               r"is 10"):
+                eng.evaluate(chi)
+            assert eng.evaluate(np.ones(model.n)).results["load"].info["stability"] in \
+                ("positive definite", "linear range")
+
+
+def test_the_load_path_bound_holds_where_an_equilibrium_exists():
+    """Under 0.05 N the island hangs on its ring at over 12.5 % strain: the check passes,
+    the solver finds the equilibrium, and its largest strain is at least the bound's
+    load / capacity (harmonic bonds: capacity grows in proportion to strain)."""
+    from deto_engines.physics.load_path import unreachable_load
+    from deto_engines.physics.mechanics import max_bond_strain
+    model, chi, loaded = island_beam(-0.05)
+    sim = model.simulations[0]
+    k = model.bond_stiffness(chi)
+    assert unreachable_load(model, sim, k) is None
+    _, _, part = unreachable_load(model, sim, k, strain=0.01)    # 0.004 N within 1 %
+    assert part.tolist() == loaded.tolist()
+    with create_engine("reference") as eng:
+        eng.setup(model)
+        u = eng.evaluate(chi).results["load"].displacement
+    ring_capacity_per_strain = 0.4
+    assert max_bond_strain(model, u) >= 0.05 / ring_capacity_per_strain

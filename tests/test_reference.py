@@ -112,9 +112,11 @@ def test_void_contrast_is_solved_accurately():
     """chi_min = 1e-3 (stiffness contrast 1e12 between void-void and solid bonds): the load
     sits on a solid particle in a void band at the top, carried by void-solid bonds of
     stiffness k0 chi_void^p, so the compliance follows 1 / chi_void^2 from 1e-2 to 1e-3 (the
-    solid below adds a part that does not scale), at a residual of 1e-10 or better."""
+    solid below adds a part that does not scale), at a residual of 1e-10 or better. At 10 uN
+    the particle moves 0.007 % of its diameter (at 1 N the void bonds would stretch 250 % or
+    more: refused, beyond what they carry within 100 % strain)."""
     from deto_engines.optimisation.objectives import combine
-    m = model_of(beam_dict(nelx=20, nely=6))
+    m = model_of(beam_dict(nelx=20, nely=6, force=-1e-5))
     J = {}
     for void in (1e-2, 1e-3):
         chi = np.full(m.n, 1.0)

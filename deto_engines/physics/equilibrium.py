@@ -4,6 +4,8 @@ An engine contributes only its net force at given displacements (`net_force(u)`:
 engine's numpy force model, or LAMMPS's, YADE's, LIGGGHTS's own forces at positions the core
 sends); everything else is decided here, the same way for every engine:
 
+- a design whose load provably cannot reach a support within 100 % bond strain (load_path:
+  a bound from the bond capacities, no solve) is refused at once.
 - the answer is the stable equilibrium reached along the loading path from rest. The ladder
   tries from rest in 1, 4, 16, 64 and max_load_steps load steps (each started from the
   tangent's predictor), then damped (Levenberg-Marquardt) steps along 4 and 64 load steps,
@@ -33,6 +35,7 @@ import scipy.sparse as sp
 from scipy.optimize import minimize
 
 from ..common.errors import ConvergenceError, EngineError, MechanismError, UnsupportedCase
+from .load_path import STRAIN, unreachable_load
 from .mechanics import bond_energy, internal_force, max_bond_strain, saddle
 from .scaling import jacobi_masses
 from .tangent import (AMG_TOLERANCE, LinearSolveFailed, Tangent, descent_direction, forcing,
@@ -111,6 +114,8 @@ class _LoadStep:
     which carries the full load, less (1 - lam) of it) and the total potential of the core's
     bond model, the merit of line searches and damped steps."""
 
+    strain_limit = None     # a bond strain beyond which corrections give up (warm starts)
+
     def __init__(self, sim, k, net_force, lam, free, model):
         self.sim, self.k, self.free, self.model = sim, k, free, model
         self._net_force = net_force
@@ -153,7 +158,8 @@ class StaticSolver:
         for path in self._ladder(start):
             if on_saddle and not path.damped:
                 continue        # plain Newton from rest reached a saddle: damped steps descend
-            u, ok, last = self._follow(sim, k, net_force, path)
+            u, ok, last = self._follow(sim, k, net_force, path,
+                                       None if same_design else self.options.warm_strain)
             if ok and path.start is not None:
                 why = self._off_branch(sim, k, u, same_design)
                 if why:
@@ -190,6 +196,23 @@ class StaticSolver:
                    "stability": certificate, "warm_start": path.start is not None,
                    "seconds": time.perf_counter() - t0}
 
+    def check_load_path(self, sim, k):
+        """Refuse at once a design whose load cannot reach a support (load_path), before
+        either static solver (this one, or an engine's own minimiser) spends its time on it."""
+        strain = max(STRAIN, self.model.max_strain)
+        cut = unreachable_load(self.model, sim, k, strain)
+        if cut is not None:
+            load, carried, part = cut
+            raise MechanismError(
+                self.engine, f"simulation '{sim.name}' of case '{self.model.name}': the load "
+                f"cannot reach a support: the bonds joining {len(part)} particle"
+                f"{'s' * (len(part) > 1)} (ids {(part[:10] + 1).tolist()}"
+                f"{' ...' if len(part) > 10 else ''}) to the rest carry at most {carried:.4g} "
+                f"within {strain:.0%} strain, and their load is {load:.4g}",
+                "the design has cut its load path (as a 0-1 design thresholded from a grey one "
+                "can): keep material between the loads and the supports; where strains "
+                "beyond 100 % are meant, raise interaction.max_strain")
+
     def _ladder(self, start):
         """The paths tried, in order: the warm start, then from rest plain and damped."""
         opt, first = self.options, self.options.min_load_steps
@@ -202,8 +225,12 @@ class StaticSolver:
         warm = [_Path(start, 1, damped_first)] if start is not None else []
         return warm + (damped + plain if damped_first else plain + damped)
 
-    def _follow(self, sim, k, net_force, path):
-        """(u, converged, state) along one path's load steps, each from the predictor."""
+    def _follow(self, sim, k, net_force, path, warm_strain=None):
+        """(u, converged, state) along one path's load steps, each from the predictor. A warm
+        start from another design is given up as soon as a correction strains a bond beyond
+        `warm_strain`, where its end would be refused anyway (_off_branch): inexact AMG-CG
+        corrections can throw near-void clusters a diameter (measured on a grey 18k-particle
+        cantilever: 90-128 % strains, then an indefinite tangent after 7.6 s of corrections)."""
         model = self.model
         fixed = ~self._free
         target = np.where(sim.imposed, sim.displacement, 0.0)
@@ -213,6 +240,8 @@ class StaticSolver:
             lam = step / path.steps
             predict(self.tangent, self._solver(sim), k, u, lam * target, fixed, self._free_map)
             problem = _LoadStep(sim, k, net_force, lam, self._free, model)
+            if path.start is not None:
+                problem.strain_limit = warm_strain
             ok, state = self._correct(problem, u, path.damped)
             if not ok and path.damped and self._relaxable(state):
                 ok, state = self._relax(problem, u)
@@ -303,6 +332,12 @@ class StaticSolver:
                 return state["error"] <= opt.max_error, state
             trial, r_trial, norm, alpha, halvings = found
             u[...], r = trial, r_trial
+            if problem.strain_limit is not None and \
+                    max_bond_strain(model, u) > problem.strain_limit:
+                state["why"] = (f"a correction from the warm start strained bonds by "
+                                f"{max_bond_strain(model, u):.1%}, beyond warm_strain "
+                                f"{problem.strain_limit:.1%}")
+                return False, state
             damp_next = damped and halvings >= DAMPING_AFTER_HALVINGS
             if damp_next:
                 mu = DAMPING_START     # this step is kept, the next ones are damped

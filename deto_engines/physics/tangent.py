@@ -320,7 +320,10 @@ class _Pardiso:
     def __del__(self):
         solver = getattr(self, "solver", None)
         if solver is not None:
-            solver.free_memory(everything=True)
+            try:
+                solver.free_memory(everything=True)
+            except ImportError:     # at interpreter exit scipy may be gone: MKL frees it all
+                pass
 
 
 def _jacobi(K):
