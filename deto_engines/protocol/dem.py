@@ -67,9 +67,9 @@ class DemEngine(Engine):
         newton = self.options["static_solver"] == "newton"
         start, chi_before = self._warm.get(sim.name, (None, None))
         start = start if self.options["warm_start"] else None
+        # the design's own stiffnesses, before the engine takes the design: one verdict
+        self.solver.check_load_path(sim, self.model.bond_stiffness(chi))
         with self._static_state(sim, chi, newton) as state:
-            self.solver.check_load_path(sim, self.model.bond_stiffness(chi) if state is None
-                                        else state.stiffness)
             if newton:
                 # the coordinates the engine stores are the centred units.x0 (+ u): their
                 # largest size sets the round-off floor
