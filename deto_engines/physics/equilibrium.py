@@ -332,11 +332,7 @@ class StaticSolver:
                 return state["error"] <= opt.max_error, state
             trial, r_trial, norm, alpha, halvings = found
             u[...], r = trial, r_trial
-            if problem.strain_limit is not None and \
-                    max_bond_strain(model, u) > problem.strain_limit:
-                state["why"] = (f"a correction from the warm start strained bonds by "
-                                f"{max_bond_strain(model, u):.1%}, beyond warm_strain "
-                                f"{problem.strain_limit:.1%}")
+            if self._beyond_limit(problem, u, state):
                 return False, state
             damp_next = damped and halvings >= DAMPING_AFTER_HALVINGS
             if damp_next:
@@ -346,6 +342,16 @@ class StaticSolver:
         self._report(problem, u, r, None, state)
         state["why"] = f"{opt.newton_iterations} corrections"
         return False, state
+
+    def _beyond_limit(self, problem, u, state):
+        """Whether u strains a bond beyond the problem's strain limit (state['why'] says so)."""
+        if problem.strain_limit is None:
+            return False
+        strain = max_bond_strain(self.model, u)
+        if strain > problem.strain_limit:
+            state["why"] = (f"a correction from the warm start strained bonds by {strain:.1%}, "
+                            f"beyond warm_strain {problem.strain_limit:.1%}")
+        return strain > problem.strain_limit
 
     def _direction(self, problem, u, r, lu, eta, state):
         """(solver, Newton correction K^-1 r) with the tangent at u (factored anew when lu is
