@@ -305,3 +305,29 @@ def test_the_load_path_bound_holds_where_an_equilibrium_exists():
         u = eng.evaluate(chi).results["load"].displacement
     ring_capacity_per_strain = 0.4
     assert max_bond_strain(model, u) >= 0.05 / ring_capacity_per_strain
+
+
+def test_a_warm_start_is_given_up_at_the_first_correction_past_warm_strain(caplog):
+    """The solid beam under 1 kN strains its bonds 0.75 %, the uniform chi = 0.5 design 15 %
+    (beyond warm_strain 5 %): from the solid beam's equilibrium the first correction already
+    strains past 5 %, so the warm start is given up there (not after converging, to be refused
+    then) and the design is solved from rest, to the cold solve's answer."""
+    import logging
+    from deto_engines.physics.mechanics import max_bond_strain
+    model = Model.from_case(parse_case(beam_dict(force=-1000.0)))
+    half = np.full(model.n, 0.5)
+    with create_engine("reference") as cold:
+        cold.setup(model)
+        ev = cold.evaluate(half)
+        J_cold, cold_evaluations = combine(model, ev)[0], ev.results["load"].info["iterations"]
+    with create_engine("reference") as eng:
+        eng.setup(model)
+        solid = eng.evaluate(np.ones(model.n)).results["load"].displacement
+        assert max_bond_strain(model, solid) < 0.01
+        with caplog.at_level(logging.INFO, logger="deto_engines.physics.equilibrium"):
+            ev = eng.evaluate(half)
+    info = ev.results["load"].info
+    assert "a correction from the warm start strained bonds by" in caplog.text
+    assert not info["warm_start"] and info["iterations"] <= cold_evaluations + 3
+    assert max_bond_strain(model, ev.results["load"].displacement) > 0.05
+    assert combine(model, ev)[0] == pytest.approx(J_cold, rel=1e-12)
