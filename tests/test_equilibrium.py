@@ -208,8 +208,10 @@ def test_loose_reference_tolerances_keep_objective_and_sensitivities():
 
 def test_an_indefinite_warm_start_falls_back_to_rest_with_amg_cg():
     """CG cannot solve an indefinite tangent: where a warm start lies far from the new
-    design's equilibrium (here every bond compressed by 40 %), the failed solve ends that
-    Newton attempt and the next one, from rest, finds the equilibrium a fresh engine finds."""
+    design's equilibrium (here every bond compressed by 40 %), that Newton attempt ends and the
+    next one, from rest, finds the equilibrium a solve from rest finds."""
+    from deto_engines.physics.equilibrium import SolverOptions, StaticSolver
+    from deto_engines.physics.mechanics import internal_force
     D = 1.0
     model = Model.from_case(parse_case({
         "name": "block", "geometry": {"lattice": "hcp3d", "nelx": 10, "nely": 5, "nelz": 4,
@@ -221,17 +223,19 @@ def test_an_indefinite_warm_start_falls_back_to_rest_with_amg_cg():
         "simulations": [{"name": "load", "loads": [
             {"select": {"box": [[9 * D, None], [None, None], [None, None]]},
              "force": [0.0, 0.05, 0.0]}]}]}))
-    chi = np.random.default_rng(3).uniform(0.5, 1.0, model.n)
-    options = {"linear_solver": "amg"}
-    with create_engine("reference", options) as fresh:
-        fresh.setup(model)
-        J0 = combine(model, fresh.evaluate(chi), sensitivities=False)[0]
-    with create_engine("reference", options) as eng:
-        eng.setup(model)
-        eng._warm["load"] = (-0.4 * (model.positions - model.positions.min(0)), None)
-        ev = eng.evaluate(chi)
-    assert not ev.results["load"].info["warm_start"]
-    assert abs(combine(model, ev, sensitivities=False)[0] - J0) <= 1e-9 * abs(J0)
+    sim = model.simulations[0]
+    k = model.bond_stiffness(np.random.default_rng(3).uniform(0.5, 1.0, model.n))
+    solver = StaticSolver("reference", model, SolverOptions(linear_solver="amg"))
+
+    def net_force(u):
+        return sim.force - internal_force(model, k, u)[0]
+
+    extent = float(np.abs(model.positions).max())
+    rest, _ = solver.solve(sim, k, net_force, extent)
+    squeezed = -0.4 * (model.positions - model.positions.min(0))
+    u, info = solver.solve(sim, k, net_force, extent, start=squeezed)
+    assert not info["warm_start"]
+    assert np.abs(u - rest).max() <= 1e-9 * np.abs(rest).max()
 
 
 def test_pardiso_factors_do_not_pile_up_in_memory():
