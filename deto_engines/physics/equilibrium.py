@@ -535,7 +535,7 @@ class StaticSolver:
             seen = [0]
             found = minimize(potential, u.ravel()[free] * sqrt_m, jac=True, method="L-BFGS-B",
                              callback=near, options={"maxiter": opt.relax_iterations - done,
-                                                     "maxcor": 30, "ftol": 0.0, "gtol": 0.0})
+                                                     "maxcor": 10, "ftol": 0.0, "gtol": 0.0})
             u.ravel()[free] = found.x / sqrt_m
             self._relaxed += found.nit
             before = self._evaluations

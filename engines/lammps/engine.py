@@ -36,6 +36,15 @@ FIX_HINT = "check the case (loads, supports) or the engine options; the LAMMPS l
            "engine option keep_directory"
 
 
+def write_table(path, keyword, parameters, rows):
+    """One LAMMPS table (bond_style or pair_style table) in a file of its own: LAMMPS reads a
+    table file from its start up to the section a coefficient command names, so 210 sections
+    (20 chi levels' pairs) in one file took 60 s of bond_coeff commands (measured), one file
+    each 2 s. rows: index, distance, energy, force."""
+    path.write_text(f"# deto-engines, internal units\n\n{keyword}\n{parameters}\n\n" +
+                    "%d %.17g %.17g %.17g\n" * len(rows) % tuple(rows.ravel()))
+
+
 class LammpsEngine(DemEngine):
     name = "lammps"
     run_script = staticmethod(run_script)      # deto import-deto builds a deck's geometry here
@@ -184,7 +193,7 @@ class LammpsEngine(DemEngine):
         return f"bond_coeff {btype} {0.5 * k:.17g} {r0:.17g}"   # harmonic: K = k / 2
 
     def _write_tables(self, model, intensities):
-        """One bond_style table section per bond type: E = k g(s), F = -k g'(s)."""
+        """One bond_style table per bond type (write_table): E = k g(s), F = -k g'(s)."""
         pot, r0 = model.potential, self.r0[0]
         a = pot.a * self.L0
         # a saturating side (constant force) may stretch far at equilibrium: cover +-0.5 r0 in
@@ -194,17 +203,16 @@ class LammpsEngine(DemEngine):
         hi = 0.5 * r0 if soft_t else min(EXP_SIDE / a, 0.5 * r0)
         s = np.linspace(lo, hi, TABLE_POINTS)
         idx = np.arange(1, TABLE_POINTS + 1)
-        path = self.workdir / "bonds.table"
-        with open(path, "w") as fh:
-            fh.write("# deto-engines bond laws, internal units\n")
-            for t, k in enumerate(intensities):
-                law = model.bond_law(np.full(TABLE_POINTS, k * model.k0))  # Lin below
-                g = law.energy(s * self.L0) / self.L0 ** 2                # linear_below
-                dg = law.force(s * self.L0) / self.L0
-                fh.write(f"\nB{t + 1}\nN {TABLE_POINTS}\n\n")
-                np.savetxt(fh, np.column_stack([idx, r0 + s, k * g, -k * dg]),
-                           fmt=["%d", "%.17g", "%.17g", "%.17g"])
-        return [f"bond_coeff {t + 1} {path} B{t + 1}" for t in range(len(intensities))]
+        commands = []
+        for t, k in enumerate(intensities):
+            law = model.bond_law(np.full(TABLE_POINTS, k * model.k0))  # Lin below
+            g = law.energy(s * self.L0) / self.L0 ** 2                # linear_below
+            dg = law.force(s * self.L0) / self.L0
+            path = self.workdir / f"bond{t + 1}.table"
+            write_table(path, f"B{t + 1}", f"N {TABLE_POINTS}",
+                        np.column_stack([idx, r0 + s, k * g, -k * dg]))
+            commands.append(f"bond_coeff {t + 1} {path} B{t + 1}")
+        return commands
 
     def _set_coefficients(self, model):
         if self.pair_table:
@@ -432,19 +440,19 @@ class LammpsEngine(DemEngine):
         # pairs at their rest distance D (zero force) never land on the table's last interval
         r = np.linspace(1e-7 * D, D, n)
         overlap = np.maximum(D - r, 0.0)
-        path = self.workdir / "contacts.table"
-        with open(path, "w") as fh:
-            fh.write("# deto-engines Hertz contacts, internal units\n")
-            for t, c in enumerate(scale):
-                fh.write(f"\nH{t + 1}\nN {n} R {r[0]:.17g} {r[-1]:.17g}\n\n")
-                np.savetxt(fh, np.column_stack([np.arange(1, n + 1), r, 0.4 * c * overlap ** 2.5,
-                                                c * overlap ** 1.5]),
-                           fmt=["%d", "%.17g", "%.17g", "%.17g"])
+        for t, c in enumerate(scale):
+            write_table(self.workdir / f"contact{t + 1}.table", f"H{t + 1}",
+                        f"N {n} R {r[0]:.17g} {r[-1]:.17g}",
+                        np.column_stack([np.arange(1, n + 1), r, 0.4 * c * overlap ** 2.5,
+                                         c * overlap ** 1.5]))
         L = len(model.chi_map.levels)
         ti, tj = np.triu_indices(L)
-        self._cmd(f"pair_style table linear {n}",
-                  *[f"pair_coeff {a + 1} {b + 1} {path} H{model.chi_map.pair_index(a, b) + 1} "
-                    f"{(1 - 1e-9) * D:.17g}" for a, b in zip(ti, tj)],
+
+        def coeff(a, b):
+            t = model.chi_map.pair_index(a, b) + 1
+            return f"pair_coeff {a + 1} {b + 1} {self.workdir / f'contact{t}.table'} H{t} " \
+                f"{(1 - 1e-9) * D:.17g}"
+        self._cmd(f"pair_style table linear {n}", *[coeff(a, b) for a, b in zip(ti, tj)],
                   f"neighbor {0.2 * D:.6g} bin", "neigh_modify every 1 delay 0 check yes",
                   "neigh_modify exclude group all all")
 
