@@ -132,7 +132,7 @@ class ReplaceHistory:
 
 
 def test_history_csv_keeps_every_row_when_the_file_is_replaced_during_a_run(tmp_path):
-    from deto_engines.outputs.output import RunWriter
+    from deto_engines.outputs.run_writer import RunWriter
     data = beam_dict(nelx=20, nely=6)
     data["optimiser"] = {"max_iterations": 4, "stop": ["change"], "tolerance": 0.0}
     case = parse_case(data)

@@ -15,7 +15,8 @@ from deto_engines.inputs.case import parse_case
 from deto_engines.apps.cli import main
 from deto_engines.inputs.model import Model
 from deto_engines.optimisation.optimiser import Optimiser
-from deto_engines.outputs.output import (RunWriter, boundary_marks, read_history, stress_scale)
+from deto_engines.outputs.output import boundary_marks, read_history, stress_scale
+from deto_engines.outputs.run_writer import RunWriter
 from deto_backends.reference import ReferenceEngine
 
 from deto_engines.testing import beam_dict

@@ -13,7 +13,8 @@ from ..common.errors import DetoError
 from ..inputs.model import Model
 from ..optimisation.objectives import combine
 from ..optimisation.optimiser import Optimiser
-from ..outputs.output import RunWriter, output_lock
+from ..outputs.output import output_lock
+from ..outputs.run_writer import RunWriter
 from ..protocol.registry import engine_for_case
 
 

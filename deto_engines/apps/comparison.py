@@ -11,7 +11,8 @@ from ..common.errors import DetoError, UnsupportedCase
 from ..optimisation.finite_difference import fd_gradients
 from ..optimisation.objectives import combine
 from ..optimisation.optimiser import Optimiser
-from ..outputs.output import RunWriter, case_units, draw_design, pyplot, quantity
+from ..outputs.output import case_units, draw_design, pyplot, quantity
+from ..outputs.run_writer import RunWriter
 from ..outputs.progress import Progress
 from ..protocol.registry import engine_class, engine_for_case, engine_names
 from ..common.units import objective_dimension

@@ -25,8 +25,9 @@ from ..inputs.case import CaseError, parse_case, read_yaml
 from ..common.errors import DetoError
 from ..inputs.model import Model
 from ..optimisation.optimiser import Optimiser
-from ..outputs.output import (RunWriter, case_units, draw_design, output_lock, pyplot, quantity,
-                     write_rows)
+from ..outputs.output import (case_units, draw_design, output_lock, pyplot, quantity,
+                               write_rows)
+from ..outputs.run_writer import RunWriter
 from ..outputs.progress import Progress
 from ..protocol.registry import engine_for_case
 from ..common.trust import folder_name, output_folder
