@@ -24,9 +24,10 @@ STRAIN = 1.0                              # the bound's strain: a bond at twice 
 
 def unreachable_load(model, sim, k, strain=STRAIN):
     """(|F_A|, capacity, particles in A) of the worst set A whose load the bonds leaving it
-    cannot carry within `strain`, or None where every set tried can carry its load."""
+    cannot carry within `strain`, or None where every set tried can carry its load (and
+    where a stiffness is not finite: the static solver refuses that design itself)."""
     bonds, n = model.bonds, model.n
-    if len(bonds) == 0 or not np.any(sim.force):
+    if len(bonds) == 0 or not np.any(sim.force) or not np.all(np.isfinite(k)):
         return None
     anchored_particle = (model.supported | sim.imposed).any(axis=1)
     law = model.bond_law(k)
