@@ -273,23 +273,21 @@ def island_beam(force):
     return model, chi, loaded
 
 
-def test_a_design_that_cuts_its_load_path_is_refused_at_once():
+@pytest.mark.parametrize("engine", [available(e) for e in ENGINES])
+def test_a_design_that_cuts_its_load_path_is_refused_at_once(engine):
     """The ring's four bonds carry at most k0 chi_min^p r0 each within 100 % strain (0.1 N
     here): under 10 N no equilibrium stretches them less, and every static solve says so at once,
     where the ladder once spent its every rung; the same check passes the solid beam."""
     model, chi, loaded = island_beam(-10.0)
-    for engine in ("reference", "lammps"):
-        if not engine_class(engine).availability()[0]:
-            continue
-        with create_engine(engine) as eng:
-            eng.setup(model)
-            with pytest.raises(MechanismError, match=r"the load cannot reach a support: the "
-                               rf"bonds joining 1 particle \(ids \[{loaded[0] + 1}\]\) to the "
-                               r"rest carry at most 0\.4 within 100% strain, and their load "
-                               r"is 10"):
-                eng.evaluate(chi)
-            assert eng.evaluate(np.ones(model.n)).results["load"].info["stability"] in \
-                ("positive definite", "linear range")
+    with create_engine(engine) as eng:
+        eng.setup(model)
+        with pytest.raises(MechanismError, match=r"the load cannot reach a support: the "
+                           rf"bonds joining 1 particle \(ids \[{loaded[0] + 1}\]\) to the "
+                           r"rest carry at most 0\.4 within 100% strain, and their load "
+                           r"is 10"):
+            eng.evaluate(chi)
+        assert eng.evaluate(np.ones(model.n)).results["load"].info["stability"] in \
+            ("positive definite", "linear range")
 
 
 def test_the_load_path_bound_holds_where_an_equilibrium_exists():
@@ -335,3 +333,20 @@ def test_a_warm_start_is_given_up_at_the_first_correction_past_warm_strain(caplo
     assert not info["warm_start"] and info["iterations"] <= cold_evaluations + 3
     assert max_bond_strain(model, ev.results["load"].displacement) > 0.05
     assert combine(model, ev)[0] == pytest.approx(J_cold, rel=1e-12)
+
+
+@pytest.mark.parametrize("engine", [available(e) for e in ENGINES])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, 1e300], ids=["nan", "inf", "overflow"])
+def test_a_chi_that_is_no_finite_number_is_refused_before_any_check(bad, engine):
+    """A NaN, inf or overflowing chi gives bond stiffnesses that are not finite: the solver
+    says so before the engine takes the design, alike on every engine (LAMMPS once refused
+    its own 'bond_coeff 6 nan' instead)."""
+    from deto_engines.common.errors import EngineError
+    model = Model.from_case(parse_case(beam_dict()))
+    chi = np.ones(model.n)
+    chi[3] = bad
+    with create_engine(engine) as eng:
+        eng.setup(model)
+        with pytest.raises(EngineError, match="bond stiffnesses are not finite"):
+            with np.errstate(over="ignore"):
+                eng.evaluate(chi)

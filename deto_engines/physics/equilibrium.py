@@ -146,10 +146,7 @@ class StaticSolver:
         or from rest. `extent` is the largest |coordinate| the engine stores (case units),
         which sets the round-off floor."""
         model, t0 = self.model, time.perf_counter()
-        if not np.all(np.isfinite(k)):
-            raise EngineError(self.engine, f"simulation '{sim.name}' of case '{model.name}': "
-                              "bond stiffnesses are not finite", "the design holds a chi that "
-                              "is not a finite number")
+        self._check_finite(sim, k)
         fixed = (model.supported | sim.imposed).ravel()
         self._free, self._free_map = ~fixed, Tangent.free_map(fixed)
         self._extent = extent
@@ -196,9 +193,17 @@ class StaticSolver:
                    "stability": certificate, "warm_start": path.start is not None,
                    "seconds": time.perf_counter() - t0}
 
+    def _check_finite(self, sim, k):
+        if not np.all(np.isfinite(k)):
+            raise EngineError(self.engine, f"simulation '{sim.name}' of case "
+                              f"'{self.model.name}': bond stiffnesses are not finite",
+                              "the design holds a chi that is not a finite number")
+
     def check_load_path(self, sim, k):
-        """Refuse at once a design whose load cannot reach a support (load_path), before
-        either static solver (this one, or an engine's own minimiser) spends its time on it."""
+        """Refuse at once a design whose stiffnesses are not finite, or whose load cannot
+        reach a support (load_path), before either static solver (this one, or an engine's own
+        minimiser) or the engine itself spends its time on it."""
+        self._check_finite(sim, k)
         strain = max(STRAIN, self.model.max_strain)
         cut = unreachable_load(self.model, sim, k, strain)
         if cut is not None:
