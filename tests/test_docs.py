@@ -464,3 +464,12 @@ def test_run_tail_figures_are_the_committed_bench_results():
         assert "cannot reach a support" in row["zero_one_design"]
         assert row["phases_after_last_iteration"][
             "0-1 evaluation (the design thresholded at its volume)"] < 1.0
+    large = [r for r in rows if r["particles"] > 50_000]
+    small = [r for r in rows if r["particles"] <= 50_000]
+    assert large and all(r["after_last_iteration_fraction"] < 0.10 for r in large)
+    assert "At 84k particles the tail is under 10 % of the run" in text
+    shares = sorted(round(100 * r["after_last_iteration_fraction"]) for r in small)
+    assert f"~3 s of pictures and files are {shares[0]}-{shares[-1]} % of it" in text
+    assert all(round(r["phases_after_last_iteration"]["writing results"]) == 3 for r in small)
+    its = [s for r in small for s in r["iteration_seconds"]]
+    assert f"whose iterations take {int(min(its))}-{round(max(its))} s" in text
