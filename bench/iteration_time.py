@@ -73,9 +73,9 @@ class Timer:
 
 
 def measure(engine_name, data, iterations, options):
-    case = load_case(ROOT / "cases" / data) if isinstance(data, str) else \
-        parse_case(copy.deepcopy(data))
-    case.optimiser.max_iterations = iterations
+    limit = {"optimiser": {"max_iterations": iterations}}
+    case = load_case(ROOT / "cases" / data, limit) if isinstance(data, str) else \
+        parse_case(copy.deepcopy(data), overrides=limit)
     model = Model.from_case(case)
     timer = Timer()
     with create_engine(engine_name, options) as eng:

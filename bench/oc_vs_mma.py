@@ -27,8 +27,7 @@ FIELDS = ("case", "engine", "method", "final_objective", "thresholded_objective"
 
 
 def run(name, engine, method):
-    case = load_case(ROOT / "cases" / f"{name}.yaml")
-    case.optimiser.method = method
+    case = load_case(ROOT / "cases" / f"{name}.yaml", {"optimiser": {"method": method}})
     model = Model.from_case(case)
     row = {"case": name, "engine": engine, "method": method}
     t0 = time.perf_counter()

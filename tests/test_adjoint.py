@@ -91,8 +91,8 @@ def test_the_shipped_force_inverter_inverts():
     from deto_engines.inputs.case import load_case
     from deto_engines.optimisation.optimiser import Optimiser
     from pathlib import Path
-    case = load_case(Path(__file__).resolve().parents[1] / "cases/force_inverter.yaml")
-    case.optimiser.max_iterations = 40
+    case = load_case(Path(__file__).resolve().parents[1] / "cases/force_inverter.yaml",
+                     {"optimiser": {"max_iterations": 40}})
     model = Model.from_case(case)
     sim = model.simulations[0]
     with engine_class("reference")() as eng:

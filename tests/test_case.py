@@ -1,5 +1,6 @@
 """Case files: documented errors, and unit-system independence."""
 import copy
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -123,8 +124,7 @@ def test_unit_systems_give_the_same_design(length, force):
         model = Model.from_case(case)
         with ReferenceEngine() as eng:
             eng.setup(model)
-            case.optimiser.max_iterations = 8
-            runs.append(Optimiser(model, eng, case.optimiser).run())
+            runs.append(Optimiser(model, eng, replace(case.optimiser, max_iterations=8)).run())
     a, b = runs
     assert np.allclose(a.chi, b.chi, rtol=0, atol=1e-9)
     J_a = np.array([r["objective"] for r in a.history])

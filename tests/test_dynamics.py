@@ -114,8 +114,7 @@ def test_optimisation_with_a_dynamic_objective():
     data["optimiser"] = {"max_iterations": 2}
     runs = []
     for workers in (1, 2):
-        case = parse_case(copy.deepcopy(data))
-        case.optimiser.workers = workers
+        case = parse_case(copy.deepcopy(data), overrides={"optimiser": {"workers": workers}})
         model = Model.from_case(case)
         with engine_class(engine)() as eng:
             eng.setup(model)

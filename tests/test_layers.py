@@ -11,16 +11,22 @@ LAYERS = ["common", "parallel", "physics", "inputs", "protocol", "optimisation",
 MODULES = sorted(p for p in PACKAGE.rglob("*.py"))
 
 
+def _layer(path):
+    """The layer a module is in: the subpackage of deto_engines it lies under, at any depth."""
+    return path.relative_to(PACKAGE).parts[0]
+
+
 def _imported_layers(path):
     """The layers a module of the package imports (relative imports, at any depth)."""
-    layer = path.parent.name
+    layer = _layer(path)
+    depth = len(path.relative_to(PACKAGE).parts) - 1      # 1 in a layer, 2 in inputs/case/
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if not isinstance(node, ast.ImportFrom) or node.level == 0:
             continue
         parts = (node.module or "").split(".")
-        if node.level == 1 and path.parent != PACKAGE:
-            out.add(layer)
+        if node.level < depth or (node.level == depth and parts[0] not in LAYERS):
+            out.add(layer)                  # within the layer
         elif parts[0] in LAYERS:
             out.add(parts[0])
         elif not node.module:                         # from .. import a, b
@@ -35,10 +41,10 @@ def test_every_module_is_in_a_layer_or_one_of_the_public_entry_points():
         set(LAYERS)
 
 
-@pytest.mark.parametrize("path", [p for p in MODULES if p.parent.name in LAYERS],
+@pytest.mark.parametrize("path", [p for p in MODULES if p.parent != PACKAGE],
                          ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_a_layer_imports_only_the_layers_below_it(path):
-    mine = LAYERS.index(path.parent.name)
+    mine = LAYERS.index(_layer(path))
     above = {name for name in _imported_layers(path) if LAYERS.index(name) > mine}
     assert not above, f"{path.relative_to(PACKAGE)} imports {sorted(above)}"
 

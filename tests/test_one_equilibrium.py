@@ -2,6 +2,7 @@
 that strain bonds far, saturated laws) every built-in engine gives the same objective to 1e-6,
 the same warnings and the same stability certificate, or the same refusal."""
 import copy
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -75,8 +76,7 @@ def far_cantilever(tmp_path, force, unit=1.0, chi_map="continuous", chi_min=1e-3
 def optimised_binary(model, iterations=15):
     """The 0-1 design a short reference-engine optimisation of `model` thresholds to: a hard
     design of the kind every run ends with (solid members, void around them)."""
-    settings = copy.copy(model.case.optimiser)
-    settings.threshold = True
+    settings = dataclasses.replace(model.case.optimiser, threshold=True)
     with deto.create_engine("reference", {}) as eng:
         eng.setup(model)
         return Optimiser(model, eng, settings).run(iterations).thresholded["chi"]

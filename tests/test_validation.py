@@ -164,8 +164,8 @@ STATIC_CASES = sorted(p for p in (ROOT / "cases").glob("*.yaml")
 def test_shipped_cases_run_on_the_reference_engine(path):
     """Every case written for the reference engine runs an iteration on it (the impact case
     names LAMMPS and has its own test below)."""
-    case = load_case(path)
-    case.optimiser.threshold = False    # one iteration's 0-1 design is not the point here
+    case = load_case(path, {"optimiser": {"threshold": False}})   # one iteration's 0-1 design
+                                                                    # is not the point here
     model = Model.from_case(case)
     with engine_class("reference")() as eng:
         eng.setup(model)

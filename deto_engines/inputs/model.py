@@ -365,9 +365,6 @@ def _materials(case, design_mask, pick):
         return chi_map, [VolumeGroup("design", design_mask, design.volume_fraction,
                                      design.initial)]
     names = [m.name for m in design.materials]
-    if case.interaction.contact is not None:
-        raise CaseError(path, "interaction.contact", "no contacts with design.materials (the "
-                        "Hertz modulus is one for all particles)", "contact")
     if None not in maps and set(maps) != set(names):
         raise CaseError(path, "design.materials", f"the materials of the chi map "
                         f"{sorted(maps)}", sorted(names))
