@@ -44,7 +44,8 @@ def test_global_options_keep_their_defaults_when_not_given():
 def test_every_subcommand_uses_the_same_option_names():
     """-o/--out where a command writes, -q/--quiet where it shows progress, --engine-option
     where it runs an engine; every argument has a description."""
-    writes = {"run", "compare", "study", "sensitivity-check", "curve", "settle", "import-deto"}
+    writes = {"run", "compare", "study", "sensitivity-check", "curve", "settle", "import-deto",
+              "schema"}
     shows = {"run", "compare", "study", "curve"}
     runs = {"run", "evaluate", "compare", "study", "sensitivity-check", "curve", "settle"}
     for name in COMMANDS:

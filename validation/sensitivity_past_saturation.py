@@ -17,9 +17,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from deto_engines.inputs.case import _Loader, parse_case
+from deto_engines.inputs.case import parse_case, read_yaml
 from deto_engines.inputs.model import Model
 from deto_engines.optimisation.objectives import combine
 from deto_engines.protocol.registry import engine_for_case
@@ -46,7 +45,7 @@ def check(eng, model, chi, picks):
 
 def main(*designs):
     designs = designs or [str(RUNS / d / "chi.npy") for d in ("Lin", "Weak", "Weak_OC")] + ["blend"]
-    data = yaml.load(CASE.read_text(), Loader=_Loader)
+    data = read_yaml(CASE, "a case")
     data["interaction"]["potential"] = "weak"
     case = parse_case(copy.deepcopy(data), CASE)
     model = Model.from_case(case)

@@ -237,8 +237,15 @@ def _report(sub):
     return r
 
 
+def _schema(sub):
+    s = sub.add_parser("schema", help="print the JSON Schema of case files (for editors)")
+    s.add_argument("-o", "--out", metavar="FILE.json", type=path,
+                   help="write it to this file instead")
+    return s
+
+
 SUBCOMMANDS = (_run, _evaluate, _compare, _study, _sensitivity_check, _curve, _settle,
-               _engines, _import_deto, _report)
+               _engines, _import_deto, _report, _schema)
 
 
 def build_parser():

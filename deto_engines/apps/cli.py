@@ -265,10 +265,21 @@ def cmd_import_deto(args):
     return 0
 
 
+def cmd_schema(args):
+    from ..inputs.case.json_schema import case_schema
+    text = json.dumps(case_schema(), indent=1) + "\n"
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        Path(args.out).write_text(text)
+        print(f"-> {args.out}")
+    return 0
+
+
 COMMANDS = {"run": cmd_run, "evaluate": cmd_evaluate, "compare": cmd_compare,
             "study": cmd_study, "sensitivity-check": cmd_sensitivity_check, "curve": cmd_curve,
             "settle": cmd_settle, "engines": cmd_engines, "import-deto": cmd_import_deto,
-            "report": cmd_report}
+            "report": cmd_report, "schema": cmd_schema}
 
 
 def main(argv=None):

@@ -16,6 +16,8 @@ log = logging.getLogger(__name__)
 class Reader:
     """Typed access to a nested mapping that reports errors with their dotted key."""
 
+    SIMPLE = ("number", "integer", "choice", "flag", "label")     # the kinds read() reads
+
     def __init__(self, path):
         self.path = path
         self.warnings = []
@@ -23,12 +25,17 @@ class Reader:
     def fail(self, key, expected, got=None):
         raise CaseError(self.path, key, expected, got)
 
-    def unused(self, data, keys, prefix, why):
+    def unused(self, data, section, keys, prefix, why):
         """Keys that are valid in the format but do nothing here (e.g. `a` under a harmonic
-        potential): kept, so that a study may switch potentials or lattices, and reported,
-        so that a typo'd intent is not silent."""
+        potential): checked as their declaration says, kept, so that a study may switch
+        potentials or lattices, and reported, so that a typo'd intent is not silent."""
         for k in keys:
             if k in data:
+                if section[k].kind in self.SIMPLE:
+                    self.read(data, section, k, prefix)
+                elif section[k].kind == "path" and (not isinstance(data[k], str) or
+                                                    not data[k]):
+                    self.fail(f"{prefix}.{k}", "a file name", data[k])
                 text = f"{self.path or '(case)'}: {prefix}.{k} is ignored ({why})"
                 self.warnings.append(text)
                 log.warning(text)
@@ -85,6 +92,12 @@ class Reader:
                 any(not c.isprintable() for c in value):
             self.fail(key, "a non-empty printable string of at most 200 characters", value)
         return value
+
+    def text(self, data, section, key, prefix):
+        """A text key's value (a formula, an engine's expression): a string."""
+        if not isinstance(data[key], str):
+            self.fail(f"{prefix}.{key}", section[key].doc + " (a string)", data[key])
+        return data[key]
 
     def flag(self, data, key, prefix, default=False):
         value = data.get(key, default)

@@ -31,12 +31,12 @@ QUANTITY_DIMENSIONS = {"static": ("none", "energy", "force", "length"),
 class Key:
     """One key of a section: its kind, what it means, whether it must be given, its default.
 
-    kind: number | integer (bounds lo, hi, positive: > 0; nullable: null means the default) |
-    choice (`choices`) | flag | label (a one-line name) | text | path (an input file, relative
-    to the case) | vector (numbers, `length` of them, 'dim' for one per axis; nullable: items
-    may be null) | selection | box ([lo, hi] per axis) | axes | section (`of`: a Section) |
-    list (`of`: a Section or a kind's Key) | mapping (names to `of`) | any (`schema`: its JSON
-    Schema; read by the section's own code)."""
+    kind: number | integer (bounds lo, hi, positive: > 0) | choice (`choices`) | flag | label
+    (a one-line name) | text | path (an input file, relative to the case) | vector (numbers,
+    `length` of them, 'dim' for one per axis; free_items: an item may be null, that axis free)
+    | selection | box ([lo, hi] per axis) | axes | section (`of`: a Section) | list (`of`: a
+    Section or a kind's Key) | mapping (names to `of`) | any (`schema`: its JSON Schema, a
+    Section in it standing for that section's; read by the section's own code). nullable: null stands for the default."""
     kind: str
     doc: str
     required: bool = False
@@ -45,6 +45,7 @@ class Key:
     hi: float | None = None
     positive: bool = False
     nullable: bool = False
+    free_items: bool = False
     choices: tuple = ()
     length: object = None
     of: object = None
@@ -86,7 +87,7 @@ GEOMETRY = Section("geometry", "the particles: a lattice or a particle file, and
     "nely": key("integer", "rows (hex2d, hcp3d)", 0, lo=1),
     "nelz": key("integer", "layers (hcp3d)", 0, lo=1),
     "file": key("path", "lattice: file — a CSV x, y[, z][, diameter], header optional", None),
-    "remove": key("list", "cut-outs: particles removed", (), of=SELECTION),
+    "remove": key("list", "cut-outs: particles removed", (), nullable=True, of=SELECTION),
 })
 
 CONTACT = Section("interaction.contact", "Hertz contacts between unbonded particles "
@@ -105,9 +106,9 @@ INTERACTION = Section("interaction", "the bond law and the particles' material",
                    positive=True),
     "break_strain": key("number", "dynamic runs: bonds break beyond this |strain|", None,
                         positive=True, hi=1.0),
-    "contact": key("section", "Hertz contacts (dynamic runs)", None, of=CONTACT),
+    "contact": key("section", "Hertz contacts (dynamic runs)", None, nullable=True, of=CONTACT),
     "table": key("path", "a DETO potential file run as given (harmonic, chi map from a file)",
-                 None),
+                 None, nullable=True),
     "linear_below": key("number", f"weak laws: bonds with k below this x k0 follow the "
                         f"linear law (default {LINEAR_BELOW:g})", None, lo=0.0, hi=1.0),
     "max_strain": key("number", "static results with larger bond strains are refused",
@@ -129,11 +130,11 @@ MATERIAL = Section("design.materials[i]", "one material of a multi-material desi
     "name": key("any", "a name without spaces",
                 schema={"type": "string", "pattern": r"^\S+$"}),
     "select": key("selection", "its particles (null: the design particles no other material "
-                  "selects)", None),
+                  "selects)", None, nullable=True),
     "volume_fraction": key("number", "its volume fraction (default design.volume_fraction)",
                            None, lo=0.0, hi=1.0),
     "k0": key("number", "its bond stiffness (default interaction.k0)", None, positive=True),
-    "local": key("section", "a local volume limit", None, of=LOCAL),
+    "local": key("section", "a local volume limit", None, nullable=True, of=LOCAL),
 })
 
 FIXED = Section("design.fixed[i]", "particles held at one chi (not designed)", {
@@ -158,12 +159,12 @@ DESIGN = Section("design", "what is designed and how chi becomes stiffness", {
     "chi_min": key("number", "the smallest chi (void)", 1e-3, lo=1e-9, hi=1.0),
     "chi_map": key("any", "continuous, {levels: N} or {file: chimap.dat}", "continuous",
                    schema=CHI_MAP),
-    "fixed": key("list", "particles held at one chi", (), of=FIXED),
+    "fixed": key("list", "particles held at one chi", (), nullable=True, of=FIXED),
     "initial": key("any", "the start design: a uniform chi (default volume_fraction) or "
                    "{file, fit}", None,
                    schema={"oneOf": [{"type": "number", "minimum": 0, "maximum": 1},
-                                     {"$ref": "#/$defs/design.initial"}]}),
-    "materials": key("list", "two or more materials, each with its own volume and k0", (),
+                                     START_FILE]}),
+    "materials": key("list", "two or more materials, each with its own volume and k0", (), nullable=True,
                      of=MATERIAL),
 })
 
@@ -183,7 +184,7 @@ LOAD = Section("simulations[i].loads[j]", "one load: a selection and exactly one
                    "force": key("vector", "a force shared by the selection's particles", None,
                                 length="dim"),
                    "displacement": key("vector", "an imposed displacement (null: that axis "
-                                       "free)", None, length="dim", nullable=True),
+                                       "free)", None, length="dim", free_items=True),
                    "velocity": key("vector", "dynamic: an initial velocity", None,
                                    length="dim"),
                    "motion": key("vector", "granular: the body driven at this velocity", None,
@@ -233,7 +234,7 @@ SIMULATION = Section("simulations[i]", "one load case; the objective is the weig
                          "output": key("section", "objective: displacement — where and along "
                                        "what", None, of=OUTPUT_PORT),
                          "quantities": key("mapping", "engine quantities an expression may "
-                                           "use", None, of=QUANTITY),
+                                           "use", None, nullable=True, of=QUANTITY),
                          "damping": key("number", "dynamic: viscous damping (1/time)", 0.0,
                                         lo=0.0),
                      })
@@ -276,10 +277,10 @@ OPTIMISER = Section("optimiser", "the update rule and when to stop", {
     "objective_tolerance": key("number", "stop rules window, objective: relative change of "
                                "the objective", 1e-4, lo=0.0),
     "workers": key("integer", "processes for finite-difference runs", 1, lo=1),
-    "constraints": key("list", "simulations' objectives bounded (mma)", (), of=CONSTRAINT),
+    "constraints": key("list", "simulations' objectives bounded (mma)", (), nullable=True, of=CONSTRAINT),
     "threshold": key("flag", "evaluate the 0-1 design at the end", True),
-    "projection": key("section", "Heaviside projection", None, of=PROJECTION),
-    "continuation": key("section", "penalty continuation", None, of=CONTINUATION),
+    "projection": key("section", "Heaviside projection", None, nullable=True, of=PROJECTION),
+    "continuation": key("section", "penalty continuation", None, nullable=True, of=CONTINUATION),
 })
 
 OUTPUT = Section("output", "where the run's files go", {
@@ -323,16 +324,16 @@ UNITS = {"oneOf": [
 CASE = Section("", "a deto-engines case: one optimisation problem", {
     "name": key("label", "the case's name"),
     "units": key("any", "SI | mm-N-s | {length, force, time}: the labels of every number",
-                 None, schema=UNITS),
+                 None, nullable=True, schema=UNITS),
     "engine": key("any", "an engine name, or {name, options}", "reference", schema=ENGINE),
     "geometry": key("section", "the particles", of=GEOMETRY),
     "interaction": key("section", "the bond law", of=INTERACTION),
     "design": key("section", "the design variables", of=DESIGN),
-    "filter": key("section", "the filter", None, of=FILTER),
-    "supports": key("list", "supports", (), of=SUPPORT),
+    "filter": key("section", "the filter", None, nullable=True, of=FILTER),
+    "supports": key("list", "supports", (), nullable=True, of=SUPPORT),
     "simulations": key("list", "one or more load cases", of=SIMULATION),
-    "optimiser": key("section", "the optimiser", None, of=OPTIMISER),
-    "output": key("section", "the run's files", None, of=OUTPUT),
-    "granular": key("section", "a granular bed", None, of=GRANULAR),
+    "optimiser": key("section", "the optimiser", None, nullable=True, of=OPTIMISER),
+    "output": key("section", "the run's files", None, nullable=True, of=OUTPUT),
+    "granular": key("section", "a granular bed", None, nullable=True, of=GRANULAR),
 })
 

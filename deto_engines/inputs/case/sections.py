@@ -14,9 +14,14 @@ from .types import (AXES, LINEAR_BELOW, LINEAR_OBJECTIVES, ChiMapSpec, Constrain
                     Simulation)
 
 
+def _given(value, empty):
+    """An optional section's value: null (or absent) stands for `empty`."""
+    return empty if value is None else value
+
+
 def _list(r, value, key, what):
     """A list section's entries (absent or null: none)."""
-    value = value or []
+    value = _given(value, [])
     if not isinstance(value, list):
         r.fail(key, what, value)
     return value
@@ -28,7 +33,7 @@ def engine_section(r, data):
     engine_options = {}
     if isinstance(engine, dict):
         r.mapping(engine, "engine", ("name", "options"), required=("name",))
-        engine_options = engine.get("options") or {}
+        engine_options = _given(engine.get("options"), {})
         if not isinstance(engine_options, dict):
             r.fail("engine.options", "a mapping", engine_options)
         engine = engine["name"]
@@ -46,14 +51,14 @@ def geometry_section(r, data, base):
     if dim is not None:
         sizes = ("nelx", "nely", "nelz")[:dim]
         values = {k: r.read(g, GEOMETRY, k, "geometry", required=True) for k in sizes}
-        r.unused(g, ("nelz",)[: 3 - dim], "geometry", "a hex2d lattice is 2D")
-        r.unused(g, ("file",), "geometry", f"lattice {lattice} is generated, not read")
+        r.unused(g, GEOMETRY, ("nelz",)[: 3 - dim], "geometry", "a hex2d lattice is 2D")
+        r.unused(g, GEOMETRY, ("file",), "geometry", f"lattice {lattice} is generated, not read")
         size = values["nelx"] * values["nely"] * values.get("nelz", 1)
         if size > MAX_PARTICLES:
             r.fail("geometry", f"a lattice of at most {MAX_PARTICLES:,} particles (nelx x nely"
                    f"{' x nelz' if lattice == 'hcp3d' else ''})", f"{size:,}")
     else:
-        r.unused(g, ("nelx", "nely", "nelz"), "geometry", "the particles come from geometry.file")
+        r.unused(g, GEOMETRY, ("nelx", "nely", "nelz"), "geometry", "the particles come from geometry.file")
         values["file"] = r.file(g.get("file"), "geometry.file", base,
                                 "an existing particle file (CSV x,y[,z][,diameter])")
     remove = _list(r, g.get("remove"), "geometry.remove", "a list of selections")
@@ -74,8 +79,8 @@ def interaction_section(r, data, base):
         values["linear_below"] = r.read(it, INTERACTION, "linear_below", "interaction",
                                         default=LINEAR_BELOW)
     else:
-        r.unused(it, ("a",), "interaction", f"the {pot} potential has no parameter a")
-        r.unused(it, ("linear_below",), "interaction", f"the {pot} potential is linear")
+        r.unused(it, INTERACTION, ("a",), "interaction", f"the {pot} potential has no parameter a")
+        r.unused(it, INTERACTION, ("linear_below",), "interaction", f"the {pot} potential is linear")
     if it.get("table") is not None:
         values["table"] = r.file(it["table"], "interaction.table", base,
                                  "an existing DETO potential file")
@@ -141,7 +146,7 @@ def design_section(r, data, base, dim, k0):
     values["fixed"] = tuple(fixed)
     values["materials"] = _materials(r, d, dim, values, k0)
     if values["materials"]:
-        r.unused(d, ("initial",), "design", "with design.materials each material starts at its "
+        r.unused(d, DESIGN, ("initial",), "design", "with design.materials each material starts at its "
                  "volume fraction")
     return Design(**values)
 
@@ -185,7 +190,7 @@ def _materials(r, d, dim, design, k0):
 
 def filter_section(r, data):
     """filter: (radius, type)."""
-    flt = r.section(data.get("filter") or {}, "filter", FILTER)
+    flt = r.section(_given(data.get("filter"), {}), "filter", FILTER)
     return r.read(flt, FILTER, "radius", "filter"), r.read(flt, FILTER, "type", "filter")
 
 
@@ -206,7 +211,7 @@ def supports_section(r, data, dim):
 
 def _quantities(r, s, key, kind, builtin):
     """simulations[i].quantities: name -> (engine expression, dimension)."""
-    quantities = s.get("quantities") or {}
+    quantities = _given(s.get("quantities"), {})
     if not isinstance(quantities, dict):
         r.fail(key + ".quantities", "a mapping name -> {expression: ..., dimension: ...}",
                quantities)
@@ -217,7 +222,8 @@ def _quantities(r, s, key, kind, builtin):
             r.fail(qkey, f"a Python identifier other than the built-in names {list(builtin)}",
                    name)
         r.section(q, qkey, QUANTITY)
-        expression = engine_text(str(q["expression"]), r.path, qkey + ".expression", formula=True)
+        expression = engine_text(r.text(q, QUANTITY, "expression", qkey), r.path,
+                                 qkey + ".expression", formula=True)
         out[name] = (expression, r.read(q, QUANTITY, "dimension", qkey,
                                         choices=QUANTITY_DIMENSIONS[kind]))
     return out
@@ -243,7 +249,7 @@ def _objective(r, s, key, values, dim):
         return
     if "expression" not in s:
         r.fail(key + ".expression", "the objective's formula, e.g. 'max(kinetic)'")
-    values["expression"] = str(s["expression"])
+    values["expression"] = r.text(s, SIMULATION, "expression", key)
     why = check(values["expression"], set(builtin) | set(values["quantities"]))
     if why:
         r.fail(key + ".expression", why, values["expression"])
@@ -288,7 +294,7 @@ def _loads(r, s, key, dim):
         if len(kinds) != 1:
             r.fail(lkey, "exactly one of force / displacement / velocity / motion", sorted(ld))
         kind = kinds[0]
-        vec = r.vector(ld[kind], f"{lkey}.{kind}", dim, allow_none=LOAD[kind].nullable)
+        vec = r.vector(ld[kind], f"{lkey}.{kind}", dim, allow_none=LOAD[kind].free_items)
         out.append(Load(r.selection(ld["select"], lkey + ".select", dim), kind, vec))
     if not out:
         r.fail(key + ".loads", "at least one load (force, displacement or velocity)",
@@ -362,7 +368,7 @@ def simulations_section(r, data, dim):
 
 def optimiser_section(r, data, penalty):
     """optimiser: method, move limit, stop rules, constraints, projection, continuation."""
-    o = r.section(data.get("optimiser") or {}, "optimiser", OPTIMISER)
+    o = r.section(_given(data.get("optimiser"), {}), "optimiser", OPTIMISER)
     values = r.read_all(o, OPTIMISER, "optimiser", (
         "method", "move_limit", "max_iterations", "tolerance", "window", "objective_tolerance",
         "threshold"))
@@ -415,7 +421,7 @@ def output_section(r, data, name, chosen):
     """output: directory and dump interval. A case file's folder stays inside the working
     directory (trust.output_folder) unless `chosen`: given by the user (--out, a study, a
     script); the default is runs/ and the case's name made a folder name."""
-    out = r.section(data.get("output") or {}, "output", OUTPUT)
+    out = r.section(_given(data.get("output"), {}), "output", OUTPUT)
     directory = out.get("directory", f"runs/{folder_name(name)}")
     if not isinstance(directory, (str, Path)) or "\x00" in str(directory):
         r.fail("output.directory", "a path", directory)
