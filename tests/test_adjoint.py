@@ -1,7 +1,5 @@
 """Adjoint sensitivities of objectives linear in u (work F.u, an output displacement) against
 central differences, linear and geometrically nonlinear, on the reference engine and LAMMPS."""
-import copy
-
 import numpy as np
 import pytest
 

@@ -4,7 +4,6 @@ import copy
 import gzip
 import json
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +11,6 @@ import yaml
 
 from deto_engines.testing import beam_dict
 from deto_engines.apps.cli import main
-from deto_engines.protocol.registry import engine_class
 
 BASE = beam_dict(nelx=8, nely=3)
 

@@ -119,7 +119,6 @@ def test_unit_systems_give_the_same_design(length, force):
     base = beam_dict(nelx=20, nely=6, force=-1000.0)
     runs = []
     for data in (base, scaled(base, length, force)):
-        from deto_engines.inputs.case import parse_case
         case = parse_case(data)
         model = Model.from_case(case)
         with ReferenceEngine() as eng:

@@ -55,11 +55,9 @@ def test_sparse_levels_start_from_the_level_above_and_say_so(tmp_path, caplog):
     assert case.warnings == []
 
 
-def test_per_level_property_columns_are_reported_or_refused(tmp_path):
-    """DETO_3D's Appendix A map carries a mass column: kept with a warning for static cases,
-    refused for dynamic ones (where it would matter and is not applied)."""
-    import pytest
-    from deto_engines import CaseError
+def test_per_level_property_columns_of_a_static_case_are_reported(tmp_path):
+    """DETO_3D's Appendix A map carries a mass column: kept with a warning for static cases
+    (dynamic ones: the next test)."""
     from deto_engines.inputs.case import parse_case
     from deto_engines.inputs.model import Model
     from deto_engines.testing import beam_dict

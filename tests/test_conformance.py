@@ -1,7 +1,6 @@
 """Every built-in engine and the example plugin pass the conformance kit."""
 import pytest
 
-from deto_engines.protocol.registry import engine_names
 from deto_engines.testing import EngineConformance
 
 

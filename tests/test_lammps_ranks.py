@@ -1,7 +1,6 @@
 """LAMMPS across several ranks per instance (`mpirun -n N deto --ranks-per-engine R`): LAMMPS's
 own domain decomposition gives the one-rank results to solver tolerance, static and dynamic,
 alone and with the finite-difference pool over the groups' leaders."""
-import copy
 import json
 from pathlib import Path
 import subprocess

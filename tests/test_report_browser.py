@@ -10,7 +10,6 @@ import pytest
 import yaml
 
 from deto_engines.apps.cli import main
-from deto_engines.protocol.registry import engine_class
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium")

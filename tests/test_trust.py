@@ -9,7 +9,7 @@ import yaml
 
 from deto_engines.testing import beam_dict
 from deto_engines.apps.cli import main
-from deto_engines.protocol.registry import ALLOW_PROGRAMS, engine_class
+from deto_engines.protocol.registry import ALLOW_PROGRAMS
 
 HOSTILE = '"d$(id>pwned).gz" #/../d$(id>pwned).gz'
 needs_lammps = pytest.mark.engine("lammps")

@@ -13,7 +13,7 @@ from deto_engines.inputs.case import load_case, parse_case, read_yaml
 from deto_engines.physics.mechanics import internal_force
 from deto_engines.inputs.model import Model
 from deto_engines.optimisation.optimiser import Optimiser
-from deto_engines.protocol.registry import engine_class, engine_names
+from deto_engines.protocol.registry import engine_class
 from deto_engines.apps.study import load_study, run_study, set_key
 
 from deto_engines.testing import same_topology, engine_params

@@ -55,7 +55,8 @@ def run(case, engine=None, options=None, out=None, max_iterations=None, resume=F
     folder = case.output.directory
     shown = Progress(model.name, case.optimiser) if progress is True else progress or None
     with output_lock(folder), engine_for_case(case, name, options) as eng:
-        writer = RunWriter(folder, model, name, case.output.dump_every, provenance(case, eng))
+        writer = RunWriter(folder, model, name, case.output.dump_every, provenance(case, eng),
+                           case.optimiser.constraints)
         if shown is not None:
             shown.say("set-up (the engine reads the model)")
         eng.setup(model)

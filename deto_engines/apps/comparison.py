@@ -51,7 +51,8 @@ def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=Non
             if not evaluate_only:
                 observers = [] if folder is None else [RunWriter(
                     folder, model, name, case.output.dump_every,
-                    {"engine_version": type(engine).availability()[1]})]
+                    {"engine_version": type(engine).availability()[1]},
+                    case.optimiser.constraints)]
                 observers += [Progress(f"{model.name} on {name}", case.optimiser)] \
                     if progress else []
                 res = Optimiser(model, engine, case.optimiser,

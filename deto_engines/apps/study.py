@@ -143,7 +143,8 @@ def run_study(path, out=None, engine=None, max_iterations=None, progress=False, 
                         engine_for_case(case, eng_name, engine_options) as eng:
                     eng.setup(model)
                     observers = [RunWriter(folder, model, eng_name, case.output.dump_every,
-                                           {"engine_version": type(eng).availability()[1]})]
+                                           {"engine_version": type(eng).availability()[1]},
+                                           case.optimiser.constraints)]
                     observers += [Progress(case.name, case.optimiser)] if progress else []
                     res = Optimiser(model, eng, case.optimiser, observers=observers,
                                     checkpoint=folder / "checkpoint.npz").run(max_iterations,

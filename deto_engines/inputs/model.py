@@ -5,6 +5,7 @@ All arrays are in particle order (0-based index i; dumps and `ids` selections us
 import logging
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 
@@ -14,6 +15,7 @@ from ..common.errors import CaseError
 from ..common.geometry import find_bonds, hcp3d, hex2d, lattice_volume, read_particles, select
 from ..physics.granular import bed_particles, granular_model
 from ..physics.potentials import LinearWhere, make_potential
+from ..common.units import Units
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +87,10 @@ class Model:
     break_strain: float | None       # dynamic runs: bonds break beyond this |strain|
     contact: tuple | None            # dynamic runs: Hertz contact (young, poisson)
     filter_radius: float
-    case: Case = field(repr=False, default=None)
+    filter_type: str = "sensitivity"      # filter.type: of the sensitivities or of the design
+    units: Units = field(default_factory=Units)   # units: what the numbers are in (labels)
+    source: Path | None = None            # the case file it was built from (errors name it)
+    case: Case = field(repr=False, default=None)   # the case as read: the run's provenance
     groups: list = field(default_factory=list)   # [VolumeGroup]; one unless several materials
     table: object = None             # potfile.BondTable: a DETO potential file run as given
     granular: object = None          # granular.GranularModel: grains and walls after the body
@@ -236,7 +241,8 @@ class Model:
                    simulations=sims, volume=volume,
                    masses=None if it.density is None else it.density * np.pi / 6 * diam ** 3,
                    break_strain=it.break_strain, contact=it.contact,
-                   filter_radius=case.filter_radius, case=case, groups=groups,
+                   filter_radius=case.filter_radius, filter_type=case.filter_type,
+                   units=case.units, source=case.path, case=case, groups=groups,
                    table=_bond_table(case, chi_map, bonds, design_mask, fixed_chi, pick),
                    granular=granular, start_chi=_start_chi(case, pos, n, design.chi_min),
                    linear_below=it.linear_below, max_strain=it.max_strain)

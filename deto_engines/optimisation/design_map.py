@@ -13,7 +13,6 @@ the engine given chi^(p_k / p) computes k0 (chi_i chi_j)^(p_k) exactly, on any e
 rebuilding it. The volume is that of chi (material), before the continuation's power.
 Schedules step every `every` iterations; stop rules wait for the last step.
 """
-from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp

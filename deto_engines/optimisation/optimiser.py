@@ -171,10 +171,10 @@ class Optimiser:
         self.model, self.engine, self.settings = model, engine, settings
         self.workers = workers or settings.workers
         self.filter = SensitivityFilter(model.positions, model.filter_radius, model.filter_groups,
-                                        model.case.path if model.case else None)
+                                        model.source)
         self.local = [(g, LocalVolume(model.positions, g.mask, g.local_radius, g.local_max))
                       for g in model.groups if g.local_radius is not None]
-        density = model.case is not None and model.case.filter_type == "density"
+        density = model.filter_type == "density"
         self.map = DesignMap(model, self.filter.weights if density else None,
                              settings.projection, settings.continuation, settings.eta)
         if density:                  # the filter acts on x; sensitivities go through its chain

@@ -159,8 +159,8 @@ def write_vtu(path, model, chi, evaluation):
 
 
 def case_units(model):
-    """The model's unit system (its case's `units`; unstated without a case)."""
-    return model.case.units if model.case is not None else Units()
+    """The model's unit system (its case's `units`)."""
+    return model.units
 
 
 def quantity(value, units, dimension, dim=3, fmt=".4g"):

@@ -19,8 +19,7 @@ import numpy as np
 
 from ..common.errors import DetoError
 from .output import (SOLVER_KEYS, atomic_write_text, case_units, design_title, draw_design,
-                     output_lock, plot_convergence, plot_design, plot_stress_fields, pyplot,
-                     read_history)
+                     plot_convergence, plot_design, plot_stress_fields, pyplot, read_history)
 from ..common.units import Units
 
 log = logging.getLogger(__name__)

@@ -37,7 +37,8 @@ class RunWriter:
     start, history.csv and dumps as it goes, result files, pictures and report.html at the
     end, and pictures and report.html of the last design evaluated when interrupted."""
 
-    def __init__(self, directory, model, engine_name, dump_every=10, provenance=None):
+    def __init__(self, directory, model, engine_name, dump_every=10, provenance=None,
+                 constraints=()):
         from .. import __version__
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -45,8 +46,8 @@ class RunWriter:
         self.model, self.engine_name, self.dump_every = model, engine_name, dump_every
         self.provenance = {"deto_version": __version__,   # versions, options, case, fingerprint
                            **dict(provenance or {})}
-        self.sim_names = simulations_run(model, model.case.optimiser.constraints
-                                         if model.case else ())
+        self.constraints = constraints     # the optimiser's: their simulations are run too
+        self.sim_names = simulations_run(model, constraints)
         self.rows, self.last = [], None    # the history so far; (it, chi, evaluation) last seen
 
     def _row(self, r):
@@ -136,8 +137,7 @@ class RunWriter:
                    "thresholded": thresholded_summary(result.thresholded),
                    "constraints": [{"simulation": c.simulation, "max": c.max,
                                     "value": result.history[-1]["simulations"][c.simulation]}
-                                   for c in (model.case.optimiser.constraints
-                                             if model.case else [])],
+                                   for c in self.constraints],
                    "materials": material_summary(model, result.chi),
                    "solver": solver_summary(result.evaluation),
                    "units": units_entry(model, self.sim_names),
