@@ -7,8 +7,10 @@ pytest import mode.
 
 With CI=true (the README's test command under CI) a missing engine fails the test instead:
 CI runs everything."""
+import collections
 import functools
 import os
+import sys
 
 import pytest
 
@@ -42,10 +44,28 @@ def pytest_runtest_setup(item):
                 pytest.skip(why)
 
 
-def pytest_terminal_summary(terminalreporter):
-    """How many generated inputs the fuzz suite tried (tests/test_fuzz_cases.py)."""
-    import sys
+FUZZ_TRIED = collections.Counter()    # from every process that ran fuzz tests (pytest -n N)
+
+
+def _fuzz_tried():
+    """This process's counts of generated inputs (tests/test_fuzz_cases.py)."""
     fuzz = next((m for k, m in sys.modules.items() if k.endswith("test_fuzz_cases")), None)
-    if fuzz is not None and fuzz.TRIED:
+    return dict(fuzz.TRIED) if fuzz is not None else {}
+
+
+def pytest_sessionfinish(session):
+    if hasattr(session.config, "workeroutput"):          # a pytest-xdist worker: to the main
+        session.config.workeroutput["fuzz_tried"] = _fuzz_tried()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    FUZZ_TRIED.update(getattr(node, "workeroutput", {}).get("fuzz_tried", {}))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """How many generated inputs the fuzz suite tried."""
+    tried = FUZZ_TRIED + collections.Counter(_fuzz_tried())
+    if tried:
         terminalreporter.write_line("fuzz inputs tried (each ended cleanly or failed a test): "
-                                    + ", ".join(f"{k} {v}" for k, v in sorted(fuzz.TRIED.items())))
+                                    + ", ".join(f"{k} {v}" for k, v in sorted(tried.items())))
