@@ -4,7 +4,8 @@
 # C = alpha U_frac + beta U*: sim 1 a soft impact (the top-centre patch starts at 2 m/s
 # downwards, bonds break at 10 % strain, Hertz contact between particles), sim 2 a static point
 # load; studies/impact_fracture.yaml runs (alpha, beta) = (0, 1), (0.5, 0.5), (1, 0).
-# Chosen here (the thesis's unit system is not stated): D = 1 mm, density 2500 kg/m^3,
+# Chosen here (the thesis's Table 4.1 stiffness, k0 = 100 kN/mm, gives a bond wave speed of
+# ~9 km/s: a 2 m/s impact strains bonds by ~2e-4 and breaks none): D = 1 mm, density 2500 kg/m^3,
 # k0 = 500 N/m (bond wave speed ~20 m/s, so 2 m/s strains bonds by ~10 %), Hertz modulus 5 MPa
 # (contacts stiffer than bonds, ~10 k0 / D), timestep 1 us (0.07 of the fastest bond period
 # / 2 pi), 2,000 steps,
