@@ -362,7 +362,7 @@ def test_doubly_fixed_tables_are_the_committed_results():
     assert (f"Lin-from-Weak stiffness loss is {100 * summary['lin_from_weak_stiffness_loss']:.1f} %"
             in flat)
     assert (f"Lin-from-Weak loss of initial slope is "
-            f"{100 * summary['lin_from_weak_initial_slope_loss']:.1f} % (thesis 11 %) and the "
+            f"{100 * summary['lin_from_weak_initial_slope_loss']:.1f} % and the "
             f"Weak-from-Lin strength loss {100 * summary['weak_from_lin_max_force_loss']:.1f} %"
             in flat)
 
