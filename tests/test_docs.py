@@ -16,7 +16,8 @@ from deto_engines.apps.study import load_study
 
 from deto_engines.testing import beam_dict
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
 
 
 def test_annotated_case_example_is_a_valid_case(tmp_path):
@@ -365,6 +366,23 @@ def test_doubly_fixed_tables_are_the_committed_results():
             f"{100 * summary['lin_from_weak_initial_slope_loss']:.1f} % and the "
             f"Weak-from-Lin strength loss {100 * summary['weak_from_lin_max_force_loss']:.1f} %"
             in flat)
+
+
+def test_settlement_with_mma_is_the_committed_study():
+    """The settlement case's MMA runs (validation/settlement-mma): each saturating law's design
+    stores more under it than the Lin design, as docs/validation.md quotes."""
+    folder = ROOT / "validation" / "settlement-mma"
+    cross = json.loads((folder / "cross_material.json").read_text())
+    text = " ".join((DOCS / "validation.md").read_text().split())
+    for law in ("Weak", "Weak-T", "Weak-C"):
+        own, lin = (cross[f"{law} from {d}"]["strain_energy_J"] for d in (law, "Lin"))
+        force = (cross[f"{law} from {d}"]["curve"]["max_force_N"] for d in (law, "Lin"))
+        assert own > lin, law
+        assert f"{law} {own:.6f} against {lin:.6f} J (+{100 * (own / lin - 1):.1f} %)" in text
+        assert f"{100 * (next(force) / next(force) - 1):.1f} %" in text
+    runs = {r["variant"]: r for r in json.loads((folder / "summary.json").read_text())["rows"]}
+    assert all(abs(runs[k]["final_objective"] + cross[f"{k} from {k}"]["strain_energy_J"])
+               <= 1e-9 for k in runs)
 
 
 def test_settlement_tables_are_the_committed_cross_material_summary():

@@ -28,7 +28,8 @@ from deto_engines.common.errors import DetoError
 from deto_engines.inputs.model import Model
 from deto_engines.outputs.output import pyplot, write_rows
 from deto_engines.protocol.registry import engine_for_case
-from deto_engines.apps.study import _slug, load_study, set_key
+from deto_engines.apps.study import load_study, set_key
+from deto_engines.common.trust import folder_name
 
 MATERIALS = {"harmonic": "Lin", "weak": "Weak", "weak-t": "Weak-T", "weak-c": "Weak-C"}
 
@@ -44,7 +45,7 @@ def material_cases(study):
         case_data = copy.deepcopy(base)
         for key, value in v["set"].items():
             set_key(case_data, key, value, study)
-        path = folder / _slug(v["label"]) / "chi.npy"
+        path = folder / folder_name(v["label"]) / "chi.npy"
         runs.append((MATERIALS[case_data["interaction"]["potential"]], v["label"], case_data,
                      np.load(path) if path.is_file() else None))
     count = Counter(material for material, *_ in runs)
@@ -156,10 +157,10 @@ def main(argv=None):
     summary = summarise(table)
     if summary:
         table["summary"] = summary
-        lines += ["", f"Lin-from-Weak stiffness loss: {100 * summary['lin_from_weak_stiffness_loss']:.1f} %"
-                  " (thesis 11 %)",
-                  f"Weak-from-Lin strain-energy loss: {100 * summary['weak_from_lin_strain_energy_loss']:.1f} %"
-                  " (thesis: force 22 %, strain energy 10 %)"]
+        lines += ["", f"Lin-from-Weak stiffness loss: "
+                  f"{100 * summary['lin_from_weak_stiffness_loss']:.1f} %",
+                  f"Weak-from-Lin strain-energy loss: "
+                  f"{100 * summary['weak_from_lin_strain_energy_loss']:.1f} %"]
         if "weak_from_lin_max_force_loss" in summary:
             lines += [f"Lin-from-Weak initial-slope loss: "
                       f"{100 * summary['lin_from_weak_initial_slope_loss']:.1f} %; Weak-from-Lin "

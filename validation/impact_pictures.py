@@ -22,7 +22,8 @@ from deto_engines.common.errors import DetoError
 from deto_engines.inputs.model import Model
 from deto_engines.outputs.output import draw_design, pyplot
 from deto_engines.protocol.registry import engine_for_case
-from deto_engines.apps.study import _slug, load_study
+from deto_engines.apps.study import load_study
+from deto_engines.common.trust import folder_name
 
 
 def evaluate_designs(study):
@@ -35,7 +36,7 @@ def evaluate_designs(study):
     rows = {}
     designs = {"uniform start": (model.initial_design(), {})}
     for v in variants:
-        run = folder / _slug(v["label"])
+        run = folder / folder_name(v["label"])
         if (run / "chi.npy").is_file():
             designs[v["label"]] = (np.load(run / "chi.npy"),
                                    json.loads((run / "result.json").read_text()))
