@@ -368,6 +368,20 @@ def test_doubly_fixed_tables_are_the_committed_results():
             in flat)
 
 
+def test_the_geometric_nonlinearity_picture_is_the_committed_study():
+    """docs/img/validation/geometric_nonlinearity.png is the study's designs.png
+    (validation/geometric-nonlinearity), whose runs end where geometric_nonlinearity.json says."""
+    folder = ROOT / "validation" / "geometric-nonlinearity"
+    assert (folder / "designs.png").read_bytes() == \
+        (DOCS / "img" / "validation" / "geometric_nonlinearity.png").read_bytes()
+    runs = {r["variant"]: r["final_objective"]
+            for r in json.loads((folder / "summary.json").read_text())["rows"]}
+    quoted = json.loads((ROOT / "validation/results/geometric_nonlinearity.json").read_text())
+    for variant, key in (("rollers", "rollers, OC"), ("pins", "pins, OC"), (
+            "pins-continuation", "pins, OC with penalty continuation 1/1.5/2 every 15")):
+        assert abs(runs[variant] - quoted["final_objective_J"][key]) <= 1e-6 * runs[variant]
+
+
 def test_settlement_with_mma_is_the_committed_study():
     """The settlement case's MMA runs (validation/settlement-mma): each saturating law's design
     stores more under it than the Lin design, as docs/validation.md quotes."""
