@@ -213,7 +213,7 @@ def test_chapter_4_table_is_the_committed_study_and_run_summaries():
     options and figures in each)."""
     import json
     results = DOCS.parent / "validation/results"
-    text = (DOCS / "validation.md").read_text()
+    text = (DOCS / "validation.md").read_text().split("## Thesis Chapter 4 problems")[1]
 
     def rows(study):
         return json.loads((results / f"study-{study}.json").read_text())["rows"]
@@ -366,6 +366,21 @@ def test_doubly_fixed_tables_are_the_committed_results():
             f"{100 * summary['lin_from_weak_initial_slope_loss']:.1f} % and the "
             f"Weak-from-Lin strength loss {100 * summary['weak_from_lin_max_force_loss']:.1f} %"
             in flat)
+
+
+def test_the_summary_table_is_made_from_the_committed_results():
+    """docs/validation.md opens with the table validation/summary_table.py makes from the
+    committed result files: a number edited by hand, or a result file changed without the
+    table, fails here."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("summary_table",
+                                                  ROOT / "validation" / "summary_table.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    text = (DOCS / "validation.md").read_text()
+    shown = text.split(module.BEGIN)[1].split(module.END)[0].strip()
+    assert shown == module.table(), "run python validation/summary_table.py"
+    assert text.index(module.BEGIN) < text.index("\n## ")       # at the top of the page
 
 
 def test_the_geometric_nonlinearity_picture_is_the_committed_study():
