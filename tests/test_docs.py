@@ -397,6 +397,23 @@ def test_the_geometric_nonlinearity_picture_is_the_committed_study():
         assert abs(runs[variant] - quoted["final_objective_J"][key]) <= 1e-6 * runs[variant]
 
 
+def test_impact_fd_noise_figures_are_the_committed_results():
+    """The 45 x 15 impact's one-level differences, one impact and the mean of five, as
+    docs/validation.md quotes them."""
+    import numpy as np
+    text = " ".join((DOCS / "validation.md").read_text().split())
+    got = {}
+    for kind in ("", "_averaged"):
+        d = json.loads((ROOT / f"validation/results/impact_45x15_fd_noise{kind}.json").read_text())
+        fw, bw = np.array(d["forward"]), np.array(d["backward"])
+        large = d["large"]
+        got[kind] = (round(large["sign_agreement"] * large["count"]), large["count"],
+                     f"{np.corrcoef(fw, bw)[0, 1]:.2f}")
+    assert (f"{got['_averaged'][0]} of its {got['_averaged'][1]} large differences of the same "
+            f"sign forward and backward ({got[''][0]} of {got[''][1]} for one impact)") in text
+    assert (f"correlate at {got['_averaged'][2]} ({got[''][2]} for one impact)") in text
+
+
 def test_settlement_with_mma_is_the_committed_study():
     """The settlement case's MMA runs (validation/settlement-mma): each saturating law's design
     stores more under it than the Lin design, as docs/validation.md quotes."""

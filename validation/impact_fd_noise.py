@@ -3,13 +3,18 @@ one-level differences of U_frac at the uniform start design, for 24 design parti
 with a fixed seed (cases/impact_fracture_45x15.yaml, LAMMPS). Where U_frac is differentiable
 the two agree; where a step flips whether bonds break, they do not.
 
-    python validation/impact_fd_noise.py
+    python validation/impact_fd_noise.py            # one impact at the case's 2 m/s
+    python validation/impact_fd_noise.py averaged   # the mean over impacts at 1.8 .. 2.2 m/s
 
-writes validation/results/impact_45x15_fd_noise.json.
+write validation/results/impact_45x15_fd_noise.json and impact_45x15_fd_noise_averaged.json.
+The second asks whether a fracture measure averaged over several impacts (a smoother
+objective, five runs per evaluation) has differences that agree where one impact's do not.
 """
+import contextlib
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,18 +27,32 @@ from deto_engines.protocol.registry import create_engine
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def main(out_json="validation/results/impact_45x15_fd_noise.json", count=24, seed=0):
+SPEEDS = (0.9, 0.95, 1.0, 1.05, 1.1)     # of the case's impact velocity: averaged
+
+
+def main(kind="single", count=24, seed=0):
     case = load_case(ROOT / "cases/impact_fracture_45x15.yaml")
     model = Model.from_case(case)
     sim = next(s for s in model.simulations if s.name == "impact")
     objective = objective_of(sim)
     chi = model.chi_map.quantise(np.full(model.n, case.design.volume_fraction))
+    factors = SPEEDS if kind == "averaged" else (1.0,)
+    out_json = "validation/results/impact_45x15_fd_noise" + \
+        ("_averaged.json" if kind == "averaged" else ".json")
     t0 = time.perf_counter()
-    with create_engine("lammps", dict(case.engine_options, warm_start=False)) as engine:
-        engine.setup(model)
+    with contextlib.ExitStack() as stack:
+        engines = []
+        for f in factors:          # one engine per impact speed, each with its own model
+            faster = replace(sim, velocity=f * sim.velocity)
+            engine = stack.enter_context(create_engine("lammps", dict(case.engine_options,
+                                                                      warm_start=False)))
+            engine.setup(replace(model, simulations=[faster if s is sim else s
+                                                     for s in model.simulations]))
+            engines.append(engine)
 
         def fracture(c):
-            return objective.value(engine.simulate("impact", c), sim.statistic)
+            return float(np.mean([objective.value(e.simulate("impact", c), sim.statistic)
+                                  for e in engines]))
         base = fracture(chi)
         picks = np.random.default_rng(seed).choice(np.flatnonzero(model.design_mask), count,
                                                    replace=False)
@@ -48,7 +67,10 @@ def main(out_json="validation/results/impact_45x15_fd_noise.json", count=24, see
     fw, bw = diffs[0.1], diffs[-0.1]
     large = np.abs(fw) + np.abs(bw) > 1e-7
     summary = {
-        "case": "cases/impact_fracture_45x15.yaml", "command": "python validation/impact_fd_noise.py",
+        "case": "cases/impact_fracture_45x15.yaml",
+        "command": "python validation/impact_fd_noise.py" + (" averaged" if kind == "averaged"
+                                                             else ""),
+        "impact_speed_factors": list(factors),
         "design": "uniform start", "fracture_energy": base, "particles": picks.tolist(),
         "forward": fw.tolist(), "backward": bw.tolist(),
         "sign_agreement": float(np.mean(np.sign(fw) == np.sign(bw))),
