@@ -153,3 +153,16 @@ def test_the_schema_takes_every_case_the_reader_takes(base, edits):
     except CaseError:
         return
     assert errors(data) == [], data
+
+
+def test_every_default_the_schema_states_is_a_valid_value():
+    schema = case_schema()
+    sections = [schema] + list(schema["$defs"].values())
+    checked = 0
+    for section in sections:
+        for name, prop in section.get("properties", {}).items():
+            if "default" in prop:
+                wrapped = {**prop, "$defs": schema["$defs"]}
+                assert jsonschema.Draft202012Validator(wrapped).is_valid(prop["default"]), name
+                checked += 1
+    assert checked > 30

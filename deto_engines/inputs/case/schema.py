@@ -83,9 +83,9 @@ GEOMETRY = Section("geometry", "the particles: a lattice or a particle file, and
                    choices=LATTICES),
     "diameter": key("number", "particle diameter D; the default diameter of a particle file",
                     positive=True),
-    "nelx": key("integer", "particles per long row (hex2d, hcp3d)", 0, lo=2),
-    "nely": key("integer", "rows (hex2d, hcp3d)", 0, lo=1),
-    "nelz": key("integer", "layers (hcp3d)", 0, lo=1),
+    "nelx": key("integer", "particles per long row (hex2d, hcp3d)", None, lo=2),
+    "nely": key("integer", "rows (hex2d, hcp3d)", None, lo=1),
+    "nelz": key("integer", "layers (hcp3d)", None, lo=1),
     "file": key("path", "lattice: file — a CSV x, y[, z][, diameter], header optional", None),
     "remove": key("list", "cut-outs: particles removed", (), nullable=True, of=SELECTION),
 })
