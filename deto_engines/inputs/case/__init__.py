@@ -45,7 +45,8 @@ def parse_case(data, path=None, overrides=None):
     design = design_section(r, data, base, dim, interaction.k0)
     filter_radius, filter_type = filter_section(r, data)
     chosen = isinstance(overrides, dict) and "directory" in (overrides.get("output") or {})
-    supports, simulations = supports_section(r, data, dim), simulations_section(r, data, dim)
+    simulations = simulations_section(r, data, dim)
+    supports = supports_section(r, data, dim)
     optimiser, output = optimiser_section(r, data, design.penalty), output_section(r, data, name,
                                                                                    chosen)
     granular = granular_section(r, data, base, dim)
