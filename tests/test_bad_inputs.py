@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from deto_engines.testing import beam_dict
+from deto_engines.testing import beam_dict, engine_params
 from deto_engines.apps.cli import main
 
 BASE = beam_dict(nelx=8, nely=3)
@@ -273,3 +273,26 @@ def test_invisible_line_breaks_never_reach_lammps(tmp_path, deto, char):
     data = with_("engine", {"name": "lammps", "options": {"min_modify": f"dmax 0.1{char}x"}})
     rc, err = deto("evaluate", case_file(tmp_path, data), "--no-sensitivity")
     refused(rc, err, "min_modify")
+
+
+@pytest.mark.parametrize("engine", engine_params("reference", "lammps"))
+@pytest.mark.parametrize("value", [-1.0, 0.0, 1.5, float("nan"), float("inf")])
+def test_a_script_design_outside_chi_min_1_is_refused_by_every_engine(engine, value):
+    """A design handed to an engine from a script (the command line checks its own files):
+    a chi below design.chi_min, above 1 or not finite is refused before any solve."""
+    import numpy as np
+    import deto_engines as deto
+    from deto_engines.inputs.case import parse_case
+    from deto_engines.inputs.model import Model
+    model = Model.from_case(parse_case(beam_dict(nelx=10, nely=4)))
+    chi = np.full(model.n, 0.5)
+    chi[7] = value
+    with deto.create_engine(engine, {}) as eng:
+        eng.setup(model)
+        with pytest.raises(ValueError, match=rf"engine '{engine}': chi of 1 particle\(s\) "
+                                             r"outside \[design.chi_min = 0.001, 1\], e.g. "
+                                             r"particle 8"):
+            eng.evaluate(chi)
+        with pytest.raises(ValueError, match="outside"):
+            eng.simulate("load", chi)
+        assert eng.evaluate(np.full(model.n, 0.5)).results["load"].strain_energy > 0

@@ -338,15 +338,29 @@ def test_a_warm_start_is_given_up_at_the_first_correction_past_warm_strain(caplo
 @pytest.mark.parametrize("engine", [available(e) for e in ENGINES])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, 1e300], ids=["nan", "inf", "overflow"])
 def test_a_chi_that_is_no_finite_number_is_refused_before_any_check(bad, engine):
-    """A NaN, inf or overflowing chi gives bond stiffnesses that are not finite: the solver
-    says so before the engine takes the design, alike on every engine (LAMMPS once refused
-    its own 'bond_coeff 6 nan' instead)."""
-    from deto_engines.common.errors import EngineError
+    """A NaN, inf or overflowing chi would give bond stiffnesses that are not finite: the
+    engine protocol refuses the design before any engine takes it, alike on every engine
+    (LAMMPS once refused its own 'bond_coeff 6 nan' instead)."""
     model = Model.from_case(parse_case(beam_dict()))
     chi = np.ones(model.n)
     chi[3] = bad
     with create_engine(engine) as eng:
         eng.setup(model)
-        with pytest.raises(EngineError, match="bond stiffnesses are not finite"):
+        with pytest.raises(ValueError, match=r"chi of 1 particle\(s\) outside \[design.chi_min"):
             with np.errstate(over="ignore"):
                 eng.evaluate(chi)
+
+
+def test_the_static_solver_refuses_stiffnesses_that_are_not_finite():
+    """The solver's own guard, below the protocol's check of chi: a stiffness vector with a
+    NaN or inf (from a backend's own table, say) is refused before any solve."""
+    from deto_engines.common.errors import EngineError
+    from deto_engines.physics.equilibrium import SolverOptions, StaticSolver
+    model = Model.from_case(parse_case(beam_dict(nelx=10, nely=4)))
+    solver = StaticSolver("reference", model, SolverOptions())
+    k = model.bond_stiffness(np.full(model.n, 0.5))
+    for bad in (np.nan, np.inf):
+        k_bad = k.copy()
+        k_bad[2] = bad
+        with pytest.raises(EngineError, match="bond stiffnesses are not finite"):
+            solver.check_load_path(model.simulations[0], k_bad)

@@ -1,5 +1,6 @@
 """Finite-difference sensitivities (Eq. 2.7) against the direct ones, serial and parallel."""
 import copy
+import inspect
 
 import numpy as np
 import pytest
@@ -184,6 +185,16 @@ def test_mpirun_reports_an_engine_failure_on_any_rank(tmp_path):
     assert "no stable equilibrium reached" in proc.stderr
 
 
+def void_under_the_load(model):
+    """The start design with the loaded particle and its neighbours void: a design the engine
+    refuses at once (its load cannot reach a support), an EngineError of the solve itself."""
+    chi, sim = model.initial_design(), model.simulations[0]
+    loaded = model.positions[np.abs(sim.force).sum(1) > 0]
+    gap = np.linalg.norm(model.positions[:, None] - loaded[None], axis=2).min(1)
+    chi[(gap < 1.6 * model.diameters.max()) & model.design_mask] = model.chi_min
+    return chi
+
+
 MPI_POOL_SCRIPT = """
 import sys, numpy as np, yaml
 from deto_engines.parallel import mpi
@@ -197,8 +208,8 @@ if comm.rank > 0:
     sys.exit(pools.serve(comm))
 model = Model.from_case(parse_case(yaml.safe_load(open(sys.argv[1]))))
 good = model.initial_design()
-bad = good.copy()
-bad[3] = np.nan                               # the first chunk, which rank 1 runs
+""" + inspect.getsource(void_under_the_load) + """
+bad = void_under_the_load(model)              # the first chunk, which rank 1 runs
 try:
     with PerturbationPool("reference", {}, model) as pool:
         try:
@@ -230,10 +241,9 @@ def test_process_pool_raises_the_engine_error_of_a_worker():
     """Engine errors cross process boundaries whole (they pickle by their parts)."""
     from deto_engines.common.errors import EngineError
     m = model_of(fd_beam())
-    bad = m.initial_design()
-    bad[3] = np.nan
+    bad = void_under_the_load(m)
     with PerturbationPool("reference", {}, m, workers=2) as pool, \
-            pytest.raises(EngineError, match=r"\[reference\].*not finite"):
+            pytest.raises(EngineError, match=r"\[reference\].*the load cannot reach a support"):
         pool.values(m.simulations[0], [bad, m.initial_design()])
 
 

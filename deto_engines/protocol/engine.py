@@ -322,10 +322,7 @@ class Engine(ABC):
         """Run the case's simulations (or those in `names`) on design chi, cached on the chi the
         engine uses and the simulations asked for."""
         self._require_setup("evaluate")
-        chi = np.asarray(chi, dtype=float)
-        if chi.shape != (self.model.n,):
-            raise ValueError(f"chi has shape {chi.shape}, expected ({self.model.n},)")
-        used = self.model.chi_map.quantise(chi)
+        used = self.model.chi_map.quantise(self._design(chi))
         sims = [s for s in self.model.simulations if names is None or s.name in names]
         self._refuse(self.model, [s for s in sims if s.weight == 0])
         if self._cache is not None and np.array_equal(self._cache.chi, used) and \
@@ -359,8 +356,23 @@ class Engine(ABC):
 
     def _solve(self, sim, chi):
         """One checked, uncached run of `sim` on chi (after the chi map)."""
-        return self._checked(sim, self._run(sim, self.model.chi_map.quantise(
-            np.asarray(chi, dtype=float))))
+        return self._checked(sim, self._run(sim, self.model.chi_map.quantise(self._design(chi))))
+
+    def _design(self, chi):
+        """chi as an array of the model's particles, each value finite and in [chi_min, 1]: a
+        design from a script or a file (the command line checks its own) is checked here, so
+        that no engine solves with a negative or absent stiffness."""
+        chi = np.asarray(chi, dtype=float)
+        if chi.shape != (self.model.n,):
+            raise ValueError(f"chi has shape {chi.shape}, expected ({self.model.n},)")
+        lo, hi = self.model.chi_min * (1 - 1e-9), 1.0 + 1e-9
+        bad = ~(np.isfinite(chi) & (chi >= lo) & (chi <= hi))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"engine '{self.name}': chi of {int(bad.sum())} particle(s) outside "
+                             f"[design.chi_min = {self.model.chi_min:g}, 1], e.g. particle "
+                             f"{i + 1}: {float(chi[i])!r}")
+        return chi
 
     def _checked(self, sim, result):
         """What every static result must satisfy, whatever the engine: finite values, and under
