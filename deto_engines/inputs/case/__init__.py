@@ -47,8 +47,8 @@ def parse_case(data, path=None, overrides=None):
     chosen = isinstance(overrides, dict) and "directory" in (overrides.get("output") or {})
     simulations = simulations_section(r, data, dim)
     supports = supports_section(r, data, dim)
-    optimiser, output = optimiser_section(r, data, design.penalty), output_section(r, data, name,
-                                                                                   chosen)
+    optimiser = optimiser_section(r, data, design.penalty)
+    output = output_section(r, data, name, chosen)
     granular = granular_section(r, data, base, dim)
     units = parse_units(data.get("units"), lambda want, got: r.fail("units", want, got))
     case = Case(name, path, engine, engine_options, geometry, interaction, design, filter_radius,

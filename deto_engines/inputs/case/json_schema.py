@@ -4,6 +4,7 @@ of range as a case is typed). It checks what a key takes on its own; the rules t
 together and the checks against particles and files are the reader's alone (`deto evaluate`
 reports them all)."""
 from .schema import CASE, SELECTION, VECTOR, Section
+from .types import AXES
 
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
 NUMBER = {"type": "number"}
@@ -13,7 +14,8 @@ def case_schema():
     """The whole schema: the case's top level, every section under $defs."""
     defs = {"selection": _selection()}
     root = _section(CASE, defs)
-    return {"$schema": DRAFT, "title": "deto-engines case", "type": "object", **root, "$defs": dict(sorted(defs.items()))}
+    return {"$schema": DRAFT, "title": "deto-engines case", "type": "object", **root,
+            "$defs": dict(sorted(defs.items()))}
 
 
 def _section(section, defs):
@@ -27,7 +29,6 @@ def _section(section, defs):
 
 def _ref(section, defs):
     if section.name not in defs:
-        defs[section.name] = None                 # placeholder: a section met again
         defs[section.name] = _section(section, defs)
     return {"type": "object", "$ref": f"#/$defs/{section.name}"}
 
@@ -59,16 +60,22 @@ def _value(key, defs):
                 "list": {"type": "array", "items": inner},
                 "mapping": {"type": "object", "additionalProperties": inner,
                             "propertyNames": {"pattern": "^[A-Za-z_][A-Za-z0-9_]*$"}}}[key.kind]
+    if key.kind == "vector":
+        return _vector(key)
+    if key.kind == "any":
+        return _resolved(key.schema, defs)
     fixed = {"choice": {"enum": list(key.choices)}, "flag": {"type": "boolean"},
              "label": {"type": "string", "minLength": 1, "maxLength": 200},
              "text": {"type": "string"}, "path": {"type": "string", "minLength": 1},
-             "selection": {"$ref": "#/$defs/selection"},
-             "box": {"type": "array", "minItems": 2, "maxItems": 3,
-                     "items": {"type": "array", "items": NUMBER, "minItems": 2,
-                               "maxItems": 2}},
-             "axes": {"type": "array", "minItems": 1, "items": {"enum": ["x", "y", "z"]}},
-             "vector": None, "any": _resolved(key.schema, defs)}
-    return _vector(key) if key.kind == "vector" else dict(fixed[key.kind])
+             "selection": {"$ref": "#/$defs/selection"}, "box": _box(NUMBER),
+             "axes": {"type": "array", "minItems": 1, "items": {"enum": list(AXES)}}}
+    return dict(fixed[key.kind])
+
+
+def _box(item):
+    """[[lo, hi] per axis], 2 or 3 axes."""
+    return {"type": "array", "minItems": 2, "maxItems": 3,
+            "items": {"type": "array", "items": item, "minItems": 2, "maxItems": 2}}
 
 
 def _resolved(schema, defs):
@@ -96,9 +103,7 @@ def _key(key, defs):
 
 def _selection():
     """{nearest: point} | {box: [[lo, hi] per axis], null: unbounded} | {ids: [...]}."""
-    box = {"type": "array", "minItems": 2, "maxItems": 3,
-           "items": {"type": "array", "items": {"type": ["number", "null"]}, "minItems": 2,
-                     "maxItems": 2}}
+    box = _box({"type": ["number", "null"]})
     ids = {"type": "array", "minItems": 1, "items": {"type": "integer", "minimum": 1}}
     forms = {"nearest": _vector(VECTOR), "box": box, "ids": ids}
     return {"description": SELECTION.doc, "oneOf": [
