@@ -41,7 +41,7 @@ def test_adjoint_matches_central_differences(engine, objective, force):
         ev = eng.evaluate(chi)
         J, dJ, values = combine(model, ev)
         u = ev.results[sim.name].displacement
-        fd, _ = fd_gradient(pool, model, sim, chi)        # central, h = 1e-3 chi
+        fd, _ = fd_gradient(pool, model, sim, chi, ev)    # central, h = 1e-3 chi
     if force == -2.0:       # geometric nonlinearity: the response is not proportional to F
         lin = Model.from_case(parse_case(lever(-1e-3, objective)))
         with engine_class("reference")() as ref:

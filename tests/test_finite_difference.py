@@ -276,3 +276,47 @@ def test_default_differences_are_within_one_percent_of_the_direct_sensitivity():
     assert err.max() < 1e-2, err.max()
     assert np.linalg.norm(grad[d] - exact[d]) / np.linalg.norm(exact[d]) < 1e-3
     assert np.linalg.norm(coarse[d] - exact[d]) / np.linalg.norm(exact[d]) > 0.05
+
+
+def pinned_beam(force, nelx=12, nely=5, D=1.0e-3):
+    """Both bottom corners pinned: large loads stretch the beam (catenary), strains of tens of
+    per cent."""
+    return beam_dict(nelx=nelx, nely=nely, force=force, supports=[
+        {"select": {"nearest": [0.0, 0.0]}, "fix": ["x", "y"]},
+        {"select": {"nearest": [nelx * D, 0.0]}, "fix": ["x", "y"]}])
+
+
+@pytest.mark.parametrize("engine", engine_params("reference", "lammps"))
+def test_static_differences_continue_the_base_equilibrium_at_large_strain(engine):
+    """At 90 % bond strain the perturbed runs continue the base design's equilibrium: the
+    central difference equals the exact (direct) sensitivity, on any number of workers, and
+    every run is a short continuation, not a ladder from rest."""
+    m = model_of(pinned_beam(-5000.0))
+    chi = random_design(m, 4, 0.3, 1.0)
+    sim = m.simulations[0]
+    with engine_class(engine)() as eng:
+        eng.setup(m)
+        base = eng.evaluate(chi)
+        assert base.results["load"].info["max_bond_strain"] > 0.5
+        start = base.results["load"].displacement.copy()
+        continued = eng.simulate("load", chi, start)
+        assert continued.info["warm_start"] and continued.info["iterations"] <= 3
+        assert rel(continued.displacement, start) < 1e-9
+        assert np.array_equal(eng._warm["load"][0], start)   # simulate left the warm start
+    exact = direct_gradient(m, chi)
+    with PerturbationPool(engine, {}, m) as pool:
+        serial, runs = fd_gradient(pool, m, sim, chi, base)
+    assert runs == 1 + 2 * m.design_mask.sum()
+    assert rel(serial, exact) < 1e-5
+    with PerturbationPool(engine, {}, m, workers=2) as pool:
+        parallel, _ = fd_gradient(pool, m, sim, chi, base)
+    assert np.array_equal(serial, parallel)
+
+
+def test_a_start_of_the_wrong_shape_is_refused():
+    m = model_of(pinned_beam(-1.0))
+    with engine_class("reference")() as eng:
+        eng.setup(m)
+        for bad in (np.zeros((m.n, 3)), np.full((m.n, 2), np.nan)):
+            with pytest.raises(ValueError, match=r"start has shape .* expected finite"):
+                eng.simulate("load", m.initial_design(), bad)

@@ -83,7 +83,7 @@ def evaluate(case, chi=None, engine=None, options=None, sensitivity=True, worker
     with engine_for_case(case, name, options) as eng:
         eng.setup(model)
         ev = eng.evaluate(chi)
-        gradients = fd_gradients(eng, model, chi, workers) if sensitivity else {}
+        gradients = fd_gradients(eng, model, ev, workers) if sensitivity else {}
         J, dJ, values = combine(model, ev, gradients, sensitivity)
     return {"engine": name, "objective": J, "simulations": values, "sensitivity": dJ,
             "info": {k: r.info for k, r in ev.results.items()}, "evaluation": ev,

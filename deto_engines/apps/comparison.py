@@ -45,7 +45,7 @@ def run_engine(name, case, model, evaluate_only, max_iterations=None, binary=Non
             engine.setup(model)
             chi0 = model.initial_design()
             ev = engine.evaluate(chi0)
-            J0, dJ0, _ = combine(model, ev, fd_gradients(engine, model, chi0,
+            J0, dJ0, _ = combine(model, ev, fd_gradients(engine, model, ev,
                                                          case.optimiser.workers, ev.results))
             out.update(initial_objective=J0, initial_sensitivity=dJ0)
             if not evaluate_only:

@@ -76,7 +76,7 @@ def _compare(model, c, engine, workers, factor, iterations, out, plt):
                 obj = objective_of(sim)
                 partial = -obj.sense * energy_sensitivity(model, ev.chi,
                                                           ev.results[sim.name].bond_energy)
-                full, runs = fd_gradient(pool, model, sim, chi)
+                full, runs = fd_gradient(pool, model, sim, chi, ev)
                 d = model.design_mask
                 e = np.abs(full[d] - partial[d]) / np.abs(full[d]).mean()
                 tag = folder_name(f"x{factor:g}-it{it}-{sim.name}")

@@ -4,6 +4,8 @@ import csv
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .text_files import read_text
+
 SQRT3_2 = np.sqrt(3.0) / 2.0
 
 
@@ -40,12 +42,13 @@ def lattice_volume(lattice, nelx, nely, nelz, diameter):
 
 
 def read_particles(path):
-    """Read a particle file: CSV with columns x,y[,z][,diameter] (a header row is optional).
+    """Read a particle file: CSV with columns x,y[,z][,diameter] (a header row is optional),
+    gzipped if its name ends in .gz.
 
     Returns (positions, diameters or None, dim).
     """
-    with open(path, newline="") as fh:
-        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    rows = [r for r in csv.reader(read_text(path).splitlines())
+            if r and not r[0].lstrip().startswith("#")]
     if not rows:
         raise ValueError("no particles in file")
     header = None

@@ -265,7 +265,8 @@ def _particles(case):
         try:
             pos, diam, dim = read_particles(g.file)
         except (OSError, ValueError) as e:
-            raise CaseError(case.path, "geometry.file", "a CSV of x,y[,z][,diameter]", str(e))
+            raise CaseError(case.path, "geometry.file",
+                            "a CSV of x,y[,z][,diameter] (gzipped if .gz)", str(e))
     if diam is None:
         diam = np.full(len(pos), g.diameter)
     with np.errstate(over="ignore", invalid="ignore"):

@@ -13,25 +13,16 @@ nearest dumped particle, after mapping the dumped particles' bounding box onto t
 bonded body's (fit: box, the same domain at another resolution) or as they are (fit: none, the
 same coordinates).
 """
-import gzip
-import zlib
-
 import numpy as np
 from scipy.spatial import cKDTree
 
-MAX_DUMP_CHARACTERS = 400_000_000     # a start design's text (gzipped ones unpacked)
+from ..common.text_files import read_text
 
 
 def read_dump_design(path):
     """(positions (n, 3), chi (n,)) of the last frame of a LAMMPS-style text dump; ValueError
     naming what is missing. A .gz file is read through gzip."""
-    try:
-        with (gzip.open if str(path).endswith(".gz") else open)(path, "rt") as fh:
-            text = fh.read(MAX_DUMP_CHARACTERS + 1)
-    except (EOFError, zlib.error, gzip.BadGzipFile, UnicodeDecodeError) as e:
-        raise ValueError(f"not a readable (gzipped) text dump: {e}") from None
-    if len(text) > MAX_DUMP_CHARACTERS:
-        raise ValueError(f"more than {MAX_DUMP_CHARACTERS:,} characters")
+    text = read_text(path)
     lines = text.splitlines()
     heads = [i for i, line in enumerate(lines) if line.startswith("ITEM: ATOMS")]
     counts = [i for i, line in enumerate(lines) if line.startswith("ITEM: NUMBER OF ATOMS")]

@@ -14,9 +14,17 @@ chi: 18 % in norm on a cantilever with chi in [0.05, 1] (forward), where the def
 0.01 %. A dynamic objective carries the noise of a chaotic trajectory, so its default is the
 thesis's forward difference with h = 0.01 (set fd_step from the noise measured: a step whose
 change of C stands well above the change between two nearby steps). `fd_step`, when given, is
-an absolute step, as in the thesis. The perturbed runs are independent: a pools.PerturbationPool runs them on the ranks
-of an mpirun launch or on local worker processes, each with its own engine, every run from
-rest, so the gradient has the same bits for any number of workers.
+an absolute step, as in the thesis.
+
+A static simulation's perturbed runs continue the base design's equilibrium (its caller's
+evaluation): the difference is taken along the branch the design is on. Started from rest
+instead, a perturbed design at large strain can reach another equilibrium of the loading path,
+and the difference measures the jump, not a slope (measured on a 45 x 15 pinned beam at 20 kN,
+57 % bond strain: 1073 against the exact -1.29 for one particle out of ten), at 200 times the
+cost of the continuation. The perturbed runs are independent: a pools.PerturbationPool runs
+them on the ranks of an mpirun launch or on local worker processes, each with its own engine,
+every run from rest or from the same base state, so the gradient has the same bits for any
+number of workers.
 """
 import numpy as np
 
@@ -48,8 +56,9 @@ def step_bounds(model, sim, chi):
     return np.maximum(chi - h, min(chi_min, 1.0)), np.minimum(chi + h, 1.0)
 
 
-def fd_gradient(pool, model, sim, chi):
-    """dC_s/dchi on the design particles (zero elsewhere) by finite differences."""
+def fd_gradient(pool, model, sim, chi, base=None):
+    """dC_s/dchi on the design particles (zero elsewhere) by finite differences; `base`: the
+    Evaluation of chi, whose equilibrium a static simulation's perturbed runs continue."""
     chi = model.chi_map.quantise(chi)
     down, up = step_bounds(model, sim, chi)
     design = np.flatnonzero(model.design_mask)
@@ -61,7 +70,9 @@ def fd_gradient(pool, model, sim, chi):
                 d = chi.copy()
                 d[i] = v
                 designs.append(d)
-    C = pool.values(sim, designs)
+    start = base.results[sim.name].displacement \
+        if base is not None and sim.type == "static" and sim.name in base.results else None
+    C = pool.values(sim, designs, start)
     grad = np.zeros(model.n)
     for i in design:
         c_up = C[keys[(i, up[i])]] if up[i] != chi[i] else C[0]
@@ -70,14 +81,14 @@ def fd_gradient(pool, model, sim, chi):
     return grad, len(designs)
 
 
-def fd_gradients(engine, model, chi, workers=1, names=None):
-    """{simulation: dC/dchi} of every simulation that asks for finite differences (those in
-    `names` if given), its runs on a PerturbationPool of `workers` instances of `engine`'s
-    kind and options."""
+def fd_gradients(engine, model, evaluation, workers=1, names=None):
+    """{simulation: dC/dchi} at the design of `evaluation` (engine.evaluate's) of every
+    simulation that asks for finite differences (those in `names` if given), its runs on a
+    PerturbationPool of `workers` instances of `engine`'s kind and options."""
     from .pools import PerturbationPool
     fd = [s for s in model.simulations if s.sensitivity == "finite_difference"
           and (names is None or s.name in names)]
     if not fd:
         return {}
     with PerturbationPool(engine.name, engine.options, model, workers) as pool:
-        return {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd}
+        return {s.name: fd_gradient(pool, model, s, evaluation.chi, evaluation)[0] for s in fd}

@@ -297,7 +297,7 @@ class Optimiser:
             chi, material = self.map.chi(x, it), self.map.material(x, it)
             with _at_iteration(it):
                 ev = self.engine.evaluate(chi, self._simulations_run)
-                gradients = {s.name: fd_gradient(pool, model, s, chi)[0] for s in fd_sims}
+                gradients = {s.name: fd_gradient(pool, model, s, chi, ev)[0] for s in fd_sims}
             J, dJ, values = combine(model, ev, gradients)
             recent = np.vstack([recent, material[None]])[-2 * st.window:]
             row = {"iteration": it, "objective": J,

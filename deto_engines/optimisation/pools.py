@@ -1,8 +1,9 @@
 """Engine workers for runs of many designs (finite differences): this process, spawned local
 processes, or the ranks of an mpirun launch, each with an engine of its own.
 
-Every run starts from rest (no warm start), so the results have the same bits for any number
-of workers and any order. Under mpirun (with --ranks-per-engine: among the groups' first
+Every run starts from rest (no warm start), or from the one state its caller gives (a static
+finite difference's base equilibrium), so the results have the same bits for any number of
+workers and any order. Under mpirun (with --ranks-per-engine: among the groups' first
 ranks, mpi.pool_communicator) rank 0 runs the command; ranks 1..K-1 wait in `serve`
 for designs, run them on their own engine and send the objective values back; rank 0 puts them
 back in order.
@@ -22,15 +23,15 @@ _POLL_SECONDS = 0.002
 
 
 class EngineRunner:
-    """One engine set up for a model, answering (simulation, objective, statistic, chi)
-    tasks with the objective value."""
+    """One engine set up for a model, answering (simulation, objective, statistic, chi, start)
+    tasks with the objective value (start: None, or the displacements the run continues)."""
 
     def __init__(self, engine_name, options, model):
         self.engine = create_engine(engine_name, options).setup(model)
 
     def value(self, task):
-        sim_name, objective, statistic, chi = task
-        return objective.value(self.engine.simulate(sim_name, chi), statistic)
+        sim_name, objective, statistic, chi, start = task
+        return objective.value(self.engine.simulate(sim_name, chi, start), statistic)
 
     def close(self):
         if self.engine is not None:
@@ -100,10 +101,11 @@ class PerturbationPool:
             self._backend = _SerialPool(engine_name, options, model)
         self.workers = self._backend.workers
 
-    def values(self, sim, designs):
-        """Objective values of `designs`, with a progress bar on a terminal."""
+    def values(self, sim, designs, start=None):
+        """Objective values of `designs`, every run from rest or from `start` (Engine.simulate),
+        with a progress bar on a terminal."""
         from tqdm import tqdm
-        tasks = [(sim.name, objective_of(sim), sim.statistic, d) for d in designs]
+        tasks = [(sim.name, objective_of(sim), sim.statistic, d, start) for d in designs]
         return np.array(list(tqdm(self._backend.map(tasks), total=len(tasks), disable=None,
                                   leave=False, desc=f"finite differences '{sim.name}'",
                                   unit="run")))

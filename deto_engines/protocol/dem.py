@@ -63,10 +63,22 @@ class DemEngine(Engine):
     def _run(self, sim, chi):
         if sim.type == "dynamic":
             return self._run_dynamic(sim, chi)
-        t0 = time.perf_counter()
-        newton = self.options["static_solver"] == "newton"
         start, chi_before = self._warm.get(sim.name, (None, None))
         start = start if self.options["warm_start"] else None
+        result = self._static(sim, chi, start, np.array_equal(chi_before, chi))
+        self._warm[sim.name] = (result.displacement, np.array(chi, copy=True))
+        return result
+
+    def _continue(self, sim, chi, start):
+        """Continue `start` as the same design's branch (no warm_strain limit: a finite
+        difference's design differs from the one `start` is the equilibrium of by one
+        particle's small step); the warm start of _run is left as it was, so runs in any
+        order give the same bits."""
+        return self._static(sim, chi, start, True)
+
+    def _static(self, sim, chi, start, same_design):
+        t0 = time.perf_counter()
+        newton = self.options["static_solver"] == "newton"
         # the design's own stiffnesses, before the engine takes the design: one verdict
         self.solver.check_load_path(sim, self.model.bond_stiffness(chi))
         with self._static_state(sim, chi, newton) as state:
@@ -76,11 +88,10 @@ class DemEngine(Engine):
                 u, info = self.solver.solve(
                     sim, state.stiffness, self._in_box(state.net_force),
                     float(np.abs(self.units.x0).max()) * self.units.L0, start,
-                    same_design=np.array_equal(chi_before, chi))
+                    same_design=same_design)
             else:
                 u, info = self._minimise(sim, chi, start)
             quantities = self._quantities(sim)
-        self._warm[sim.name] = (u, np.array(chi, copy=True))
         info["seconds"] = time.perf_counter() - t0
         return static_result(self.model, sim, chi, u, info, quantities)
 

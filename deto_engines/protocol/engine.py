@@ -332,13 +332,25 @@ class Engine(ABC):
         self._cache = Evaluation(used, results)
         return self._cache
 
-    def simulate(self, name, chi):
-        """One simulation on design chi, uncached: what finite differences perturb."""
+    def simulate(self, name, chi, start=None):
+        """One simulation on design chi, uncached: what finite differences perturb. `start`
+        (static simulations): the equilibrium displacements (n, dim) of a nearby design, which
+        the solve continues, so that a perturbed design stays on its base design's branch
+        (from rest, a design at large strain can reach another equilibrium); an engine that
+        cannot continue a state solves from rest."""
         self._require_setup("simulate")
         sim = next((s for s in self.model.simulations if s.name == name), None)
         if sim is None:
             raise KeyError(f"case '{self.model.name}' has no simulation '{name}'")
-        return self._solve(sim, chi)
+        if start is None or sim.type != "static":
+            return self._solve(sim, chi)
+        start = np.asarray(start, dtype=float)
+        if start.shape != (self.model.n, self.model.dim) or not np.isfinite(start).all():
+            raise ValueError(f"engine '{self.name}': start has shape {start.shape} or values "
+                             f"that are not finite, expected finite ({self.model.n}, "
+                             f"{self.model.dim}) displacements")
+        used = self.model.chi_map.quantise(self._design(chi))
+        return self._checked(sim, self._continue(sim, used, start))
 
     def solve_static(self, sim, chi):
         """One static solve of a SimulationModel that keeps a simulation's name and supports
@@ -418,3 +430,8 @@ class Engine(ABC):
     @abstractmethod
     def _run(self, simulation, chi):
         """Run one simulation on quantised chi and return a SimulationResult."""
+
+    def _continue(self, simulation, chi, start):
+        """A static simulation on quantised chi from the displacements `start` (simulate):
+        engines with a static solver of the core override it; others solve from rest."""
+        return self._run(simulation, chi)
