@@ -1,16 +1,16 @@
-# The thesis's 3D cantilever (Fig. 5.3, Appendix A: DETO_3D's input deck), SI units on 1 m
-# spheres: `lattice hcp 1` filling 75 x 45 x 25 (83,825 particles here, close-packed layers in
-# x-y stacked in z), harmonic bonds K = 100 (chi_i chi_j)^2 of its potential file, i.e.
-# k0 = 2 K = 200 N/m, p = 2; the face x <= 1.1 lattice units clamped (setforce 0 0 0); 0.1 N
-# along +y on each particle of the patch x >= 73, y in [17.6, 20.6], z in [8.8, 11.0] (the
-# deck's force region converted from lattice units; 20 particles, 2 N in all); 20 chi levels
-# 0.05 .. 1 (its chimap.dat), volume fraction 0.3, move limit 0.1; objective ebond, which under
-# this dead load in the linear range is the compliance minimised here. The deck states no
-# filter: 1.5 D is this project's default. Lattice positions are shifted by D/2 in x against
-# LAMMPS's (hex rows start at D/2 here), so the regions are shifted alike.
+# The thesis's 3D cantilever (Fig. 5.3, Appendix A): DETO_3D's input deck as `deto import-deto`
+# reads it. The particles are the deck's own (`lattice hcp 1` filling the region 0..74 x 0..22
+# x 0..12 lattice units: 82,925 unit spheres, close-packed layers in x-y stacked in z), written
+# by the importer and gzipped (data/cantilever_3d_particles.csv.gz). Harmonic bonds
+# K = 100 (chi_i chi_j)^2 of its potential file, i.e. k0 = 2 K = 200 N/m, p = 2; the region
+# x <= 1.1 clamped (setforce 0 0 0); 0.1 N along +y on each particle of the deck's force region
+# x >= 73, y in [17.625, 20.625], z in [8.839, 10.960] (its lattice-unit expressions evaluated:
+# 16 particles, 1.6 N in all); 20 chi levels 0.05 .. 1 (its chimap), volume fraction 0.3, move
+# limit 0.1; objective ebond, which under this dead load in the linear range is the compliance
+# minimised here. The deck states no filter: 1.5 D is this project's default.
 # The run starts from the optimum of the same beam at half the resolution
-# (cantilever_3d_coarse.yaml, 11,219 particles, a few minutes): from the uniform start this
-# lattice was still reorganising its members after 150 iterations (J 0.03495 J, 71 min).
+# (cantilever_3d_coarse.yaml, a few minutes): from the uniform start the full lattice is still
+# reorganising its members after 150 iterations.
 name: cantilever-3d
 units: SI
 # The static solver stops each solve at an estimated relative displacement error of 1e-4 (its
@@ -20,7 +20,7 @@ units: SI
 engine:
   name: reference
   options: {accuracy: 1.0e-4}
-geometry: {lattice: hcp3d, nelx: 75, nely: 45, nelz: 25, diameter: 1.0}
+geometry: {lattice: file, file: data/cantilever_3d_particles.csv.gz, diameter: 1.0}
 interaction: {potential: harmonic, k0: 200.0}
 design:
   volume_fraction: 0.3
@@ -30,10 +30,11 @@ design:
   chi_map: {file: data/cantilever_3d_chimap.dat}
 filter: {radius: 1.5}
 supports:
-  - {select: {box: [[null, 1.6], [null, null], [null, null]]}, fix: [x, y, z]}
+  - {select: {box: [[null, 1.1], [null, null], [null, null]]}, fix: [x, y, z]}
 simulations:
   - name: load
-    loads: [{select: {box: [[73.4, null], [17.6, 20.65], [8.8, 11.0]]}, force: [0.0, 2.0, 0.0]}]
+    loads: [{select: {box: [[73.0, null], [17.625, 20.625], [8.839, 10.960]]},
+             force: [0.0, 1.6, 0.0]}]
     objective: compliance
 optimiser: {move_limit: 0.1, max_iterations: 150, tolerance: 4.0e-3,
             stop: [change, window, objective], window: 10, objective_tolerance: 1.0e-3}

@@ -1,6 +1,6 @@
 # The 3D cantilever of cantilever_3d.yaml at half its resolution, the first stage of its
 # optimisation: 38 x 23 x 13 HCP spheres of the same diameter (11,219 particles, a geometrically
-# similar beam), the same clamp, a load patch at the same place of the free end (2 N along +y),
+# similar beam), the same clamp, a load patch at the same place of the free end (1.6 N along +y),
 # the same chi levels, volume fraction, move limit and filter (1.5 D). Its optimum, in
 # data/cantilever_3d_coarse.lammpstrj.gz (this run's final.lammpstrj, gzipped), is where
 # cantilever_3d.yaml starts: the full lattice then refines the layout of members found here
@@ -24,7 +24,7 @@ supports:
   - {select: {box: [[null, 1.6], [null, null], [null, null]]}, fix: [x, y, z]}
 simulations:
   - name: load
-    loads: [{select: {box: [[36.4, null], [8.6, 11.0], [4.3, 6.0]]}, force: [0.0, 2.0, 0.0]}]
+    loads: [{select: {box: [[36.4, null], [8.6, 11.0], [4.3, 6.0]]}, force: [0.0, 1.6, 0.0]}]
     objective: compliance
 optimiser: {move_limit: 0.1, max_iterations: 300, tolerance: 4.0e-3,
             stop: [change, window, objective], window: 10, objective_tolerance: 1.0e-3}

@@ -19,6 +19,7 @@ from deto_engines.common.trust import cores
 from deto_engines.testing import beam_dict, evaluate
 
 DATA = Path(__file__).parent / "data" / "deto3d"
+ROOT = Path(__file__).parent.parent
 ENGINES = ["reference", "lammps", "yade", "liggghts"]
 
 
@@ -210,6 +211,21 @@ def test_the_appendix_a_deck_imports_at_full_size(tmp_path):
     d = data["design"]
     assert (d["volume_fraction"], d["chi_min"], d["initial"]) == (0.3, 0.05, 0.4)
     assert data["optimiser"]["move_limit"] == 0.1
+    # cases/cantilever_3d.yaml is this deck: the same particles, bonds, supports, loads, law,
+    # volume, chi levels and move limit (its regions written as boxes)
+    ours = deto.Model.from_case(deto.load_case(ROOT / "cases/cantilever_3d.yaml"))
+    deck = deto.Model.from_case(deto.load_case(tmp_path / "case" / "appendix_a.yaml"))
+    assert np.array_equal(ours.positions, deck.positions)
+
+    def pairs(model):
+        return {tuple(sorted(b)) for b in model.bonds.tolist()}
+    assert pairs(ours) == pairs(deck)
+    assert np.array_equal(ours.supported, deck.supported)
+    assert np.array_equal(ours.simulations[0].force, deck.simulations[0].force)
+    assert ours.k0 == deck.k0 and ours.penalty == deck.penalty and ours.chi_min == deck.chi_min
+    assert np.array_equal(ours.chi_map.levels, deck.chi_map.levels)
+    case = deto.load_case(ROOT / "cases/cantilever_3d.yaml")
+    assert (case.design.volume_fraction, case.optimiser.move_limit) == (0.3, 0.1)
 
 
 @pytest.mark.slow
