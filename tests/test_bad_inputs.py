@@ -9,6 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
+from deto_engines import CaseError
+from deto_engines.inputs.case import parse_case
+from deto_engines.inputs.model import Model
 from deto_engines.testing import beam_dict, engine_params
 from deto_engines.apps.cli import main
 
@@ -136,6 +139,27 @@ def test_particle_files_hold_finite_distinct_columns(tmp_path, deto, rows):
     data = with_("geometry", {"lattice": "file", "file": "p.csv", "diameter": 1e-3})
     rc, err = deto("evaluate", case_file(tmp_path, data))
     refused(rc, err, "case.yaml", "geometry.file")
+
+
+def test_gzipped_particle_files_are_read_within_a_limit(tmp_path, deto, monkeypatch):
+    """A .gz particle file reads as its text does; a truncated one, or one that unpacks past
+    the text limit (a small file that would fill memory), is refused naming geometry.file."""
+    from deto_engines.common import text_files
+    rows = "x,y\n" + "".join(f"{1e-3 * i},{1e-3 * j}\n" for i in range(6) for j in range(3))
+    (tmp_path / "p.csv").write_text(rows)
+    (tmp_path / "p.csv.gz").write_bytes(gzip.compress(rows.encode()))
+    (tmp_path / "cut.csv.gz").write_bytes(gzip.compress(rows.encode())[:30])
+    models = [Model.from_case(parse_case(with_("geometry", {"lattice": "file", "file": name,
+                                                             "diameter": 1e-3}),
+                                         tmp_path / "case.yaml")) for name in ("p.csv", "p.csv.gz")]
+    assert np.array_equal(models[0].positions, models[1].positions) and models[0].n == 18
+    rc, err = deto("evaluate", case_file(tmp_path, with_("geometry", {
+        "lattice": "file", "file": "cut.csv.gz", "diameter": 1e-3})))
+    refused(rc, err, "case.yaml", "geometry.file", "gzipped")
+    monkeypatch.setattr(text_files, "MAX_CHARACTERS", 100)
+    with pytest.raises(CaseError, match=r"geometry.file.*more than 100 characters"):
+        Model.from_case(parse_case(with_("geometry", {"lattice": "file", "file": "p.csv.gz",
+                                                      "diameter": 1e-3}), tmp_path / "case.yaml"))
 
 
 def test_start_designs_that_are_truncated_out_of_range_or_coincident(tmp_path, deto):

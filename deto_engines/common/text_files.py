@@ -6,9 +6,10 @@ import zlib
 MAX_CHARACTERS = 400_000_000       # a particle file's or a dump's text (gzipped ones unpacked)
 
 
-def read_text(path, limit=MAX_CHARACTERS):
+def read_text(path, limit=None):
     """The text of `path` (through gzip if its name ends in .gz); ValueError if it is not
-    readable text or holds more than `limit` characters."""
+    readable text or holds more than `limit` (default MAX_CHARACTERS) characters."""
+    limit = MAX_CHARACTERS if limit is None else limit
     try:
         with (gzip.open if str(path).endswith(".gz") else open)(path, "rt", newline="") as fh:
             text = fh.read(limit + 1)
