@@ -41,6 +41,7 @@ def run_summary(run):
     return {"directory": str(run), "engine": result["engine"],
             "engine_options": result.get("engine_options"),
             "iterations": result["iterations"], "stopped_by": result["stopped_by"],
+            "first_objective": float(read_history(run / "history.csv")[0]["objective"]),
             "final_objective": result["final_objective"],
             "thresholded_objective": (result.get("thresholded") or {}).get("objective"),
             "grey_level": result["grey_level"], "volume_fraction": result["volume_fraction"],
