@@ -1,6 +1,6 @@
-# Full vs partial sensitivities, thesis Ch. 4.3.1 (Figs. 4.12-4.16): a 45 x 15 simply supported
-# beam, r_min = 1.1 mm, delta = 0.01; `deto sensitivity-check` scales the 1 kN load to 0.2, 2
-# and 20 kN. Otherwise the base case (D = 1 mm, k0 = 100 kN/mm, f = 0.6).
+# The base beam (D = 1 mm, k0 = 100 kN/mm, f = 0.6) at 45 x 15, simply supported at its bottom
+# corners and loaded at its top middle, r_min = 1.1 mm: a small, quick beam (the optimiser
+# comparison of bench/oc_vs_mma.py). The thesis's Ch. 4.3.1 beam is cases/full_vs_partial.yaml.
 name: beam-45x15
 units: SI
 engine: reference

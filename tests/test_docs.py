@@ -176,13 +176,11 @@ def test_validation_tables_are_the_committed_summaries():
     assert f"median {lammps['seconds_per_iteration']['median']:.1f} s per iteration; peak " \
         f"memory {measured['lammps_peak_rss_gb']:.2f} GB" in text
     assert _minutes(measured["lammps_elapsed_s"]) + " elapsed" in text
-    uniform = cantilever["uniform"]
-    assert f"{uniform['final_objective']:.6f} J after {uniform['iterations']}" in text
-    assert f"0-1 {uniform['thresholded_objective']:.6f} J" in text
+    assert f"starts at {reference['first_objective']:.6f} J" in text
     old = json.loads((root / "validation/results/cantilever_3d_uniform_start.json").read_text())
-    assert old["runs"][0]["final_objective"] == uniform["final_objective"]
     assert f"{old['runs'][0]['iterations']} iterations in {old['runs'][0]['wall_seconds']:,.0f} s" \
-        in text
+        f", final J = {old['runs'][0]['final_objective']:.6f} J; its 0-1 design " \
+        f"{old['runs'][0]['thresholded_objective']:.6f} J" in text
     lammps = old["runs"][1]
     assert f"{lammps['final_objective']:.6f} J" in text
     assert f"{lammps['thresholded_objective']:.6f} J" in text
@@ -381,6 +379,10 @@ def test_the_summary_table_is_made_from_the_committed_results():
     shown = text.split(module.BEGIN)[1].split(module.END)[0].strip()
     assert shown == module.table(), "run python validation/summary_table.py"
     assert text.index(module.BEGIN) < text.index("\n## ")       # at the top of the page
+    for name, make in module.TABLES.items():
+        assert text.count(module.begin(name)) == 1, name
+        shown = text.split(module.begin(name))[1].split(module.end(name))[0].strip()
+        assert shown == make(), f"table {name}: run python validation/summary_table.py"
 
 
 def test_the_geometric_nonlinearity_picture_is_the_committed_study():

@@ -1,11 +1,14 @@
-"""The one-screen summary at the top of docs/validation.md, made from committed result files.
+"""The one-screen summary at the top of docs/validation.md, and the page's other generated
+tables, made from committed result files.
 
-    python validation/summary_table.py          # rewrites the table in docs/validation.md
+    python validation/summary_table.py          # rewrites the tables in docs/validation.md
 
-Each row: the thesis item, what the thesis states (quoted, not computed), this project's value
-read from its result file (validation/results/ or a committed study folder), and the verdict,
-decided from the same numbers where it can be. tests/test_docs.py checks that the page holds
-exactly this table, so every number in it has a committed source.
+Summary rows: the thesis item, what the thesis states (quoted, not computed), this project's
+value read from its result file (validation/results/ or a committed study folder), and the
+verdict, decided from the same numbers where it can be. Each other table stands between
+`<!-- table NAME: validation/summary_table.py -->` and `<!-- end of table NAME -->`, NAME a
+key of TABLES. tests/test_docs.py checks that the page holds exactly these tables, so every
+number in them has a committed source.
 """
 import json
 from pathlib import Path
@@ -50,6 +53,12 @@ def _chapter4_studies():
     yield ("filter r_min 1.1 .. 3 D", "0.111 -> 0.117 J, unfiltered worse",
            f"{lo:.4f} -> {hi:.4f} J, unfiltered {off:.4f} J",
            "trend reproduced" if lo < hi and off > mid else "trend differs")
+    u = _load("mesh_unfiltered.json")["rows"]
+    yield ("unfiltered meshes (Fig. 4.9)", "topology changes with the mesh; no checkerboard",
+           " / ".join(f"{r['final_objective']:.4g}" for r in u) + " J; "
+           f"{sum(r['isolated_solid_particles'] for r in u)} isolated solid particles",
+           "no checkerboard" if all(r["isolated_solid_particles"] == 0 for r in u)
+           else "isolated particles")
     g = _load("geometric_nonlinearity.json")["final_objective_J"]
     yield ("geometric nonlinearity, rollers / pins (Fig. 4.10)", "the two designs differ (no values)",
            f"rollers {g['rollers, OC']:.3f} J, pins {g['pins, OC with penalty continuation 1/1.5/2 every 15']:.3f} J",
@@ -88,16 +97,44 @@ def _nonlinear_materials():
            "reproduced, a larger loss" if max(keep) < 0.5 else "a smaller loss")
 
 
+def _sensitivities():
+    s = _load("full_vs_partial.json")
+    worst = max(x["largest_median_e_central"] for x in s["loads"])
+    fwd = max(x["snapshots"][str(s["steps"])]["forward"]["median_e"] for x in s["loads"])
+    yield ("full vs partial sensitivities, 0.2 / 2 / 20 kN (Eq. 4.2, Figs. 4.12-4.14)",
+           "median e 0.001-0.1 %", f"median e at most {_percent(worst)} (central differences); "
+           f"{_percent(fwd)} with the thesis's forward delta 0.01", "reproduced, closer")
+    b = s["fig_416b"]
+    yield ("optimisation with full sensitivities, 20 kN (Fig. 4.16b)", "quantitatively very similar",
+           f"U* within {b['largest_relative_difference']:.1e} over {s['steps']} steps",
+           "reproduced" if b["largest_relative_difference"] < 1e-3 else "differs")
+
+
 def _chapter5():
     t = _load("run-two-load-cantilever.json")
     yield ("two-load cantilever (Fig. 5.4)", "a symmetric design",
            f"{t['final_objective']:.4g} J, {t['iterations']} it.", "symmetric (a test checks it)")
+    s = _load("single_load_cantilevers.json")["loads"]
+    big = max(s, key=lambda x: x["load_N"])
+    small = min(s, key=lambda x: x["load_N"])
+    yield ("  single loads (Fig. 5.4a, b)", "asymmetric designs (geometric nonlinearity)",
+           f"asymmetry {small['runs']['up']['asymmetry']:.3f} at {small['load_N']:g} N, "
+           f"{big['runs']['up']['asymmetry']:.3f} at {big['load_N']:g} N; up and down mirror "
+           f"images" + (" exactly" if max(x["up_to_mirrored_down"] for x in s) == 0 else
+                        f" to {max(x['up_to_mirrored_down'] for x in s):.0e}"),
+           "reproduced" if big["runs"]["up"]["asymmetry"] > 2 * small["runs"]["up"]["asymmetry"]
+           else "not reproduced")
     for name, size in (("impact_fracture.json", "15 x 5"), ("impact_fracture_45x15.json", "45 x 15")):
         d = _load(name)["designs"]
         comb, comp = d["combined"]["fracture_energy_J"], d["compliance-only"]["fracture_energy_J"]
         yield (f"impact fracture {size} (Fig. 5.6-5.8)", "the combined design takes less fracture "
                "energy than the compliance-only one", f"{comb:.3g} against {comp:.3g} J",
                "reproduced" if comb < comp else "not reproduced")
+    rows = {r["variant"]: r for r in _load("validation/chi-levels/summary.json")["rows"]}
+    cont, lev = rows["continuous"]["final_objective"], rows["levels-20-lammps"]["final_objective"]
+    yield ("20 chi levels on LAMMPS against continuous chi (Fig. 5.1)", "the same topology and "
+           "final CE", f"{lev:.4g} against {cont:.4g} J ({100 * (lev / cont - 1):+.1f} %)",
+           "reproduced" if abs(lev / cont - 1) < 0.02 else "differs")
     c = _load("cantilever_3d.json")
     yield ("3D cantilever (Fig. 5.3, Appendix A)", "~82,000 particles; ~5 h on 8 processors",
            f"{c['runs'][0]['final_objective']:.6f} J, "
@@ -106,16 +143,126 @@ def _chapter5():
 
 def table():
     """The summary table's markdown."""
-    rows = [*_beams(), *_chapter4_studies(), *_nonlinear_materials(), *_chapter5()]
+    rows = [*_beams(), *_chapter4_studies(), *_nonlinear_materials(), *_sensitivities(),
+            *_chapter5()]
     lines = ["| thesis item | thesis | this project | verdict |", "|---|---|---|---|"]
     return "\n".join(lines + [f"| {' | '.join(r)} |" for r in rows])
 
 
+def _percent(x):
+    return f"{100 * x:.2g} %"
+
+
+def eq42_table():
+    """Eq. 4.2's figures per load and step (validation/full_vs_partial.py)."""
+    s = _load("full_vs_partial.json")
+    lines = ["| load | step | largest bond strain | central (h = 1e-3 chi): mean / median / max e "
+             "| forward (delta = 0.01): mean / median / max e |", "|---|---|---|---|---|"]
+    for load in s["loads"]:
+        for step, snap in load["snapshots"].items():
+            c, f = snap["central"], snap["forward"]
+            lines.append(f"| {load['load_kN']:g} kN | {step} | {_percent(snap['max_bond_strain'])} "
+                         f"| {' / '.join(_percent(c[k]) for k in ('mean_e', 'median_e', 'max_e'))} "
+                         f"| {' / '.join(_percent(f[k]) for k in ('mean_e', 'median_e', 'max_e'))} |")
+    return "\n".join(lines)
+
+
+def eq42_findings():
+    """The Fig. 4.16b and from-rest findings (validation/full_vs_partial.py)."""
+    s = _load("full_vs_partial.json")
+    b, r = s["fig_416b"], s["from_rest_20kN"]
+    x = r["jump_example"]
+    lines = [
+        f"- **Fig. 4.16b**: at 20 kN the optimisation driven by the full sensitivity (central "
+        f"differences at every step) follows the partial one: U* within "
+        f"{b['largest_relative_difference']:.1e} (relative) over the {s['steps']} steps, final "
+        f"designs within {b['final_designs_largest_chi_difference']:.1e} in chi.",
+        f"- **The loading path from rest jumps at 20 kN.** At the uniform design (bond strains "
+        f"up to {100 * r['max_bond_strain']:.0f} %), {r['jumps']} of {r['particles']} "
+        f"particles' central differences with every perturbed run solved from rest (the "
+        f"defined response of each perturbed design) measure a jump to another equilibrium, "
+        f"not a slope" + (f" (particle {x['particle']}: {x['from_rest']:.4g} against the exact "
+                          f"{x['partial']:.4g})" if x else "") +
+        f"; continued from the design's equilibrium they match the partial sensitivity to "
+        f"{r['largest_continued_relative_error']:.0e}, at {r['seconds_per_run_continued']:.3f} s "
+        f"per run against {r['seconds_per_run_from_rest']:.1f} s from rest. So every static "
+        f"finite difference (`deto run`, `deto sensitivity-check`) continues the design's "
+        f"equilibrium."]
+    return "\n".join(lines)
+
+
+def fig54_table():
+    """The single- and two-load cantilevers (validation/single_load_cantilevers.py)."""
+    s = _load("single_load_cantilevers.json")
+    lines = ["| load | largest bond strain | up alone: C / asymmetry | down alone: C / asymmetry "
+             "| up + down: C / asymmetry | up design against the mirrored down design |",
+             "|---|---|---|---|---|---|"]
+    for load in s["loads"]:
+        r = load["runs"]
+        cells = [f"{r[k]['objective']:.4g} J / {r[k]['asymmetry']:.3f}" for k in ("up", "down", "both")]
+        lines.append(f"| {load['load_N']:g} N | {_percent(max(x['max_bond_strain'] for x in r.values()))} "
+                     f"| {' | '.join(cells)} | {load['up_to_mirrored_down']:.1e} |")
+    return "\n".join(lines)
+
+
+def fig51_table():
+    """Continuous chi against 20 levels (studies/chi_levels.yaml, run into
+    validation/chi-levels)."""
+    rows = _load("validation/chi-levels/summary.json")["rows"]
+    lines = ["| variant | engine | iterations (stopped by) | first J | final J | 0-1 design J |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        result = _load(f"validation/chi-levels/{r['variant']}/result.json")
+        first = _history_first(f"validation/chi-levels/{r['variant']}/history.csv")
+        lines.append(f"| {r['variant']} | {r['engine']} | {r['iterations']} ({r['stopped_by']}) "
+                     f"| {first:.5g} J | {r['final_objective']:.5g} J "
+                     f"| {result['thresholded']['objective']:.5g} J |")
+    return "\n".join(lines)
+
+
+def _history_first(name):
+    """The first objective of a run's history.csv."""
+    line = (ROOT / name).read_text().splitlines()[1]
+    return float(line.split(",")[1])
+
+
+def fig49_table():
+    """The lattices with and without the filter (validation/mesh_unfiltered.py)."""
+    rows = _load("mesh_unfiltered.json")["rows"]
+    lines = ["| lattice | particles | J, filtered (r_min 1.5 mm) | J, no filter | iterations "
+             "(stopped by) | 0-1 design J, no filter | isolated solid particles | solid-void "
+             "share of solid bonds |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['variant']} | {r['particles']:,} | {r['filtered_final_objective']:.4g} J "
+                     f"| {r['final_objective']:.4g} J | {r['iterations']} ({r['stopped_by']}) "
+                     f"| {r['thresholded_objective']:.4g} J | {r['isolated_solid_particles']} "
+                     f"| {_percent(r['solid_void_bond_share'])} |")
+    return "\n".join(lines)
+
+
+TABLES = {"eq42": eq42_table, "eq42_findings": eq42_findings, "fig54": fig54_table,
+          "fig51": fig51_table, "fig49": fig49_table}
+
+
+def begin(name):
+    return f"<!-- table {name}: validation/summary_table.py -->"
+
+
+def end(name):
+    return f"<!-- end of table {name} -->"
+
+
+def _replace(text, first, last, body):
+    head, rest = text.split(first)
+    _, tail = rest.split(last)
+    return f"{head}{first}\n{body}\n{last}{tail}"
+
+
 def main():
-    text = PAGE.read_text()
-    head, rest = text.split(BEGIN)
-    _, tail = rest.split(END)
-    PAGE.write_text(f"{head}{BEGIN}\n{table()}\n{END}{tail}")
+    text = _replace(PAGE.read_text(), BEGIN, END, table())
+    for name, make in TABLES.items():
+        text = _replace(text, begin(name), end(name), make())
+    PAGE.write_text(text)
     print(f"-> {PAGE}")
 
 
