@@ -80,7 +80,7 @@ def replay(engine, options, cost_key, model, chis, J_ref):
                 ok = abs(J - J0) <= 1e-4 * abs(J0)
                 cost, why = info.get(cost_key, np.nan), "" if ok else f"J off by {abs(J/J0-1):.1e}"
             except DetoError as e:
-                ok, cost, why = False, np.nan, str(e).splitlines()[0][:120]
+                ok, cost, why = False, np.nan, str(e).splitlines()[0]
             rows.append((ok, cost, time.perf_counter() - t0, why))
     return rows
 

@@ -17,7 +17,6 @@ difference measures a jump.
 writes validation/full-vs-partial/ (one JSON per stage, pictures) and
 validation/results/full_vs_partial.json (what docs/validation.md quotes).
 """
-import copy
 import dataclasses
 import json
 import sys

@@ -5,7 +5,8 @@
 Each case is generated here, unlike the shipped ones: plain numbers (D 2, k0 50) on a particle
 file 1e3 D from the origin at a 1e-6 D tip load with p 3; a beam in mm and N with 11 chi levels
 at a geometrically nonlinear 1e-2 D; a 3D bridge with 20 levels; a cantilever under an imposed
-tip displacement (strain energy maximised). OUT/summary.md collects the pairwise agreement.
+tip displacement (strain energy maximised). OUT/summary.md collects the pairwise agreement;
+validation/results/held_out.json keeps its rows for docs/validation.md.
 """
 import copy
 import json
@@ -21,7 +22,9 @@ from deto_engines.common.geometry import hcp3d, hex2d
 from deto_engines.inputs.model import Model
 from deto_engines.protocol.registry import create_engine
 
+ROOT = Path(__file__).resolve().parents[1]
 ENGINES = ["reference", "lammps", "yade", "liggghts"]
+TRIAL = 1e-6            # the trial load of _scale_to_tip, as a factor on the case's
 
 
 def _file(folder, name, x):
@@ -32,12 +35,15 @@ def _file(folder, name, x):
 
 def _scale_to_tip(data, tip_over_d, D):
     """Set the load so that the start design's largest displacement is tip_over_d D (linear
-    estimate on the reference engine)."""
-    model = Model.from_case(parse_case(copy.deepcopy(data)))
+    estimate on the reference engine, from a trial load a millionth of the given one)."""
+    trial = copy.deepcopy(data)
+    for ld in trial["simulations"][0]["loads"]:
+        ld["force"] = [c * TRIAL for c in ld["force"]]
+    model = Model.from_case(parse_case(trial))
     with create_engine("reference") as ref:
         ref.setup(model)
         u = ref.evaluate(model.initial_design()).results["load"].displacement
-    factor = tip_over_d * D / np.abs(u).max()
+    factor = TRIAL * tip_over_d * D / np.abs(u).max()
     for ld in data["simulations"][0]["loads"]:
         ld["force"] = [c * factor for c in ld["force"]]
     return data
@@ -131,6 +137,8 @@ def main(out="runs/held-out"):
         print(rows[-1], flush=True)
         (out / "summary.json").write_text(json.dumps({"rows": rows}, indent=1))
     (out / "summary.md").write_text("\n".join(rows) + "\n")
+    (ROOT / "validation/results/held_out.json").write_text(json.dumps({"rows": rows}, indent=1)
+                                                          + "\n")
     return 0
 
 

@@ -10,6 +10,7 @@ verdict, decided from the same numbers where it can be. Each other table stands 
 key of TABLES. tests/test_docs.py checks that the page holds exactly these tables, so every
 number in them has a committed source.
 """
+import csv
 import json
 from pathlib import Path
 
@@ -240,7 +241,69 @@ def fig49_table():
     return "\n".join(lines)
 
 
-TABLES = {"eq42": eq42_table, "eq42_findings": eq42_findings, "fig54": fig54_table,
+NATIVE = {"lammps": "FIRE", "yade": "relaxation", "liggghts": "CG"}
+
+
+def _static_solver_rows():
+    with open(RESULTS / "static_solvers.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _count(x):
+    x = float(x)
+    return f"{x / 1000:.2g}k" if x >= 1000 else f"{x:.0f}"
+
+
+def _failure(text):
+    """A failure message without its engine and case prefix and its figures."""
+    return text.split("': ", 1)[-1].split(" at relative")[0]
+
+
+def _solver_cell(r):
+    done = f"{r['converged']}/{r['designs']}"
+    if r["solver"] == "newton":
+        head = done
+    else:
+        head = f"{NATIVE[r['engine']]} {done}"
+    cost = "" if r["cost_min"] in ("", "nan") else \
+        ", " + " / ".join(_count(r[k]) for k in ("cost_min", "cost_median", "cost_max"))
+    failure = f" (first failure: {_failure(r['failure'])})" if r["failure"] else ""
+    return f"{head}{cost}, {float(r['seconds_median']):.2g} s{failure}"
+
+
+def static_solvers_table():
+    """Newton against the engines' own minimisers over optimisation designs
+    (bench/static_solvers.py --csv validation/results/static_solvers.csv)."""
+    rows = _static_solver_rows()
+    lines = ["| case (particles) | engine | Newton: converged, force evaluations min / median / "
+             "max, median time | own minimiser: converged, cost, median time |",
+             "|---|---|---|---|"]
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    for case in cases:
+        for i, engine in enumerate(dict.fromkeys(r["engine"] for r in rows if r["case"] == case)):
+            cell = {r["solver"]: _solver_cell(r) for r in rows
+                    if r["case"] == case and r["engine"] == engine}
+            n = next(r["n"] for r in rows if r["case"] == case)
+            lines.append(f"| {f'{case} ({n})' if i == 0 else ''} | {engine} "
+                         f"| {cell.get('newton', '-')} | {cell.get('native', '-')} |")
+    total = {}
+    for r in rows:
+        key = "Newton" if r["solver"] == "newton" else NATIVE[r["engine"]]
+        k = (key, r["engine"])
+        done, of = total.get(k, (0, 0))
+        total[k] = (done + int(r["converged"]), of + int(r["designs"]))
+    lines += ["", "Converged in all: " + "; ".join(f"{solver} on {engine} {d}/{n}"
+                                                   for (solver, engine), (d, n) in total.items())
+              + "."]
+    return "\n".join(lines)
+
+
+def held_out_table():
+    """The held-out comparisons (validation/held_out.py)."""
+    return "\n".join(_load("held_out.json")["rows"])
+
+
+TABLES = {"static_solvers": static_solvers_table, "held_out": held_out_table, "eq42": eq42_table, "eq42_findings": eq42_findings, "fig54": fig54_table,
           "fig51": fig51_table, "fig49": fig49_table}
 
 
