@@ -298,12 +298,37 @@ def static_solvers_table():
     return "\n".join(lines)
 
 
+def fd_engines():
+    """Central differences against the direct sensitivity on every engine
+    (validation/fd_steps.py)."""
+    e = _load("fd_steps.json")["engines_12x4_central_1e-3"]
+    return ("Central differences (`python validation/fd_steps.py`; h = 1e-3, 12 x 4 beam, 1 N) "
+            "against the direct sensitivity, relative difference in norm: "
+            + ", ".join(f"{name} {x:.1e}" for name, x in e.items()) + " (the 1e-3 target).")
+
+
+def fd_steps_table():
+    """Schemes and steps on the held-out cantilever (validation/fd_steps.py)."""
+    rows = _load("fd_steps.json")["cantilever_14x5_steps"]
+    lines = ["| scheme | step | error in norm | largest error per particle | runs |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        default = r["scheme"] == "central" and r["step"] == "1e-3 chi"
+        cells = [r["scheme"] + (" (the default for static)" if default else ""), str(r["step"]),
+                 f"{r['norm_error']:.1e}", f"{r['largest_error']:.1e}"]
+        if default:
+            cells = [f"**{c}**" for c in cells]
+        lines.append(f"| {' | '.join(cells)} | {r['runs']} |")
+    return "\n".join(lines)
+
+
 def held_out_table():
     """The held-out comparisons (validation/held_out.py)."""
     return "\n".join(_load("held_out.json")["rows"])
 
 
-TABLES = {"static_solvers": static_solvers_table, "held_out": held_out_table, "eq42": eq42_table, "eq42_findings": eq42_findings, "fig54": fig54_table,
+TABLES = {"fd_engines": fd_engines, "fd_steps": fd_steps_table,
+          "static_solvers": static_solvers_table, "held_out": held_out_table, "eq42": eq42_table, "eq42_findings": eq42_findings, "fig54": fig54_table,
           "fig51": fig51_table, "fig49": fig49_table}
 
 
