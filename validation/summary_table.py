@@ -322,12 +322,19 @@ def fd_steps_table():
     return "\n".join(lines)
 
 
+def _bench_output(name):
+    """A bench's printed table, as committed (validation/results/NAME), in a code block."""
+    lines = [x for x in (RESULTS / name).read_text().splitlines() if not x.startswith("(case)")]
+    return "\n".join(["```", *lines, "```"])
+
+
 def held_out_table():
     """The held-out comparisons (validation/held_out.py)."""
     return "\n".join(_load("held_out.json")["rows"])
 
 
-TABLES = {"fd_engines": fd_engines, "fd_steps": fd_steps_table,
+TABLES = {"iteration_time": lambda: _bench_output("iteration_time.txt"),
+          "fd_engines": fd_engines, "fd_steps": fd_steps_table,
           "static_solvers": static_solvers_table, "held_out": held_out_table, "eq42": eq42_table, "eq42_findings": eq42_findings, "fig54": fig54_table,
           "fig51": fig51_table, "fig49": fig49_table}
 
