@@ -349,8 +349,7 @@ class Engine(ABC):
             raise ValueError(f"engine '{self.name}': start has shape {start.shape} or values "
                              f"that are not finite, expected finite ({self.model.n}, "
                              f"{self.model.dim}) displacements")
-        used = self.model.chi_map.quantise(self._design(chi))
-        return self._checked(sim, self._continue(sim, used, start))
+        return self._solve(sim, chi, start)
 
     def solve_static(self, sim, chi):
         """One static solve of a SimulationModel that keeps a simulation's name and supports
@@ -366,9 +365,12 @@ class Engine(ABC):
         if self.model is None:
             raise RuntimeError(f"engine '{self.name}': call setup(model) before {caller}()")
 
-    def _solve(self, sim, chi):
-        """One checked, uncached run of `sim` on chi (after the chi map)."""
-        return self._checked(sim, self._run(sim, self.model.chi_map.quantise(self._design(chi))))
+    def _solve(self, sim, chi, start=None):
+        """One checked, uncached run of `sim` on chi (after the chi map), from rest or the
+        engine's warm start, or continuing the displacements `start`."""
+        used = self.model.chi_map.quantise(self._design(chi))
+        result = self._run(sim, used) if start is None else self._continue(sim, used, start)
+        return self._checked(sim, result)
 
     def _design(self, chi):
         """chi as an array of the model's particles, each value finite and in [chi_min, 1]: a
